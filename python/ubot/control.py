@@ -1,0 +1,113 @@
+"""Controllers that turn a desired velocity into a field command (paper Sec. IV-A).
+
+* ``baseline``: the inverted model, eq. 7: ``α = atan2(v_d − D̂)``, f fixed (or, with
+  ``free_f``, ``f = |v_d − D̂| / â0``).
+* ``corrected``: the global minimum over α ∈ [−π, π] of eq. 14,
+  ``J(α) = |â0·f·[cos α, sin α] + D̂ + μ(α) − v_d|² (+ κ·(σx² + σy²))``.
+
+A bounded local search (``minimize_scalar``) lands in the wrong basin in about one solve
+in seven, so the solve brackets every local minimum on a grid much finer than the GP's
+length scale, then polishes the best few brackets with Brent's method on the exact GP.
+This module is the pure-Python reference; ``ubot._core`` does the same at control rate.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from .learn import MismatchModel
+
+DEFAULT_GRID = 1024
+N_POLISH = 3
+
+
+def wrap_angle(a):
+    """Wrap to [−π, π)."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def baseline_heading(model: MismatchModel, v_des_um_s) -> np.ndarray:
+    """Eq. 7 heading (rad) for each desired velocity (N, 2) µm/s."""
+    vd = np.atleast_2d(np.asarray(v_des_um_s, dtype=float)) - model.drift_hat_um_s
+    return np.arctan2(vd[:, 1], vd[:, 0])
+
+
+def baseline_frequency(model: MismatchModel, v_des_um_s) -> np.ndarray:
+    """Eq. 7 frequency (Hz) for each desired velocity: ``|v_d − D̂| / â0``."""
+    vd = np.atleast_2d(np.asarray(v_des_um_s, dtype=float)) - model.drift_hat_um_s
+    return np.linalg.norm(vd, axis=1) / model.a0_hat_um
+
+
+def cost(model: MismatchModel, alpha_rad, v_des_um_s, f_hz=None, kappa: float = 0.0) -> np.ndarray:
+    """Eq. 14's J(α) for one desired velocity at many α (µm²/s²)."""
+    alpha = np.atleast_1d(np.asarray(alpha_rad, dtype=float))
+    if kappa:
+        v, sd = model.predict_velocity(alpha, f_hz, return_std=True)
+        return ((v - np.asarray(v_des_um_s)) ** 2).sum(1) + kappa * (sd**2).sum(1)
+    v = model.predict_velocity(alpha, f_hz)
+    return ((v - np.asarray(v_des_um_s)) ** 2).sum(1)
+
+
+class HeadingSolver:
+    """Global minimiser of eq. 14 for one model and frequency; reuse it across solves.
+
+    The GP mean (and std, if ``kappa``) is tabulated once on ``grid`` headings; each
+    solve evaluates J on the table, keeps the ``N_POLISH`` lowest local minima and
+    polishes each with bounded Brent within its grid cell pair, on the exact model.
+    """
+
+    def __init__(self, model: MismatchModel, f_hz: float | None = None, kappa: float = 0.0, grid: int = DEFAULT_GRID):
+        self.model = model
+        self.f_hz = model.f_fixed_hz if f_hz is None else float(f_hz)
+        self.kappa = float(kappa)
+        self.alpha_grid = -np.pi + 2 * np.pi * np.arange(grid) / grid
+        self.step = 2 * np.pi / grid
+        if self.kappa:
+            v, sd = model.predict_velocity(self.alpha_grid, self.f_hz, return_std=True)
+            self._penalty = self.kappa * (sd**2).sum(1)
+        else:
+            v = model.predict_velocity(self.alpha_grid, self.f_hz)
+            self._penalty = np.zeros(grid)
+        self._v_grid = v
+
+    def _j(self, a: float, vd: np.ndarray) -> float:
+        return float(cost(self.model, a, vd, self.f_hz, self.kappa)[0])
+
+    def solve(self, v_des_um_s) -> np.ndarray:
+        """Optimal headings (rad, [−π, π)) for desired velocities (N, 2) µm/s."""
+        vd_all = np.atleast_2d(np.asarray(v_des_um_s, dtype=float))
+        if not np.all(np.isfinite(vd_all)):
+            raise ValueError("HeadingSolver.solve: desired velocity is not finite")
+        out = np.empty(len(vd_all))
+        for i, vd in enumerate(vd_all):
+            j = ((self._v_grid - vd) ** 2).sum(1) + self._penalty
+            is_min = (j <= np.roll(j, 1)) & (j <= np.roll(j, -1))
+            cands = np.flatnonzero(is_min)
+            cands = cands[np.argsort(j[cands])[:N_POLISH]]
+            best_a, best_j = self.alpha_grid[cands[0]], j[cands[0]]
+            for c in cands:
+                a0 = self.alpha_grid[c]
+                res = minimize_scalar(
+                    self._j, bounds=(a0 - self.step, a0 + self.step), args=(vd,), method="bounded",
+                    options={"xatol": 1e-10},
+                )
+                if res.fun < best_j:
+                    best_a, best_j = res.x, res.fun
+            out[i] = wrap_angle(best_a)
+        return out
+
+
+def corrected_heading(model: MismatchModel, v_des_um_s, f_hz=None, kappa: float = 0.0) -> np.ndarray:
+    """Eq. 14 headings (rad) for desired velocities (N, 2) µm/s (one-off solver)."""
+    return HeadingSolver(model, f_hz, kappa).solve(v_des_um_s)
+
+
+def solve(model: MismatchModel, v_des_um_s, method: str = "corrected", f_hz=None, kappa: float = 0.0) -> np.ndarray:
+    """Headings (rad) by ``method`` ('baseline' or 'corrected')."""
+    if method == "baseline":
+        return baseline_heading(model, v_des_um_s)
+    if method == "corrected":
+        return corrected_heading(model, v_des_um_s, f_hz, kappa)
+    raise ValueError(f"unknown method {method!r}: use 'baseline' or 'corrected'")

@@ -1,0 +1,211 @@
+"""Run logs: the CSV interchange between simulator, tracker, rig runs and training.
+
+One CSV per run. Required header columns, in any order::
+
+    t,x,y,alpha,f,gamma,phase
+
+optional: ``vx_des,vy_des`` (and any other numeric column, kept as is).
+Units: ``t`` s (strictly increasing), ``x,y`` µm (right-handed frame, y up),
+``alpha,gamma`` rad, ``f`` Hz, ``vx_des,vy_des`` µm/s.  The command in a row is in force
+from that row's time until the next row's.  ``phase`` is one word: ``idle``, ``learn``,
+``baseline``, ``corrected``, ``run`` or any other; training reads only ``idle`` and
+``learn`` rows.  See ``docs/runlog.md``.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+REQUIRED_COLUMNS = ("t", "x", "y", "alpha", "f", "gamma", "phase")
+OPTIONAL_COLUMNS = ("vx_des", "vy_des")
+TRAINING_PHASES = ("idle", "learn")
+_PHASE_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+
+
+class RunLogError(ValueError):
+    """A run log that cannot be read; the message names the file, the row and the problem."""
+
+
+@dataclass
+class RunLog:
+    """A run log in memory: one numpy array per numeric column, ``phase`` as strings.
+
+    Attributes hold units of the file: ``t`` s, ``x``/``y`` µm, ``alpha``/``gamma`` rad,
+    ``f`` Hz.  ``extra`` holds any further numeric columns (e.g. ``vx_des`` µm/s).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    alpha: np.ndarray
+    f: np.ndarray
+    gamma: np.ndarray
+    phase: np.ndarray
+    extra: dict = field(default_factory=dict)
+    source: str = "<memory>"
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def positions_um(self) -> np.ndarray:
+        """(N, 2) positions, µm."""
+        return np.column_stack([self.x, self.y])
+
+    def select(self, mask: np.ndarray) -> "RunLog":
+        """The rows where ``mask`` is true, as a new log."""
+        mask = np.asarray(mask, dtype=bool)
+        return RunLog(
+            **{k: getattr(self, k)[mask] for k in REQUIRED_COLUMNS},
+            extra={k: v[mask] for k, v in self.extra.items()},
+            source=self.source,
+        )
+
+    def phase_mask(self, *phases: str) -> np.ndarray:
+        return np.isin(self.phase, list(phases))
+
+    def columns(self) -> dict:
+        cols = {k: getattr(self, k) for k in REQUIRED_COLUMNS}
+        cols.update(self.extra)
+        return cols
+
+
+def from_columns(source: str = "<memory>", **cols) -> RunLog:
+    """Build a log from arrays (``phase`` may be a single string for all rows)."""
+    n = len(cols["t"])
+    phase = cols.get("phase", "run")
+    if isinstance(phase, str):
+        phase = np.full(n, phase, dtype=object)
+    base = {k: np.asarray(cols[k], dtype=float) for k in REQUIRED_COLUMNS if k != "phase"}
+    extra = {k: np.asarray(v, dtype=float) for k, v in cols.items() if k not in REQUIRED_COLUMNS}
+    log = RunLog(**base, phase=np.asarray(phase, dtype=object), extra=extra, source=source)
+    validate(log)
+    return log
+
+
+def validate(log: RunLog) -> None:
+    """Raise RunLogError naming the first bad row (1-based data row, header is row 1)."""
+    n = len(log.t)
+    for k in REQUIRED_COLUMNS:
+        if len(getattr(log, k)) != n:
+            raise RunLogError(f"{log.source}: column '{k}' has {len(getattr(log, k))} rows, expected {n}")
+    for k in ("t", "x", "y", "alpha", "f", "gamma", *log.extra):
+        col = getattr(log, k) if k in REQUIRED_COLUMNS else log.extra[k]
+        bad = np.flatnonzero(~np.isfinite(col))
+        if bad.size:
+            raise RunLogError(f"{log.source}: row {bad[0] + 2}: column '{k}' is not a finite number")
+    if n > 1:
+        dt = np.diff(log.t)
+        bad = np.flatnonzero(dt <= 0)
+        if bad.size:
+            i = bad[0] + 1
+            raise RunLogError(
+                f"{log.source}: row {i + 2}: time {log.t[i]:g} s does not increase (previous row {log.t[i - 1]:g} s)"
+            )
+    bad = np.flatnonzero(log.f < 0)
+    if bad.size:
+        raise RunLogError(f"{log.source}: row {bad[0] + 2}: column 'f' is negative ({log.f[bad[0]]:g} Hz)")
+    for i, p in enumerate(log.phase):
+        if not isinstance(p, str) or not _PHASE_RE.match(p):
+            raise RunLogError(f"{log.source}: row {i + 2}: phase {p!r} is not one word")
+
+
+def read(path: str | os.PathLike) -> RunLog:
+    """Read and validate a run log; every problem raises RunLogError naming file and row."""
+    path = Path(path)
+    src = str(path)
+    try:
+        fh = open(path, newline="")
+    except OSError as e:
+        raise RunLogError(f"{src}: cannot open ({e.strerror})") from None
+    with fh:
+        reader = csv.reader(fh)
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise RunLogError(f"{src}: row 1: empty file, expected header {','.join(REQUIRED_COLUMNS)}") from None
+        except (csv.Error, UnicodeDecodeError) as e:
+            raise RunLogError(f"{src}: row 1: not a CSV file ({e})") from None
+        header = [h.strip() for h in header]
+        missing = [c for c in REQUIRED_COLUMNS if c not in header]
+        if missing:
+            raise RunLogError(f"{src}: row 1: missing column(s) {', '.join(missing)}")
+        if len(set(header)) != len(header):
+            dup = sorted({h for h in header if header.count(h) > 1})
+            raise RunLogError(f"{src}: row 1: duplicate column(s) {', '.join(dup)}")
+        numeric = [h for h in header if h != "phase"]
+        idx = {h: i for i, h in enumerate(header)}
+        data = {h: [] for h in numeric}
+        phases = []
+        try:
+            for rownum, row in enumerate(reader, start=2):
+                if not row or all(not c.strip() for c in row):
+                    continue
+                if len(row) != len(header):
+                    raise RunLogError(f"{src}: row {rownum}: has {len(row)} fields, header has {len(header)}")
+                for h in numeric:
+                    cell = row[idx[h]].strip()
+                    try:
+                        v = float(cell)
+                    except ValueError:
+                        raise RunLogError(f"{src}: row {rownum}: column '{h}' is not a number ({cell!r})") from None
+                    if not math.isfinite(v):
+                        raise RunLogError(f"{src}: row {rownum}: column '{h}' is not a finite number ({cell!r})")
+                    data[h].append(v)
+                phases.append(row[idx["phase"]].strip())
+        except (csv.Error, UnicodeDecodeError) as e:
+            raise RunLogError(f"{src}: row {reader.line_num}: unreadable ({e})") from None
+    if not phases:
+        raise RunLogError(f"{src}: no data rows")
+    log = RunLog(
+        **{k: np.asarray(data[k]) for k in REQUIRED_COLUMNS if k != "phase"},
+        phase=np.asarray(phases, dtype=object),
+        extra={h: np.asarray(data[h]) for h in numeric if h not in REQUIRED_COLUMNS},
+        source=src,
+    )
+    validate(log)
+    return log
+
+
+def write(path: str | os.PathLike, log: RunLog) -> None:
+    """Write atomically: a temporary file in the same folder, fsync, then rename."""
+    validate(log)
+    path = Path(path)
+    cols = log.columns()
+    names = list(REQUIRED_COLUMNS) + [k for k in OPTIONAL_COLUMNS if k in cols]
+    names += [k for k in cols if k not in names]
+    atomic_write_text(path, _to_csv_text(names, cols, len(log)))
+
+
+def _to_csv_text(names, cols, n) -> str:
+    lines = [",".join(names)]
+    fmt = {k: (lambda v: v) if k == "phase" else (lambda v: repr(float(v))) for k in names}
+    for i in range(n):
+        lines.append(",".join(str(fmt[k](cols[k][i])) for k in names))
+    return "\n".join(lines) + "\n"
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` so that readers see the old file or the whole new one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise

@@ -1,0 +1,188 @@
+"""Rig physics of a magnetic sphere rolling under a rotating field: pure functions.
+
+Frames (written down once, used everywhere):
+
+* **coil frame**: the axes of the three Helmholtz pairs; eq. 1 of the paper gives the
+  commanded field there.
+* **slide frame**: the glass slide's plane is z = 0 with z up; on a perfect rig it is the
+  coil frame.
+* **camera frame**: what positions and velocities are reported in: right-handed, y up,
+  µm.  The paper's rig films through an inverted microscope, i.e. from below the slide,
+  which mirrors the image; with that mirror (x, y) -> (y, x), heading ``alpha`` of eq. 1
+  rolls the bot along ``[cos alpha, sin alpha]`` as eq. 2 says.
+
+The bot is a magnetic dipole following the field in the field's plane of rotation and
+rolls without slipping about that plane's normal, scaled by a near-wall rolling
+efficiency ``slip`` (translation per turn over 2π·radius), so speed and direction come out
+of the field.  Above its step-out frequency the dipole can no longer follow and its mean
+rotation rate drops (Adler: ``f - sqrt(f² - f_so²)``).  In an elliptic field the dipole
+is weakest where the field is smallest and turns fastest, so the step-out frequency
+scales as ``b_min² / b_max`` of the ellipse's semi-axes (exact for a circle; for an
+ellipse it is the first-order condition of the overdamped dipole at the minor axis).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+BOLTZMANN_J_K = 1.380649e-23
+
+
+def field_eq1(alpha_rad, gamma_rad, f_hz, t_s):
+    """Commanded field of eq. 1 (unit amplitude, coil frame), shape (..., 3)."""
+    alpha, gamma, f, t = np.broadcast_arrays(
+        np.asarray(alpha_rad, float), np.asarray(gamma_rad, float), np.asarray(f_hz, float), np.asarray(t_s, float)
+    )
+    c, s = np.cos(2 * np.pi * f * t), np.sin(2 * np.pi * f * t)
+    return np.stack(
+        [
+            np.cos(gamma) * np.cos(alpha) * c + np.sin(alpha) * s,
+            -np.cos(gamma) * np.sin(alpha) * c + np.cos(alpha) * s,
+            np.sin(gamma) * c,
+        ],
+        axis=-1,
+    )
+
+
+def field_basis(alpha_rad, gamma_rad):
+    """Eq. 1 as ``B(t) = cos(2πft)·u + sin(2πft)·w``: returns (u, w), each (..., 3)."""
+    alpha = np.asarray(alpha_rad, float)
+    gamma = np.broadcast_to(np.asarray(gamma_rad, float), alpha.shape)
+    u = np.stack([np.cos(gamma) * np.cos(alpha), -np.cos(gamma) * np.sin(alpha), np.sin(gamma)], axis=-1)
+    w = np.stack([np.sin(alpha), np.cos(alpha), np.zeros_like(alpha)], axis=-1)
+    return u, w
+
+
+def rotation_matrix(axis, angle_rad) -> np.ndarray:
+    """3×3 right-handed rotation about ``axis`` by ``angle_rad``."""
+    a = np.asarray(axis, float)
+    a = a / np.linalg.norm(a)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(angle_rad) * k + (1 - math.cos(angle_rad)) * (k @ k)
+
+
+@dataclass(frozen=True)
+class RigParams:
+    """Everything that makes one rig and bot roll as they do.
+
+    Lengths µm, velocities µm/s, angles rad, frequencies Hz.  ``nominal()`` is the model
+    the controller assumes; ``mismatched()`` a rig that is off from it as real rigs are.
+    """
+
+    radius_um: float = 12.0
+    slip: float = 0.05  # translation per turn / (2π radius); near-wall rolling is lossy
+    f_stepout_hz: float = 25.0  # step-out frequency in a circular unit-amplitude field
+    coil_gain: tuple = (1.0, 1.0, 1.0)  # field per commanded unit on the x, y, z pairs
+    coil_tilt_rad: float = 0.0  # coil frame tilted from the slide plane ...
+    coil_tilt_axis: tuple = (1.0, 0.0, 0.0)  # ... about this axis (slide frame)
+    camera_rotation_rad: float = 0.0  # camera frame rotated from the mirrored coil frame
+    drift_um_s: tuple = (0.0, 0.0)  # steady flow/drift in the camera frame
+    brownian: bool = False
+    viscosity_pa_s: float = 1.0e-3  # water at ~20 °C
+    temperature_k: float = 293.15
+    tracking_noise_um: float = 0.0  # std of the camera's position error per axis
+
+    @staticmethod
+    def nominal() -> "RigParams":
+        return RigParams()
+
+    @staticmethod
+    def mismatched() -> "RigParams":
+        """The default off-model rig of the simulator (fixed values, documented in docs/simulator.md)."""
+        return RigParams(
+            slip=0.047,
+            f_stepout_hz=21.0,
+            coil_gain=(1.0, 0.7, 0.9),
+            coil_tilt_rad=0.25,
+            coil_tilt_axis=(1.0, 1.0, 0.0),
+            camera_rotation_rad=0.12,
+            drift_um_s=(1.5, -1.0),
+            brownian=True,
+            tracking_noise_um=0.1,
+        )
+
+    @staticmethod
+    def sample(rng: np.random.Generator, scale: float = 1.0) -> "RigParams":
+        """A random off-model rig; ``scale`` scales every deviation from nominal."""
+        nom = RigParams.nominal()
+        g = np.clip(1.0 + scale * rng.normal(0.0, 0.15, 3), 0.4, 1.6)
+        g = g / g.max()
+        phi = rng.uniform(0, 2 * np.pi)
+        return replace(
+            nom,
+            slip=nom.slip * float(np.clip(1 + scale * rng.normal(0, 0.15), 0.5, 1.5)),
+            f_stepout_hz=nom.f_stepout_hz * float(np.clip(1 + scale * rng.normal(0, 0.1), 0.6, 1.4)),
+            coil_gain=tuple(float(v) for v in g),
+            coil_tilt_rad=float(abs(scale * rng.normal(0, 0.15))),
+            coil_tilt_axis=(math.cos(phi), math.sin(phi), 0.0),
+            camera_rotation_rad=float(scale * rng.normal(0, 0.1)),
+            drift_um_s=tuple(float(v) for v in scale * rng.normal(0, 1.5, 2)),
+            brownian=True,
+            tracking_noise_um=0.1,
+        )
+
+    @property
+    def a0_um(self) -> float:
+        """Eq. 2's a0 (µm per turn) for an exactly vertical rotating field (γ = π/2)."""
+        return 2 * np.pi * self.radius_um * self.slip
+
+    @property
+    def diffusion_um2_s(self) -> float:
+        """Stokes–Einstein translational diffusion coefficient, µm²/s."""
+        d_m2_s = BOLTZMANN_J_K * self.temperature_k / (6 * np.pi * self.viscosity_pa_s * self.radius_um * 1e-6)
+        return d_m2_s * 1e12
+
+
+def _camera_from_slide(rig: RigParams) -> np.ndarray:
+    """2×2 map of slide-plane vectors to the camera frame: mirror, then camera rotation."""
+    c, s = math.cos(rig.camera_rotation_rad), math.sin(rig.camera_rotation_rad)
+    mirror = np.array([[0.0, 1.0], [1.0, 0.0]])
+    return np.array([[c, -s], [s, c]]) @ mirror
+
+
+def rolling_velocity(alpha_rad, gamma_rad, f_hz, rig: RigParams, amplitude: float = 1.0) -> np.ndarray:
+    """Mean rolling velocity (µm/s, camera frame), shape (..., 2), excluding drift and noise.
+
+    Averaged over a field period: the dipole turns once per period about the normal of
+    the field's plane while synchronous, slower above step-out.
+    """
+    alpha, gamma, f = np.broadcast_arrays(
+        np.asarray(alpha_rad, float), np.asarray(gamma_rad, float), np.asarray(f_hz, float)
+    )
+    u, w = field_basis(alpha, gamma)
+    gain = np.asarray(rig.coil_gain, float)
+    tilt = rotation_matrix(rig.coil_tilt_axis, rig.coil_tilt_rad)
+    u = amplitude * (u * gain) @ tilt.T
+    w = amplitude * (w * gain) @ tilt.T
+    normal = np.cross(u, w)
+    nnorm = np.linalg.norm(normal, axis=-1)
+    safe = np.where(nnorm > 0, nnorm, 1.0)
+    n_hat = normal / safe[..., None]
+    # Semi-axes of the field ellipse from the Gram matrix of (u, w).
+    uu, ww, uw = (u * u).sum(-1), (w * w).sum(-1), (u * w).sum(-1)
+    half_tr, det = 0.5 * (uu + ww), uu * ww - uw**2
+    disc = np.sqrt(np.maximum(half_tr**2 - det, 0.0))
+    b_max = np.sqrt(np.maximum(half_tr + disc, 0.0))
+    b_min = np.sqrt(np.maximum(half_tr - disc, 0.0))
+    f_so = rig.f_stepout_hz * np.where(b_max > 0, b_min**2 / np.where(b_max > 0, b_max, 1.0), 0.0)
+    f_abs = np.abs(f)
+    f_rot = np.where(f_abs <= f_so, f_abs, f_abs - np.sqrt(np.maximum(f_abs**2 - f_so**2, 0.0)))
+    f_rot = np.sign(f) * f_rot
+    # No-slip rolling about axis n on the floor: v = r·Ω (n × z).
+    v_slide = np.stack([n_hat[..., 1], -n_hat[..., 0]], axis=-1)
+    speed = 2 * np.pi * rig.radius_um * rig.slip * f_rot
+    v = (speed * (nnorm > 0))[..., None] * v_slide
+    return v @ _camera_from_slide(rig).T
+
+
+def nominal_velocity(alpha_rad, f_hz, a0_um: float, drift_um_s=(0.0, 0.0)) -> np.ndarray:
+    """Eq. 2: ``a0·f·[cos α, sin α] + D`` (µm/s), shape (..., 2)."""
+    alpha, f = np.broadcast_arrays(np.asarray(alpha_rad, float), np.asarray(f_hz, float))
+    return a0_um * f[..., None] * np.stack([np.cos(alpha), np.sin(alpha)], axis=-1) + np.asarray(drift_um_s, float)
+
+
+def true_velocity(alpha_rad, gamma_rad, f_hz, rig: RigParams) -> np.ndarray:
+    """Expected velocity of the bot (µm/s): rolling plus drift, without Brownian motion."""
+    return rolling_velocity(alpha_rad, gamma_rad, f_hz, rig) + np.asarray(rig.drift_um_s, float)
