@@ -1,0 +1,94 @@
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from ubot import experiment
+from ubot.sim import ENV_ID, RigParams, RollingUbotEnv, field_eq1, nominal_velocity, rolling_velocity, true_velocity
+from ubot.sim.physics import field_basis
+
+
+def test_registered_env_passes_gymnasium_checker():
+    env = gym.make(ENV_ID)
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+def test_same_seed_same_trajectory_other_seed_differs():
+    sched = experiment.learn_schedule(200, 10.0, 1)
+    a = experiment.rollout(RollingUbotEnv(), sched, seed=3)
+    b = experiment.rollout(RollingUbotEnv(), sched, seed=3)
+    c = experiment.rollout(RollingUbotEnv(), sched, seed=4)
+    np.testing.assert_array_equal(a.positions_um, b.positions_um)
+    assert np.abs(a.positions_um - c.positions_um).max() > 1e-3
+
+
+def test_nominal_rig_is_exactly_eq2_without_noise():
+    env = RollingUbotEnv(model_mismatch=False)
+    sched = experiment.learn_schedule(90, 7.0, 1)
+    log = experiment.rollout(env, sched, seed=0)
+    v = np.diff(log.positions_um, axis=0) / env.dt_s
+    expected = nominal_velocity(sched["alpha"], 7.0, env.a0_nominal_um)
+    np.testing.assert_allclose(v, expected, atol=1e-9)
+
+
+def test_field_eq1_is_its_basis_decomposition_and_unit_circle():
+    alpha, gamma, f = 0.7, 1.1, 3.0
+    t = np.linspace(0, 1, 50)
+    b = field_eq1(alpha, gamma, f, t)
+    u, w = field_basis(alpha, gamma)
+    np.testing.assert_allclose(b, np.cos(2 * np.pi * f * t)[:, None] * u + np.sin(2 * np.pi * f * t)[:, None] * w, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(b, axis=1), 1.0, atol=1e-12)
+
+
+def test_speed_and_direction_come_from_the_field():
+    rig = RigParams.nominal()
+    # a tilted rotation plane (γ < π/2) rolls slower by sin γ; above step-out the bot slows
+    v_vert = np.linalg.norm(rolling_velocity(0.3, math.pi / 2, 5.0, rig))
+    v_tilt = np.linalg.norm(rolling_velocity(0.3, math.pi / 6, 5.0, rig))
+    assert v_tilt == pytest.approx(v_vert * math.sin(math.pi / 6), rel=1e-9)
+    v_fast = np.linalg.norm(rolling_velocity(0.3, math.pi / 2, 2 * rig.f_stepout_hz, rig))
+    assert v_fast < 0.5 * v_vert * 4  # far above step-out: much less than 2·f_so worth of rolling
+
+
+def test_unequal_coil_gains_make_speed_depend_on_heading():
+    rig = RigParams.mismatched()
+    alpha = np.linspace(-np.pi, np.pi, 73)
+    speed = np.linalg.norm(rolling_velocity(alpha, math.pi / 2, 10.0, rig), axis=1)
+    assert speed.max() / speed.min() > 1.02
+    nominal = np.linalg.norm(rolling_velocity(alpha, math.pi / 2, 10.0, RigParams.nominal()), axis=1)
+    assert np.ptp(nominal) < 1e-9
+
+
+def test_brownian_motion_follows_stokes_einstein():
+    rig = RigParams(brownian=True)
+    env = RollingUbotEnv(model_mismatch=True, rig=rig)
+    env.reset(seed=1)
+    steps = np.array([env.step([0.0, math.pi / 2, 0.0])[4]["position_um"] for _ in range(4000)])
+    d = np.diff(np.vstack([[0, 0], steps]), axis=0)
+    var_expected = 2 * rig.diffusion_um2_s * env.dt_s
+    assert d.var(axis=0) == pytest.approx([var_expected, var_expected], rel=0.1)
+    # 12 µm radius in water at 20 °C: D ≈ 0.018 µm²/s
+    assert rig.diffusion_um2_s == pytest.approx(0.0179, rel=0.02)
+
+
+def test_drift_and_tracking_noise_in_mismatch_mode():
+    env = RollingUbotEnv(model_mismatch=True)
+    log = experiment.rollout(env, experiment.idle_schedule(3000), seed=2)
+    v = np.diff(log.positions_um, axis=0) / env.dt_s
+    np.testing.assert_allclose(v.mean(0), env.rig.drift_um_s, atol=0.3)
+    noise = log.positions_um - np.column_stack([log.extra["x_true"], log.extra["y_true"]])
+    assert noise.std() == pytest.approx(env.rig.tracking_noise_um, rel=0.1)
+
+
+def test_step_rejects_non_finite_action():
+    env = RollingUbotEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="not finite"):
+        env.step([np.nan, 1.0, 1.0])
+
+
+def test_true_velocity_includes_drift():
+    rig = RigParams.mismatched()
+    np.testing.assert_allclose(true_velocity(0.0, math.pi / 2, 0.0, rig), rig.drift_um_s)
