@@ -9,13 +9,13 @@ PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 JOBS ?= 2
 
-APT_PKGS := build-essential cmake libeigen3-dev libgtest-dev googletest \
+APT_PKGS := build-essential cmake libeigen3-dev nlohmann-json3-dev libgtest-dev googletest \
             gcc-avr avr-libc arduino-core-avr simavr libsimavr-dev clang libclang-rt-14-dev
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 PY_SOURCES := $(shell find python cpp_core -type f \( -name '*.py' -o -name '*.pyi' -o -name '*.cpp' -o -name '*.hpp' -o -name 'CMakeLists.txt' \) 2>/dev/null)
 
-.PHONY: all setup deps demo test test-python test-cpp bench clean
+.PHONY: all setup deps demo test test-python test-cpp test-cpp-asan bench clean
 all: setup
 
 deps: .stamp-apt
@@ -44,18 +44,32 @@ setup: .stamp-install
 demo: setup
 	$(VENV)/bin/ubot demo
 
-test: setup test-python test-cpp
+test: setup test-python test-cpp test-cpp-asan firmware-test
 
+# Every Python suite but the two that other targets run (the core parity suite runs from
+# ctest, the firmware suite from firmware-test, which first builds the firmware).
 test-python: setup
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q tests --ignore=tests/firmware --ignore=tests/python/test_core_parity.py
+
+CMAKE := $(VENV)/bin/cmake
+CMAKE_GEN := -G Ninja -DCMAKE_MAKE_PROGRAM=$(abspath $(VENV)/bin/ninja)
 
 test-cpp: setup
-	$(VENV)/bin/cmake -S . -B build/ctest -G Ninja -DBUILD_TESTING=ON -DCMAKE_MAKE_PROGRAM=$(abspath $(VENV)/bin/ninja) >/dev/null
-	$(VENV)/bin/cmake --build build/ctest -j $(JOBS)
+	$(CMAKE) -S . -B build/ctest $(CMAKE_GEN) -DBUILD_TESTING=ON -DUBOT_PYTHON=$(abspath $(PY)) >/dev/null
+	$(CMAKE) --build build/ctest -j $(JOBS)
 	cd build/ctest && ../../$(VENV)/bin/ctest --output-on-failure -j $(JOBS)
 
-bench: setup
+test-cpp-asan: setup
+	$(CMAKE) -S . -B build/ctest-asan $(CMAKE_GEN) -DBUILD_TESTING=ON -DUBOT_SANITIZE=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
+	$(CMAKE) --build build/ctest-asan -j $(JOBS)
+	cd build/ctest-asan && ../../$(VENV)/bin/ctest --output-on-failure -j $(JOBS)
+
+include firmware/firmware.mk
+
+bench: setup firmware-build
 	$(PY) bench/bench_solve.py
+	$(PY) bench/vision/bench_tracking.py
+	$(MAKE) firmware-bench
 
 clean:
 	rm -rf build .stamp-* reports

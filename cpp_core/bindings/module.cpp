@@ -4,9 +4,13 @@
 namespace py = pybind11;
 
 void bind_gp(py::module_& m);
+void bind_model(py::module_& m);
+void bind_solver(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
-  m.doc() = "ubot C++ core: exact GP evaluation and heading solves";
+  m.doc() = "ubot C++ core: exact GP evaluation and global heading solves at control rate";
   m.attr("__version__") = "0.1.0";
   bind_gp(m);
+  bind_model(m);
+  bind_solver(m);
 }

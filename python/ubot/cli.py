@@ -90,7 +90,8 @@ def cmd_train(args) -> int:
     return 0
 
 
-def _solve_headings(model, vd: np.ndarray, f: np.ndarray, method: str, kappa: float) -> np.ndarray:
+def _solve_headings(model, vd: np.ndarray, f: np.ndarray, method: str, kappa: float, backend: str = "auto",
+                    path: str = "exact") -> np.ndarray:
     from . import control
 
     if method == "baseline":
@@ -98,8 +99,23 @@ def _solve_headings(model, vd: np.ndarray, f: np.ndarray, method: str, kappa: fl
     out = np.empty(len(vd))
     for fv in np.unique(f):
         rows = f == fv
-        out[rows] = control.HeadingSolver(model, fv, kappa=kappa).solve(vd[rows])
+        out[rows] = control.HeadingSolver(model, fv, kappa=kappa, backend=backend, path=path).solve(vd[rows])
     return out
+
+
+def _free_f_solver(model, args):
+    from . import control
+
+    if args.method != "corrected":
+        raise CliError("solve: --free-f solves the corrected problem only (the baseline's f is |v_d − D̂| / â0)")
+    if args.kappa:
+        raise CliError("solve: --kappa is not supported with --free-f")
+    if not model.f_is_input:
+        raise CliError(f"{args.model}: --free-f needs a model trained on learning rows at more than one frequency "
+                       f"(this one learned at f = {model.f_fixed_hz:g} Hz only)")
+    f_min = model.f_train_hz[0] if args.f_min is None else args.f_min
+    f_max = model.f_train_hz[1] if args.f_max is None else args.f_max
+    return control.FreeFrequencySolver(model, f_min, f_max)
 
 
 def cmd_solve(args) -> int:
@@ -113,18 +129,27 @@ def cmd_solve(args) -> int:
             raise CliError("solve: --batch needs -o OUT.csv")
         tab = csvio.read_table(args.batch, required=("vx_des", "vy_des"))
         vd = np.column_stack([tab["vx_des"], tab["vy_des"]])
+        if args.free_f:
+            tab["alpha"], tab["f"] = _free_f_solver(model, args).solve(vd)
+            csvio.write_table(args.output, tab)
+            print(f"wrote {args.output}: {len(vd)} headings and frequencies (corrected, free f)")
+            return 0
         f = tab["f"] if "f" in tab else np.full(len(vd), args.f if args.f is not None else model.f_fixed_hz)
         _check_f(f, args.batch)
-        tab["alpha"] = _solve_headings(model, vd, f, args.method, args.kappa)
+        tab["alpha"] = _solve_headings(model, vd, f, args.method, args.kappa, args.backend, args.path)
         csvio.write_table(args.output, tab)
         print(f"wrote {args.output}: {len(vd)} headings ({args.method})")
         return 0
     vd = np.asarray([args.vd], dtype=float)
     if not np.all(np.isfinite(vd)):
         raise CliError("solve: --vd must be finite numbers (µm/s)")
-    f = np.asarray([args.f if args.f is not None else model.f_fixed_hz])
-    _check_f(f, "--f")
-    alpha = _solve_headings(model, vd, f, args.method, args.kappa)
+    if args.free_f:
+        a, fr = _free_f_solver(model, args).solve(vd)
+        alpha, f = a, fr
+    else:
+        f = np.asarray([args.f if args.f is not None else model.f_fixed_hz])
+        _check_f(f, "--f")
+        alpha = _solve_headings(model, vd, f, args.method, args.kappa, args.backend, args.path)
     v, sd = model.predict_velocity(alpha, f, return_std=True)
     print(json.dumps({
         "alpha_rad": float(alpha[0]), "f_hz": float(f[0]), "method": args.method,
@@ -212,6 +237,12 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--f", type=float, help="rolling frequency, Hz (default: the model's)")
     so.add_argument("--method", default="corrected", choices=["baseline", "corrected"])
     so.add_argument("--kappa", type=float, default=0.0, help="uncertainty penalty κ (default 0)")
+    so.add_argument("--free-f", action="store_true", help="solve for (α, f) jointly (model with f as input); writes alpha and f")
+    so.add_argument("--f-min", type=float, help="lowest f for --free-f, Hz (default: the model's learning range)")
+    so.add_argument("--f-max", type=float, help="highest f for --free-f, Hz (default: the model's learning range)")
+    so.add_argument("--backend", default="auto", choices=["auto", "core", "python"],
+                    help="C++ core (auto: when built) or the pure-Python reference")
+    so.add_argument("--path", default="exact", choices=["exact", "fast"], help="C++ exact GP sums or the Fourier fast path")
     so.set_defaults(func=cmd_solve)
 
     pr = sub.add_parser("predict", help="predicted velocities for commands",

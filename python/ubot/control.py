@@ -8,7 +8,10 @@
 A bounded local search (``minimize_scalar``) lands in the wrong basin in about one solve
 in seven, so the solve brackets every local minimum on a grid much finer than the GP's
 length scale, then polishes the best few brackets with Brent's method on the exact GP.
-This module is the pure-Python reference; ``ubot._core`` does the same at control rate.
+This module holds the pure-Python reference (``backend="python"``); when the C++ core
+``ubot._core`` is built, ``HeadingSolver`` uses it (``backend="auto"``/``"core"``), reading
+the same model, with the exact GP sums (``path="exact"``) or a Fourier series of them
+whose error is measured when the solver is built (``path="fast"``).
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ import math
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from . import HAVE_CORE
 from .learn import MismatchModel
 
 DEFAULT_GRID = 1024
@@ -58,10 +62,24 @@ class HeadingSolver:
     polishes each with bounded Brent within its grid cell pair, on the exact model.
     """
 
-    def __init__(self, model: MismatchModel, f_hz: float | None = None, kappa: float = 0.0, grid: int = DEFAULT_GRID):
+    def __init__(self, model: MismatchModel, f_hz: float | None = None, kappa: float = 0.0, grid: int = DEFAULT_GRID,
+                 backend: str = "auto", path: str = "exact"):
         self.model = model
         self.f_hz = model.f_fixed_hz if f_hz is None else float(f_hz)
         self.kappa = float(kappa)
+        self._core = None
+        if backend not in ("auto", "core", "python"):
+            raise ValueError(f"unknown backend {backend!r}: use 'auto', 'core' or 'python'")
+        if backend != "python":
+            core = core_model(model, need_std=self.kappa > 0) if backend == "core" or HAVE_CORE else None
+            if core is not None:
+                from . import _core
+
+                p = _core.HeadingSolver.Path.fast if path == "fast" else _core.HeadingSolver.Path.exact
+                self._core = _core.HeadingSolver(core, self.f_hz, self.kappa, p)
+                return
+            if backend == "core":
+                raise RuntimeError("backend='core' asked for, but ubot._core is not built")
         self.alpha_grid = -np.pi + 2 * np.pi * np.arange(grid) / grid
         self.step = 2 * np.pi / grid
         if self.kappa:
@@ -75,11 +93,17 @@ class HeadingSolver:
     def _j(self, a: float, vd: np.ndarray) -> float:
         return float(cost(self.model, a, vd, self.f_hz, self.kappa)[0])
 
+    @property
+    def backend(self) -> str:
+        return "core" if self._core is not None else "python"
+
     def solve(self, v_des_um_s) -> np.ndarray:
         """Optimal headings (rad, [−π, π)) for desired velocities (N, 2) µm/s."""
         vd_all = np.atleast_2d(np.asarray(v_des_um_s, dtype=float))
         if not np.all(np.isfinite(vd_all)):
             raise ValueError("HeadingSolver.solve: desired velocity is not finite")
+        if self._core is not None:
+            return self._core.solve(vd_all)[0]
         out = np.empty(len(vd_all))
         for i, vd in enumerate(vd_all):
             j = ((self._v_grid - vd) ** 2).sum(1) + self._penalty
@@ -97,6 +121,51 @@ class HeadingSolver:
                     best_a, best_j = res.x, res.fun
             out[i] = wrap_angle(best_a)
         return out
+
+
+def core_model(model: MismatchModel, need_std: bool = False):
+    """The C++ core's copy of ``model`` (cached on it), or None without a built core."""
+    if not HAVE_CORE:
+        return None
+    cached = getattr(model, "_core_model", None)
+    if cached is None:
+        import json
+
+        from . import _core
+
+        cached = _core.Model.parse(json.dumps(model.to_json()), "<model>")
+        model._core_model = cached
+    if need_std and not cached.has_std:
+        cached.prepare_std()
+    return cached
+
+
+class FreeFrequencySolver:
+    """(α, f) jointly, f in [f_min, f_max] (C++ core): the paper's future work.
+
+    The model must have f as an input (learn rows at more than one frequency).
+    """
+
+    def __init__(self, model: MismatchModel, f_min_hz: float, f_max_hz: float):
+        if not model.f_is_input:
+            raise ValueError("free-f solve needs a model trained on learning rows at more than one frequency "
+                             f"(this one learned at f = {model.f_fixed_hz:g} Hz only)")
+        if not (0 <= f_min_hz < f_max_hz):
+            raise ValueError(f"free-f solve: need 0 <= f_min < f_max, got [{f_min_hz:g}, {f_max_hz:g}] Hz")
+        core = core_model(model)
+        if core is None:
+            raise RuntimeError("free-f solve needs the C++ core (ubot._core), which is not built")
+        from . import _core
+
+        self._core = _core.FreeFrequencySolver(core, float(f_min_hz), float(f_max_hz))
+
+    def solve(self, v_des_um_s):
+        """(alpha rad, f Hz) arrays for desired velocities (N, 2) µm/s."""
+        vd = np.atleast_2d(np.asarray(v_des_um_s, dtype=float))
+        if not np.all(np.isfinite(vd)):
+            raise ValueError("FreeFrequencySolver.solve: desired velocity is not finite")
+        alpha, f, _cost, _v, _status = self._core.solve(vd)
+        return alpha, f
 
 
 def corrected_heading(model: MismatchModel, v_des_um_s, f_hz=None, kappa: float = 0.0) -> np.ndarray:

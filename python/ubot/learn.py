@@ -324,6 +324,7 @@ class MismatchModel:
     features: FeatureMap
     axes: list  # [GpAxisParams x, GpAxisParams y]
     training: dict = field(default_factory=dict)
+    _core_model: object = field(default=None, repr=False, compare=False)
 
     @property
     def f_is_input(self) -> bool:
@@ -340,13 +341,25 @@ class MismatchModel:
         return np.broadcast_to(np.asarray(f_hz, dtype=float), np.shape(np.atleast_1d(alpha)))
 
     def predict_error(self, alpha_rad, f_hz=None, return_std=False, include_noise=False):
-        """GP velocity error μ (N, 2) µm/s at the commands (and its std if asked)."""
+        """GP velocity error μ (N, 2) µm/s at the commands (and its std if asked).
+
+        Where f = 0 the field is off and the bot only drifts: μ = 0 there (the GP was
+        learned from f > 0 rows only), with zero latent std.
+        """
         f = self._f(alpha_rad, f_hz)
         feats = self.features(alpha_rad, f)
+        on = (f > 0)[:, None]
         outs = [ax.predict(feats, return_std=return_std, include_noise=include_noise) for ax in self.axes]
         if not return_std:
-            return np.column_stack(outs)
-        return np.column_stack([o[0] for o in outs]), np.column_stack([o[1] for o in outs])
+            return np.where(on, np.column_stack(outs), 0.0)
+        mean = np.where(on, np.column_stack([o[0] for o in outs]), 0.0)
+        sd = np.column_stack([o[1] for o in outs])
+        if include_noise:
+            noise = np.array([ax.y_std * np.sqrt(ax.noise_level) for ax in self.axes])
+            sd = np.where(on, sd, noise)
+        else:
+            sd = np.where(on, sd, 0.0)
+        return mean, sd
 
     def predict_parametric(self, alpha_rad, f_hz=None) -> np.ndarray:
         """The paper's parametric model only: ``â0·f·[cos α, sin α] + D̂`` (N, 2) µm/s."""

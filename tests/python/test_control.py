@@ -4,14 +4,16 @@ import pytest
 from ubot import control
 
 
-def test_corrected_solve_equals_dense_grid(trained):
+@pytest.mark.parametrize("backend, path", [("python", "exact"), ("core", "exact"), ("core", "fast")])
+def test_corrected_solve_equals_dense_grid(trained, backend, path):
     model = trained[2]
     rng = np.random.default_rng(1)
     speed = model.a0_hat_um * 10.0
     r = rng.uniform(0, 1.5 * speed, 150)
     th = rng.uniform(-np.pi, np.pi, 150)
     vd = np.column_stack([r * np.cos(th), r * np.sin(th)])
-    solver = control.HeadingSolver(model, 10.0)
+    solver = control.HeadingSolver(model, 10.0, backend=backend, path=path)
+    assert solver.backend == backend
     alpha = solver.solve(vd)
     grid = np.linspace(-np.pi, np.pi, 20001)
     v_grid = model.predict_velocity(grid, 10.0)

@@ -140,3 +140,11 @@ def test_velocity_estimator_is_aligned_with_the_command():
     assert np.isnan(v[5]).all()
     v3 = learn.estimate_velocity(log, span=3)
     np.testing.assert_allclose(v3[1:4, 0], [(6 - 0) / 0.3, (10 - 1) / 0.3, (15 - 3) / 0.3])
+
+
+def test_field_off_predicts_the_drift_only(trained):
+    model = trained[2]
+    alpha = np.linspace(-3, 3, 7)
+    np.testing.assert_array_equal(model.predict_velocity(alpha, 0.0), np.tile(model.drift_hat_um_s, (7, 1)))
+    _, sd = model.predict_error(alpha, 0.0, return_std=True)
+    assert np.all(sd == 0)

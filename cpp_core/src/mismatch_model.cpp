@@ -1,0 +1,209 @@
+#include "ubot/mismatch_model.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+namespace ubot {
+
+using nlohmann::json;
+
+Eigen::VectorXd FeatureMap::operator()(double alpha_rad, double f_hz) const {
+  Eigen::VectorXd phi(dims());
+  phi(0) = std::cos(alpha_rad);
+  phi(1) = std::sin(alpha_rad);
+  if (use_f) phi(2) = (f_hz - f_offset_hz) / f_scale_hz;
+  return phi;
+}
+
+namespace {
+
+[[noreturn]] void fail(const std::string& where, const std::string& what) { throw ModelError(where + ": " + what); }
+
+const json& member(const json& obj, const char* key, const std::string& where) {
+  if (!obj.is_object()) fail(where, "expected an object");
+  auto it = obj.find(key);
+  if (it == obj.end()) fail(where, std::string("missing '") + key + "'");
+  return *it;
+}
+
+double number(const json& obj, const char* key, const std::string& where) {
+  const json& v = member(obj, key, where);
+  if (!v.is_number() || v.is_boolean()) fail(where + "." + key, "not a number");
+  const double x = v.get<double>();
+  if (!std::isfinite(x)) fail(where + "." + key, "not a finite number");
+  return x;
+}
+
+Eigen::VectorXd vector(const json& obj, const char* key, const std::string& where) {
+  const json& v = member(obj, key, where);
+  if (!v.is_array()) fail(where + "." + key, "expected an array of numbers");
+  Eigen::VectorXd out(static_cast<Eigen::Index>(v.size()));
+  for (size_t i = 0; i < v.size(); ++i) {
+    if (!v[i].is_number()) fail(where + "." + key, "expected an array of numbers");
+    out(static_cast<Eigen::Index>(i)) = v[i].get<double>();
+    if (!std::isfinite(out(static_cast<Eigen::Index>(i)))) fail(where + "." + key, "not all numbers are finite");
+  }
+  return out;
+}
+
+Eigen::MatrixXd matrix(const json& obj, const char* key, const std::string& where, Eigen::Index cols) {
+  const json& v = member(obj, key, where);
+  if (!v.is_array() || v.empty()) fail(where + "." + key, "expected a non-empty array of rows");
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(v.size()), cols);
+  for (size_t i = 0; i < v.size(); ++i) {
+    const json& row = v[i];
+    if (!row.is_array() || static_cast<Eigen::Index>(row.size()) != cols) {
+      fail(where + "." + key, "row " + std::to_string(i) + " does not have " + std::to_string(cols) + " features");
+    }
+    for (Eigen::Index j = 0; j < cols; ++j) {
+      const json& x = row[static_cast<size_t>(j)];
+      if (!x.is_number()) fail(where + "." + key, "row " + std::to_string(i) + " holds a non-number");
+      out(static_cast<Eigen::Index>(i), j) = x.get<double>();
+      if (!std::isfinite(out(static_cast<Eigen::Index>(i), j))) fail(where + "." + key, "not all numbers are finite");
+    }
+  }
+  return out;
+}
+
+GpAxis parse_axis(const json& a, const std::string& where, int dims) {
+  GpAxis gp;
+  const json& k = member(a, "kernel", where);
+  const json& type = member(k, "type", where + ".kernel");
+  if (!type.is_string() || type.get<std::string>() != "constant*rbf+white") fail(where + ".kernel.type", "unsupported kernel");
+  gp.constant = number(k, "constant", where + ".kernel");
+  gp.noise_level = number(k, "noise_level", where + ".kernel");
+  gp.length_scale = vector(k, "length_scale", where + ".kernel");
+  gp.jitter = number(a, "jitter", where);
+  gp.y_mean = number(a, "y_mean", where);
+  gp.y_std = number(a, "y_std", where);
+  if (gp.length_scale.size() != dims) fail(where + ".kernel.length_scale", "expected " + std::to_string(dims) + " length scales");
+  if (!(gp.constant > 0) || !(gp.y_std > 0) || gp.noise_level < 0 || gp.jitter < 0 || (gp.length_scale.array() <= 0).any()) {
+    fail(where, "hyperparameters must be positive");
+  }
+  gp.inputs = matrix(a, "inputs", where, dims);
+  gp.dual_weights = vector(a, "dual_weights", where);
+  if (gp.dual_weights.size() != gp.inputs.rows()) {
+    fail(where, std::to_string(gp.inputs.rows()) + " inputs but " + std::to_string(gp.dual_weights.size()) + " dual weights");
+  }
+  if ((gp.inputs.leftCols(2).rowwise().squaredNorm().array() - 1.0).abs().maxCoeff() > 1e-6) {
+    fail(where + ".inputs", "the first two features are not (cos a, sin a)");
+  }
+  gp.prepare(false);
+  return gp;
+}
+
+}  // namespace
+
+namespace {
+MismatchModel parse_model_impl(const json& d, const std::string& where);
+}
+
+MismatchModel parse_model(const std::string& text, const std::string& where) {
+  json d;
+  try {
+    d = json::parse(text);
+  } catch (const json::exception& e) {  // parse errors, and number overflow (out_of_range)
+    fail(where, std::string("corrupt model file (") + e.what() + ")");
+  }
+  try {
+    return parse_model_impl(d, where);
+  } catch (const json::exception& e) {
+    fail(where, std::string("invalid model file (") + e.what() + ")");
+  }
+}
+
+namespace {
+MismatchModel parse_model_impl(const json& d, const std::string& where) {
+  if (!d.is_object()) fail(where, "not a ubot model file (top level is not an object)");
+  auto schema = d.find("schema");
+  if (schema == d.end() || !schema->is_string() || schema->get<std::string>() != kModelSchema) {
+    fail(where, "not a ubot model file (schema is not ubot.mismatch-model)");
+  }
+  auto version = d.find("version");
+  if (version == d.end() || !version->is_number_integer() || version->get<long long>() != kModelSchemaVersion) {
+    fail(where, "model schema version is not supported (this ubot reads 1)");
+  }
+  MismatchModel m;
+  m.a0_hat_um = number(d, "a0_hat_um", where);
+  if (!(m.a0_hat_um > 0)) fail(where + ".a0_hat_um", "must be positive");
+  const Eigen::VectorXd drift = vector(d, "drift_hat_um_s", where);
+  if (drift.size() != 2) fail(where + ".drift_hat_um_s", "expected 2 numbers");
+  m.drift_hat_um_s = drift;
+  m.gamma_rad = number(d, "gamma_rad", where);
+  const Eigen::VectorXd ftr = vector(d, "f_train_hz", where);
+  if (ftr.size() != 2 || ftr(0) < 0 || ftr(1) < ftr(0)) fail(where + ".f_train_hz", "expected [min, max] with 0 <= min <= max");
+  m.f_train_min_hz = ftr(0);
+  m.f_train_max_hz = ftr(1);
+  const json& feats = member(d, "features", where);
+  const json& names = member(feats, "names", where + ".features");
+  const json two = json::array({"cos_alpha", "sin_alpha"});
+  const json three = json::array({"cos_alpha", "sin_alpha", "f_scaled"});
+  if (names != two && names != three) fail(where + ".features.names", "unsupported feature names");
+  m.features.use_f = names == three;
+  m.features.f_offset_hz = number(feats, "f_offset_hz", where + ".features");
+  m.features.f_scale_hz = number(feats, "f_scale_hz", where + ".features");
+  if (!(m.features.f_scale_hz > 0)) fail(where + ".features.f_scale_hz", "must be positive");
+  const json& axes = member(d, "axes", where);
+  if (!axes.is_array() || axes.size() != 2) fail(where + ".axes", "expected a list of 2 GP axes");
+  for (size_t i = 0; i < 2; ++i) {
+    m.axes[i] = parse_axis(axes[i], where + ".axes[" + std::to_string(i) + "]", m.features.dims());
+  }
+  return m;
+}
+}  // namespace
+
+MismatchModel load_model_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw ModelError(path + ": cannot read model file");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return parse_model(ss.str(), path);
+}
+
+void MismatchModel::prepare_std() {
+  for (auto& ax : axes) ax.prepare(true);
+}
+
+Eigen::Vector2d MismatchModel::gp_mean(double alpha, double f) const {
+  if (!(f > 0)) return Eigen::Vector2d::Zero();  // field off: the bot only drifts (D_hat)
+  const Eigen::VectorXd phi = features(alpha, f);
+  return {axes[0].mean(phi), axes[1].mean(phi)};
+}
+
+Eigen::Vector2d MismatchModel::velocity(double alpha, double f) const {
+  return a0_hat_um * f * Eigen::Vector2d(std::cos(alpha), std::sin(alpha)) + drift_hat_um_s + gp_mean(alpha, f);
+}
+
+VelocityDerivs MismatchModel::velocity_derivs(double alpha, double f) const {
+  const Eigen::VectorXd phi = features(alpha, f);
+  const double c = std::cos(alpha), s = std::sin(alpha);
+  VelocityDerivs out;
+  const bool on = f > 0;  // field off: no learned error (it was learned from f > 0 rows)
+  const MeanDerivs mx = on ? axes[0].mean_derivs(alpha, phi, features.f_scale_hz) : MeanDerivs{};
+  const MeanDerivs my = on ? axes[1].mean_derivs(alpha, phi, features.f_scale_hz) : MeanDerivs{};
+  const double af = a0_hat_um * f;
+  out.v = Eigen::Vector2d(af * c + drift_hat_um_s(0) + mx.value, af * s + drift_hat_um_s(1) + my.value);
+  out.dv_da = Eigen::Vector2d(-af * s + mx.d_alpha, af * c + my.d_alpha);
+  out.d2v_da2 = Eigen::Vector2d(-af * c + mx.d2_alpha, -af * s + my.d2_alpha);
+  out.dv_df = Eigen::Vector2d(a0_hat_um * c + mx.d_f, a0_hat_um * s + my.d_f);
+  out.d2v_df2 = Eigen::Vector2d(mx.d2_f, my.d2_f);
+  out.d2v_dadf = Eigen::Vector2d(-a0_hat_um * s + mx.d_alpha_f, a0_hat_um * c + my.d_alpha_f);
+  return out;
+}
+
+Eigen::Vector2d MismatchModel::std_latent(double alpha, double f) const {
+  if (!(f > 0)) return Eigen::Vector2d::Zero();
+  const Eigen::VectorXd phi = features(alpha, f);
+  return {std::sqrt(axes[0].latent_variance(phi)), std::sqrt(axes[1].latent_variance(phi))};
+}
+
+Eigen::Vector2d MismatchModel::std_with_noise(double alpha, double f) const {
+  if (!(f > 0)) return {std::sqrt(axes[0].noise_variance()), std::sqrt(axes[1].noise_variance())};
+  const Eigen::VectorXd phi = features(alpha, f);
+  return {std::sqrt(axes[0].latent_variance(phi) + axes[0].noise_variance()),
+          std::sqrt(axes[1].latent_variance(phi) + axes[1].noise_variance())};
+}
+
+}  // namespace ubot

@@ -1,0 +1,129 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include "test_support.hpp"
+#include "ubot/heading_solver.hpp"
+
+namespace {
+ubot::MismatchModel model(int n, bool use_f, double ls = 0.6) {
+  return ubot::parse_model(ubot_test::synthetic_model(n, use_f, 7, ls).dump());
+}
+}  // namespace
+
+TEST(Derivatives, MeanDerivativesMatchFiniteDifferences) {
+  for (bool use_f : {false, true}) {
+    const auto m = model(80, use_f);
+    for (double a : {-3.0, -1.1, 0.0, 0.7, 2.9}) {
+      const double f = 9.0, h = 1e-5;
+      const auto d = m.velocity_derivs(a, f);
+      const Eigen::Vector2d fd_a = (m.velocity(a + h, f) - m.velocity(a - h, f)) / (2 * h);
+      const Eigen::Vector2d fd_aa = (m.velocity(a + h, f) - 2 * m.velocity(a, f) + m.velocity(a - h, f)) / (h * h);
+      EXPECT_LT((d.dv_da - fd_a).norm(), 1e-6 * (1 + fd_a.norm()));
+      EXPECT_LT((d.d2v_da2 - fd_aa).norm(), 1e-3 * (1 + fd_aa.norm()));
+      if (use_f) {
+        const Eigen::Vector2d fd_f = (m.velocity(a, f + h) - m.velocity(a, f - h)) / (2 * h);
+        const Eigen::Vector2d fd_ff = (m.velocity(a, f + h) - 2 * m.velocity(a, f) + m.velocity(a, f - h)) / (h * h);
+        const auto dp = m.velocity_derivs(a, f + h), dm = m.velocity_derivs(a, f - h);
+        const Eigen::Vector2d fd_af = (dp.dv_da - dm.dv_da) / (2 * h);
+        EXPECT_LT((d.dv_df - fd_f).norm(), 1e-6 * (1 + fd_f.norm()));
+        EXPECT_LT((d.d2v_df2 - fd_ff).norm(), 1e-3 * (1 + fd_ff.norm()));
+        EXPECT_LT((d.d2v_dadf - fd_af).norm(), 1e-5 * (1 + fd_af.norm()));
+      }
+    }
+  }
+}
+
+TEST(Derivatives, FixedFAxisMatchesGeneralAxis) {
+  const auto m = model(60, true);
+  const ubot::AxisAtFixedF ax(m.axes[1], m.features, 7.5);
+  for (double a = -3.1; a < 3.1; a += 0.37) {
+    double v, v1, v2;
+    ax.eval(a, v, v1, v2);
+    const auto d = m.axes[1].mean_derivs(a, m.features(a, 7.5), m.features.f_scale_hz);
+    EXPECT_NEAR(v, d.value, 1e-12);
+    EXPECT_NEAR(v1, d.d_alpha, 1e-11);
+    EXPECT_NEAR(v2, d.d2_alpha, 1e-10);
+    EXPECT_NEAR(ax.value(a), d.value, 1e-12);
+  }
+}
+
+// The solve against brute force: never above the best of a dense grid.
+TEST(HeadingSolver, MatchesBruteForceOnBothPaths) {
+  for (double ls : {0.25, 0.6, 1.5}) {
+    const auto m = model(120, false, ls);
+    for (auto path : {ubot::HeadingSolver::Path::kExact, ubot::HeadingSolver::Path::kFast}) {
+      const ubot::HeadingSolver exact(m, 10.0, 0.0, ubot::HeadingSolver::Path::kExact);
+      const ubot::HeadingSolver s(m, 10.0, 0.0, path);
+      std::mt19937 rng(3);
+      std::uniform_real_distribution<double> u(0, 1);
+      const int grid = 20000;
+      std::vector<Eigen::Vector2d> table(grid);
+      for (int k = 0; k < grid; ++k) table[k] = m.velocity(-M_PI + 2 * M_PI * k / grid, 10.0);
+      for (int i = 0; i < 300; ++i) {
+        const double r = 1.5 * 32.0 * u(rng), th = -M_PI + 2 * M_PI * u(rng);
+        const double vx = r * std::cos(th), vy = r * std::sin(th);
+        const auto res = s.solve(vx, vy);
+        ASSERT_EQ(res.status, ubot::SolveStatus::kOk);
+        double best = std::numeric_limits<double>::infinity();
+        for (const auto& v : table) best = std::min(best, (v - Eigen::Vector2d(vx, vy)).squaredNorm());
+        const double j = exact.cost(res.alpha_rad, vx, vy);
+        EXPECT_LE(j, best * (1 + 1e-9) + 1e-9) << "ls " << ls << " v_d " << vx << "," << vy;
+        EXPECT_GE(res.alpha_rad, -M_PI);
+        EXPECT_LT(res.alpha_rad, M_PI);
+      }
+      EXPECT_LT(s.fast_mean_error(), 1e-8);
+    }
+  }
+}
+
+TEST(HeadingSolver, NonFiniteInputGivesErrorStatusNotNaNHeading) {
+  const auto m = model(30, false);
+  const ubot::HeadingSolver s(m, 10.0);
+  for (double bad : {std::nan(""), std::numeric_limits<double>::infinity()}) {
+    const auto r = s.solve(bad, 1.0);
+    EXPECT_EQ(r.status, ubot::SolveStatus::kNonFiniteInput);
+    EXPECT_FALSE(std::isnan(r.alpha_rad));
+  }
+  EXPECT_THROW(ubot::HeadingSolver(m, std::nan("")), std::invalid_argument);
+  EXPECT_THROW(ubot::HeadingSolver(m, 0.0), std::invalid_argument);
+  EXPECT_EQ(m.velocity(0.4, 0.0), m.drift_hat_um_s);  // field off: drift only
+}
+
+TEST(HeadingSolver, UncertaintyPenaltyNeedsStdAndIsHonoured) {
+  auto m = model(40, false);
+  EXPECT_THROW(ubot::HeadingSolver(m, 10.0, 1.0), std::invalid_argument);
+  m.prepare_std();
+  for (auto path : {ubot::HeadingSolver::Path::kExact, ubot::HeadingSolver::Path::kFast}) {
+    const ubot::HeadingSolver s(m, 10.0, 3.0, path);
+    const ubot::HeadingSolver exact(m, 10.0, 3.0, ubot::HeadingSolver::Path::kExact);
+    const auto r = s.solve(20.0, -10.0);
+    double best = std::numeric_limits<double>::infinity();
+    for (int k = 0; k < 4000; ++k) best = std::min(best, exact.cost(-M_PI + 2 * M_PI * k / 4000, 20.0, -10.0));
+    EXPECT_LE(exact.cost(r.alpha_rad, 20.0, -10.0), best * (1 + 1e-7));
+  }
+}
+
+TEST(FreeFrequencySolver, BeatsEveryGridPointAndRespectsBounds) {
+  const auto m = model(100, true);
+  const ubot::FreeFrequencySolver s(m, 4.0, 14.0);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int i = 0; i < 40; ++i) {
+    const double r = 60.0 * u(rng), th = -M_PI + 2 * M_PI * u(rng);
+    const double vx = r * std::cos(th), vy = r * std::sin(th);
+    const auto res = s.solve(vx, vy);
+    ASSERT_EQ(res.status, ubot::SolveStatus::kOk);
+    EXPECT_GE(res.f_hz, 4.0);
+    EXPECT_LE(res.f_hz, 14.0);
+    double best = std::numeric_limits<double>::infinity();
+    for (int a = 0; a < 720; ++a) {
+      for (int f = 0; f <= 50; ++f) best = std::min(best, s.cost(-M_PI + 2 * M_PI * a / 720, 4.0 + 10.0 * f / 50, vx, vy));
+    }
+    EXPECT_LE(s.cost(res.alpha_rad, res.f_hz, vx, vy), best + 1e-9 * (1 + best));
+  }
+  const auto fixed = model(20, false);
+  EXPECT_THROW(ubot::FreeFrequencySolver(fixed, 4.0, 14.0), std::invalid_argument);
+}
