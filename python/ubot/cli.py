@@ -34,7 +34,7 @@ def cmd_demo(args) -> int:
     metrics = demo.run(
         out_dir=args.out, seed=args.seed, trials=args.trials, idle_steps=args.idle_steps,
         learn_steps=args.learn_steps, run_steps=args.run_steps, f_hz=args.f, reference=args.reference,
-        rig_seed=args.rig_seed, kappa=args.kappa, progress=not args.quiet,
+        rig_seed=args.rig_seed, kappa=args.kappa, free_f=args.free_f, progress=not args.quiet,
     )
     print(demo.format_table(metrics))
     print(f"report: {Path(args.out) / 'report.html'}  (training {metrics['timings']['train_s']:.1f} s, "
@@ -200,6 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--reference", default="circle", choices=["circle", "scurve", "line"], help="reference trajectory")
     d.add_argument("--rig-seed", type=int, default=None, help="draw a random mismatched rig from this seed")
     d.add_argument("--kappa", type=float, default=0.0, help="uncertainty penalty κ on σ² in eq. 14 (default 0)")
+    d.add_argument("--free-f", action="store_true",
+                   help="future work of the paper: learn at 0.5, 0.75, 1, 1.25 × f and solve for (α, f) (C++ core)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=cmd_demo)
 

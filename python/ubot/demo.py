@@ -42,6 +42,7 @@ class DemoConfig:
     reference: str = "circle"
     rig_seed: int | None = None
     kappa: float = 0.0
+    free_f: bool = False  # the paper's future work: learn at several f, solve for (α, f)
     progress: bool = True
     figures: bool = True
 
@@ -100,9 +101,11 @@ def run(**kwargs) -> dict:
 
     # 1. learning data on the mismatched rig
     bar.set_postfix_str("learning sweep")
+    f_values = cfg.f_hz * np.array([0.5, 0.75, 1.0, 1.25]) if cfg.free_f else None
     sched = experiment.concat(
         experiment.idle_schedule(cfg.idle_steps),
-        experiment.learn_schedule(cfg.learn_steps, cfg.f_hz, cfg.sweeps),
+        experiment.learn_schedule_multi_f(cfg.learn_steps, f_values) if cfg.free_f
+        else experiment.learn_schedule(cfg.learn_steps, cfg.f_hz, cfg.sweeps),
     )
     learn_log = experiment.rollout(env, sched, seed=cfg.seed, source=str(out / "learn_log.csv"))
     runlog.write(out / "learn_log.csv", learn_log)
@@ -126,15 +129,21 @@ def run(**kwargs) -> dict:
     p_des = des_log.positions_um
     t0 = time.perf_counter()
     alpha_base = control.baseline_heading(model, v_des)
-    alpha_corr = control.HeadingSolver(model, cfg.f_hz, kappa=cfg.kappa).solve(v_des)
+    f_base = f_corr = np.full(cfg.run_steps, cfg.f_hz)
+    if cfg.free_f:
+        # eq. 7 with f too; eq. 14 over (α, f) within the learned frequency range
+        f_base = np.clip(control.baseline_frequency(model, v_des), f_values[0], f_values[-1])
+        alpha_corr, f_corr = control.FreeFrequencySolver(model, f_values[0], f_values[-1]).solve(v_des)
+    else:
+        alpha_corr = control.HeadingSolver(model, cfg.f_hz, kappa=cfg.kappa).solve(v_des)
     timings["solve_per_step_ms"] = 1e3 * (time.perf_counter() - t0) / cfg.run_steps
     bar.update()
 
     # 4. trials
     results = {"baseline": [], "corrected": []}
     logs0 = {}
-    for method, alphas in (("baseline", alpha_base), ("corrected", alpha_corr)):
-        sched = experiment.command_schedule(alphas, cfg.f_hz, method, extra={"vx_des": v_des[:, 0], "vy_des": v_des[:, 1]})
+    for method, alphas, freqs in (("baseline", alpha_base, f_base), ("corrected", alpha_corr, f_corr)):
+        sched = experiment.command_schedule(alphas, freqs, method, extra={"vx_des": v_des[:, 0], "vy_des": v_des[:, 1]})
         bar.set_postfix_str(f"{method} trials")
         for i in range(cfg.trials):
             log = experiment.rollout(env, sched, seed=cfg.seed + 1 + i)
