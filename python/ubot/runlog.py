@@ -209,3 +209,69 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+class RunLogAppender:
+    """Append rows to a run log as they happen, so a crash loses at most ~1 s of them.
+
+    Each row is written and flushed to the OS at once; ``fsync`` runs at least every
+    ``fsync_interval_s`` (and on close), so a power cut loses at most that much.  The file
+    is readable by ``read`` at every moment: the header is written and synced first, and a
+    row is one ``write`` of one line.  Columns: ``REQUIRED_COLUMNS`` plus ``extra``.
+    """
+
+    def __init__(self, path, extra=(), fsync_interval_s: float = 1.0):
+        import time as _time
+
+        self._time = _time
+        self.path = Path(path)
+        self.columns = list(REQUIRED_COLUMNS) + [c for c in extra if c not in REQUIRED_COLUMNS]
+        self.fsync_interval_s = float(fsync_interval_s)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(self.path, "x", newline="")  # never overwrite a recording
+        self._fh.write(",".join(self.columns) + "\n")
+        self._sync()
+        self._last_t = -math.inf
+        self.rows = 0
+
+    def _sync(self):
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._last_sync = self._time.monotonic()
+
+    def append(self, **row) -> None:
+        """One row: every required column, numbers finite, t increasing, phase one word."""
+        missing = [c for c in self.columns if c not in row]
+        if missing:
+            raise RunLogError(f"{self.path}: row {self.rows + 2}: missing column(s) {', '.join(missing)}")
+        cells = []
+        for c in self.columns:
+            v = row[c]
+            if c == "phase":
+                if not isinstance(v, str) or not _PHASE_RE.match(v):
+                    raise RunLogError(f"{self.path}: row {self.rows + 2}: phase {v!r} is not one word")
+                cells.append(v)
+                continue
+            v = float(v)
+            if not math.isfinite(v):
+                raise RunLogError(f"{self.path}: row {self.rows + 2}: column '{c}' is not a finite number")
+            cells.append(repr(v))
+        if not float(row["t"]) > self._last_t:
+            raise RunLogError(f"{self.path}: row {self.rows + 2}: time {row['t']} s does not increase")
+        self._last_t = float(row["t"])
+        self._fh.write(",".join(cells) + "\n")
+        self._fh.flush()
+        self.rows += 1
+        if self._time.monotonic() - self._last_sync >= self.fsync_interval_s:
+            self._sync()
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self._sync()
+            self._fh.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
