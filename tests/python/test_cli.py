@@ -104,3 +104,23 @@ def test_bad_batch_input_names_file_and_row(tmp_path, model_file):
     r = ubot("solve", model_file, "--batch", batch, "-o", out, check=False)
     assert_one_line_error(r, "vd.csv", "row 3", "vy_des")
     assert not out.exists()
+
+
+def test_free_f_solve_needs_several_learning_frequencies(tmp_path, model_file):
+    r = ubot("solve", model_file, "--vd", 10, 5, "--free-f", check=False)
+    assert_one_line_error(r, "more than one frequency")
+
+
+def test_free_f_batch_writes_alpha_and_f(tmp_path):
+    log = tmp_path / "multi.csv"
+    ubot("simulate", "-o", log, "--learn-steps", 800, "--f-values", 6, 9, 12)
+    model = tmp_path / "m.json"
+    ubot("train", log, "-o", model)
+    batch = tmp_path / "vd.csv"
+    batch.write_text("vx_des,vy_des\n20,-5\n0,30\n")
+    out = tmp_path / "o.csv"
+    ubot("solve", model, "--batch", batch, "-o", out, "--free-f")
+    lines = out.read_text().splitlines()
+    assert lines[0] == "vx_des,vy_des,alpha,f"
+    f = [float(x.split(",")[3]) for x in lines[1:]]
+    assert all(6.0 <= v <= 12.0 for v in f)
