@@ -64,6 +64,8 @@ void bind_solver(py::module_& m) {
       .def_property_readonly("fast_var_error", &ubot::HeadingSolver::fast_var_error)
       .def_property_readonly("fourier_terms", &ubot::HeadingSolver::fourier_terms)
       .def_property_readonly("grid_size", &ubot::HeadingSolver::grid_size)
+      .def_property_readonly("exact_terms", &ubot::HeadingSolver::exact_terms,
+                             "support points of the exact x-axis sum after merging duplicate inputs")
       .def_property_readonly("f_hz", &ubot::HeadingSolver::f_hz);
 
   py::class_<ubot::FreeFrequencySolver>(m, "FreeFrequencySolver",

@@ -115,18 +115,46 @@ AxisAtFixedF::AxisAtFixedF(const GpAxis& gp, const FeatureMap& fm, double f_hz) 
   const Eigen::Index n = gp.size();
   const double il0 = 1.0 / (gp.length_scale(0) * gp.length_scale(0));
   const double il1 = 1.0 / (gp.length_scale(1) * gp.length_scale(1));
-  u_ = gp.inputs.col(0).array() * il0;
-  w_ = gp.inputs.col(1).array() * il1;
+  const Eigen::ArrayXd u = gp.inputs.col(0).array() * il0;
+  const Eigen::ArrayXd w = gp.inputs.col(1).array() * il1;
   Eigen::ArrayXd z = 0.5 * (gp.inputs.col(0).array().square() * il0 + gp.inputs.col(1).array().square() * il1);
   if (fm.use_f) {
     const double fs = (f_hz - fm.f_offset_hz) / fm.f_scale_hz;
     z += 0.5 * ((fs - gp.inputs.col(2).array()) / gp.length_scale(2)).square();
   }
   const Eigen::ArrayXd weight = gp.y_std * gp.constant * gp.dual_weights.array();
-  sgn_ = weight.sign();
-  lz_.resize(n);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    lz_(i) = weight(i) != 0.0 ? std::log(std::abs(weight(i))) - z(i) : -std::numeric_limits<double>::infinity();
+  // Merge support points whose terms coincide (a learning protocol that sweeps the same
+  // headings several times repeats its inputs): their weights add, the sum is unchanged.
+  std::vector<Eigen::Index> order(static_cast<size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) order[static_cast<size_t>(i)] = i;
+  std::sort(order.begin(), order.end(), [&](Eigen::Index a, Eigen::Index b) {
+    return u(a) != u(b) ? u(a) < u(b) : (w(a) != w(b) ? w(a) < w(b) : z(a) < z(b));
+  });
+  auto same = [&](Eigen::Index a, Eigen::Index b) {
+    auto close = [](double x, double y) { return std::abs(x - y) <= 1e-13 * (1.0 + std::abs(x)); };
+    return close(u(a), u(b)) && close(w(a), w(b)) && close(z(a), z(b));
+  };
+  std::vector<double> mu, mw, mz, mweight;
+  for (size_t k = 0; k < order.size(); ++k) {
+    const Eigen::Index i = order[k];
+    if (!mu.empty() && same(order[k - 1], i)) {
+      mweight.back() += weight(i);
+      continue;
+    }
+    mu.push_back(u(i));
+    mw.push_back(w(i));
+    mz.push_back(z(i));
+    mweight.push_back(weight(i));
+  }
+  const Eigen::Index m = static_cast<Eigen::Index>(mu.size());
+  u_ = Eigen::Map<Eigen::ArrayXd>(mu.data(), m);
+  w_ = Eigen::Map<Eigen::ArrayXd>(mw.data(), m);
+  sgn_.resize(m);
+  lz_.resize(m);
+  for (Eigen::Index i = 0; i < m; ++i) {
+    const double wt = mweight[static_cast<size_t>(i)];
+    sgn_(i) = wt > 0 ? 1.0 : (wt < 0 ? -1.0 : 0.0);
+    lz_(i) = wt != 0.0 ? std::log(std::abs(wt)) - mz[static_cast<size_t>(i)] : -std::numeric_limits<double>::infinity();
   }
   u2_ = u_.square();
   w2_ = w_.square();

@@ -50,6 +50,27 @@ TEST(Derivatives, FixedFAxisMatchesGeneralAxis) {
   }
 }
 
+TEST(Derivatives, MergingDuplicateInputsKeepsTheSum) {
+  auto d = ubot_test::synthetic_model(40, false);
+  // the same 40 headings swept three times, weights split unevenly between the copies
+  for (auto& ax : d["axes"]) {
+    auto in = ax["inputs"], w = ax["dual_weights"];
+    nlohmann::json in3 = nlohmann::json::array(), w3 = nlohmann::json::array();
+    for (size_t i = 0; i < in.size(); ++i) {
+      for (double part : {0.5, 0.3, 0.2}) {
+        in3.push_back(in[i]);
+        w3.push_back(part * w[i].get<double>());
+      }
+    }
+    ax["inputs"] = in3;
+    ax["dual_weights"] = w3;
+  }
+  const auto m = ubot::parse_model(d.dump());
+  const ubot::AxisAtFixedF ax(m.axes[0], m.features, 10.0);
+  EXPECT_EQ(ax.size(), 40);
+  for (double a = -3.0; a < 3.0; a += 0.5) EXPECT_NEAR(ax.value(a), m.axes[0].mean(m.features(a, 10.0)), 1e-12);
+}
+
 // The solve against brute force: never above the best of a dense grid.
 TEST(HeadingSolver, MatchesBruteForceOnBothPaths) {
   for (double ls : {0.25, 0.6, 1.5}) {

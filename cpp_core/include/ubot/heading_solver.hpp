@@ -47,6 +47,7 @@ class AxisAtFixedF {
   AxisAtFixedF(const GpAxis& gp, const FeatureMap& fm, double f_hz);
   void eval(double alpha, double& m, double& m1, double& m2) const;
   double value(double alpha) const;
+  Eigen::Index size() const { return u_.size(); }  // support points after merging duplicates
 
  private:
   Eigen::ArrayXd u_, w_, u2_, w2_, uw_, lz_;  // lz_ = log(|weight|) - z, with the weight's sign in sgn_
@@ -69,6 +70,7 @@ class HeadingSolver {
   double fast_var_error() const { return fast_var_error_; }
   int fourier_terms() const { return static_cast<int>(px_.a.size()); }
   int grid_size() const { return static_cast<int>(grid_alpha_.size()); }
+  int exact_terms() const { return axes_.empty() ? 0 : static_cast<int>(axes_[0].size()); }
   double f_hz() const { return f_hz_; }
 
  private:
