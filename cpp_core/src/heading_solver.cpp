@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <tuple>
 
 namespace ubot {
 
@@ -127,9 +128,12 @@ AxisAtFixedF::AxisAtFixedF(const GpAxis& gp, const FeatureMap& fm, double f_hz) 
   // headings several times repeats its inputs): their weights add, the sum is unchanged.
   std::vector<Eigen::Index> order(static_cast<size_t>(n));
   for (Eigen::Index i = 0; i < n; ++i) order[static_cast<size_t>(i)] = i;
-  std::sort(order.begin(), order.end(), [&](Eigen::Index a, Eigen::Index b) {
-    return u(a) != u(b) ? u(a) < u(b) : (w(a) != w(b) ? w(a) < w(b) : z(a) < z(b));
-  });
+  // Sort by rounded keys so that copies equal but for rounding end up adjacent (a plain
+  // sort on u interleaves the mirrored headings a and -a, whose u coincide).
+  auto key = [&](Eigen::Index i) {
+    return std::make_tuple(std::llround(u(i) * 1e10), std::llround(w(i) * 1e10), std::llround(z(i) * 1e10));
+  };
+  std::sort(order.begin(), order.end(), [&](Eigen::Index a, Eigen::Index b) { return key(a) < key(b); });
   auto same = [&](Eigen::Index a, Eigen::Index b) {
     auto close = [](double x, double y) { return std::abs(x - y) <= 1e-13 * (1.0 + std::abs(x)); };
     return close(u(a), u(b)) && close(w(a), w(b)) && close(z(a), z(b));
