@@ -267,10 +267,10 @@ double HeadingSolver::exact_penalty(double alpha) const {
   return kappa_ * (model_->axes[0].latent_variance(phi) + model_->axes[1].latent_variance(phi));
 }
 
-void HeadingSolver::eval(double alpha, Eigen::Vector2d& p, Eigen::Vector2d& p1, Eigen::Vector2d& p2, double& pen,
-                         double& pen1, double& pen2) const {
+void HeadingSolver::eval(Path path, double alpha, Eigen::Vector2d& p, Eigen::Vector2d& p1, Eigen::Vector2d& p2,
+                         double& pen, double& pen1, double& pen2) const {
   pen = pen1 = pen2 = 0.0;
-  if (path_ == Path::kFast) {
+  if (path == Path::kFast) {
     const double c = std::cos(alpha), s = std::sin(alpha);
     px_.eval(c, s, p(0), p1(0), p2(0));
     py_.eval(c, s, p(1), p1(1), p2(1));
@@ -314,7 +314,7 @@ double HeadingSolver::cost(double alpha, double vdx, double vdy) const {
   return rx * rx + ry * ry + (kappa_ > 0 ? exact_penalty(alpha) : 0.0);
 }
 
-double HeadingSolver::polish(double lo, double hi, double x, double vdx, double vdy, double& x_best,
+double HeadingSolver::polish(Path path, double lo, double hi, double x, double vdx, double vdy, double& x_best,
                              Eigen::Vector2d& v_at) const {
   // Safeguarded Newton on J' = 0 inside [lo, hi]: the bracket shrinks toward descent and a
   // Newton step that leaves it is replaced by bisection.
@@ -324,7 +324,7 @@ double HeadingSolver::polish(double lo, double hi, double x, double vdx, double 
   double best_j = std::numeric_limits<double>::infinity();
   x_best = x;
   for (int it = 0; it < 60; ++it) {
-    eval(x, p, p1, p2, pen, pen1, pen2);
+    eval(path, x, p, p1, p2, pen, pen1, pen2);
     const Eigen::Vector2d r = p - vd;
     const double j = r.squaredNorm() + pen;
     const double j1 = 2.0 * r.dot(p1) + pen1;
@@ -390,7 +390,13 @@ SolveResult HeadingSolver::solve(double vdx, double vdy) const {
     x0 = std::min(std::max(x0, a - step_), a + step_);
     double xb;
     Eigen::Vector2d v_at;
-    const double bj = polish(a - step_, a + step_, x0, vdx, vdy, xb, v_at);
+    if (path_ == Path::kExact) {
+      // Start the exact Newton iteration at the series' minimiser: it is within ~1e-13 rad
+      // of the exact one, so the first exact step is accepted and one O(N) pass suffices.
+      polish(Path::kFast, a - step_, a + step_, x0, vdx, vdy, xb, v_at);
+      x0 = xb;
+    }
+    const double bj = polish(path_, a - step_, a + step_, x0, vdx, vdy, xb, v_at);
     ++out.polished;
     if (bj < best_j) {
       best_j = bj;

@@ -85,10 +85,11 @@ class HeadingSolver {
   double fast_mean_error_ = 0.0, fast_var_error_ = 0.0;
 
   // P, P', P'' (velocity without v_d) and pen, pen', pen'' at alpha by this path.
-  void eval(double alpha, Eigen::Vector2d& p, Eigen::Vector2d& p1, Eigen::Vector2d& p2, double& pen, double& pen1,
-            double& pen2) const;
+  void eval(Path path, double alpha, Eigen::Vector2d& p, Eigen::Vector2d& p1, Eigen::Vector2d& p2, double& pen,
+            double& pen1, double& pen2) const;
   double exact_penalty(double alpha) const;
-  double polish(double lo, double hi, double x0, double vdx, double vdy, double& x_best, Eigen::Vector2d& v_at) const;
+  double polish(Path path, double lo, double hi, double x0, double vdx, double vdy, double& x_best,
+                Eigen::Vector2d& v_at) const;
 };
 
 // (alpha, f) jointly: the paper's future work. The model must have f as an input.
