@@ -98,6 +98,24 @@ void command_apply_settings(void)
   (void)synth_set_gains(settings.gain_q15, settings.polarity);
 }
 
+/* SET_LIMITS and SET_CALIBRATION: validate a whole new settings block, apply it,
+ * optionally persist it, and answer with the CONFIG body. */
+static void commit_settings(uint8_t type, uint8_t seq, const settings_t *s, uint8_t persist)
+{
+  if (!settings_valid(s) || persist > 1) {
+    reject(type, seq, UBOT_ERR_RANGE);
+    return;
+  }
+  settings = *s;
+  command_apply_settings();
+  synth_service(0);
+  if (persist && !settings_save()) {
+    reject(type, seq, UBOT_ERR_EEPROM);
+    return;
+  }
+  ack(type, seq, 3);
+}
+
 static bool in_range_i32(int32_t v, int32_t max_abs) { return v >= -max_abs && v <= max_abs; }
 
 static uint8_t expected_size(uint8_t type)
@@ -160,18 +178,7 @@ void command_handle(uint8_t type, uint8_t seq, const uint8_t *p, uint8_t n)
       s.slew_q15_per_ms = bytes_get_u16(p + 4);
       s.f_max_mhz = bytes_get_u32(p + 6);
       uint8_t persist = p[10];
-      if (!settings_valid(&s) || persist > 1) {
-        reject(type, seq, UBOT_ERR_RANGE);
-        return;
-      }
-      settings = s;
-      command_apply_settings();
-      synth_service(0);
-      if (persist && !settings_save()) {
-        reject(type, seq, UBOT_ERR_EEPROM);
-        return;
-      }
-      ack(type, seq, 3);
+      commit_settings(type, seq, &s, persist);
       return;
     }
     case UBOT_MSG_GET_CONFIG:
@@ -184,18 +191,7 @@ void command_handle(uint8_t type, uint8_t seq, const uint8_t *p, uint8_t n)
       s.gain_q15[2] = bytes_get_u16(p + 4);
       s.polarity = p[6];
       uint8_t persist = p[7];
-      if (!settings_valid(&s) || persist > 1) {
-        reject(type, seq, UBOT_ERR_RANGE);
-        return;
-      }
-      settings = s;
-      command_apply_settings();
-      synth_service(0);
-      if (persist && !settings_save()) {
-        reject(type, seq, UBOT_ERR_EEPROM);
-        return;
-      }
-      ack(type, seq, 3);
+      commit_settings(type, seq, &s, persist);
       return;
     }
     case UBOT_MSG_LOAD_DEFAULTS: {
