@@ -24,6 +24,14 @@
  *     hang                make the main program hang (test hook): the next
  *                         non-interrupt instruction is replaced by a jump to
  *                         itself, restored when the chip resets
+ *     stream K            keep the coil drives at every K-th ISR exit (0 = stop)
+ *                         in a buffer that `drain` and `run_until` empty
+ *     drain               {"cycle": c, "samples": [[cycle, d0..d5], ...], ...}
+ *     lockstep 1|0        1: stop executing now and run only when told to (the
+ *                         digital twin's clock); 0: run freely again
+ *     run_until C         (lockstep) execute until cycle C, then reply as `drain`
+ *     unplug / plug       cut / restore the serial line (bytes the host writes
+ *                         are dropped, nothing reaches it): a pulled cable
  *     quit
  * simavr's own messages go to stderr. See docs/firmware.md.
  *
@@ -116,6 +124,15 @@ static int lat_armed, lat_waiting;
 static uint64_t lat_t0, lat_t1;
 static uint16_t lat_ref[14];   /* 12 OCR values, PORTA, PORTC at arming time */
 
+/* Continuous drive stream (digital twin), lockstep clock, unplugged line. */
+#define STREAM_MAX (1u << 18) /* samples: 105 s at K = 4 */
+static int stream_k, stream_skip;
+static double (*stream_buf)[1 + COILS];
+static size_t stream_len;
+static unsigned long long stream_dropped;
+static int lockstep, run_pending, unplugged;
+static uint64_t run_target, last_rx_cycle;
+
 static uint16_t rd16(uint16_t a) { return (uint16_t)(avr->data[a] | (avr->data[a + 1] << 8)); }
 
 static double channel_duty(const channel_t *ch)
@@ -164,6 +181,7 @@ static void coil_read(double drive[COILS], double r[COILS], double l[COILS], int
 }
 
 /* ---- pty bridge ---------------------------------------------------------- */
+static uint64_t resets;
 static int pty_master = -1, pty_slave = -1;
 static char pty_name[128];
 static int uart_xon = 1;
@@ -204,6 +222,14 @@ static void pty_service(void)
    * pty exists before the chip has run a cycle, and a host that writes at
    * once should not lose its first frame to the emulator's start-up (or to
    * a watchdog reset). */
+  if (unplugged) { /* a cut line: what the host writes is lost, nothing reaches it */
+    uint8_t junk[4096];
+    while (read(pty_master, junk, sizeof junk) > 0) {
+    }
+    in_len = in_pos = 0;
+    out_len = 0;
+    return;
+  }
   int rx_enabled = (avr->data[ADDR_UCSR0B] >> RXEN0_BIT) & 1;
   if (rx_enabled && in_pos >= in_len && uart_xon) {
     ssize_t n = read(pty_master, in_buf, sizeof in_buf);
@@ -293,6 +319,20 @@ static void snapshot_check(void)
       lat_waiting = 0;
     }
   }
+  if (stream_k > 0) {
+    if (stream_skip == 0) {
+      if (stream_len < STREAM_MAX) {
+        stream_buf[stream_len][0] = (double)avr->cycle;
+        for (int c = 0; c < COILS; c++) stream_buf[stream_len][1 + c] = drive[c];
+        stream_len++;
+      } else {
+        stream_dropped++;
+      }
+      stream_skip = stream_k - 1;
+    } else {
+      stream_skip--;
+    }
+  }
   if (trace_n > 0 && trace_len < trace_n) {
     if (trace_skip == 0) {
       trace_sample_t *t = &trace_buf[trace_len];
@@ -338,6 +378,7 @@ static void uart_in_notify(avr_irq_t *irq, uint32_t value, void *param)
 {
   (void)irq; (void)param;
   rx_bytes++;
+  last_rx_cycle = avr->cycle;
   /* Queue the byte: the UART hands bytes to the firmware in order, one per
    * receive interrupt, so rx_vector_notify() knows which byte it is. */
   if (((rxq_head + 1) & (RXQ - 1)) != rxq_tail) {
@@ -374,7 +415,6 @@ static void print_stat(const char *name, const stat_t *s)
 static int hang_pending, hang_active;
 static avr_flashaddr_t hang_pc;
 static uint8_t hang_saved[2];
-static uint64_t resets;
 
 static void hang_service(void)
 {
@@ -458,6 +498,21 @@ static void cmd_trace_get(void)
   fprintf(side, "]}\n");
 }
 
+static void cmd_drain(void)
+{
+  fprintf(side, "{\"cycle\": %llu, \"freq_hz\": %u, \"last_rx_cycle\": %llu, \"resets\": %llu, "
+          "\"dropped\": %llu, \"samples\": [", (unsigned long long)avr->cycle, avr->frequency,
+          (unsigned long long)last_rx_cycle, (unsigned long long)resets, stream_dropped);
+  for (size_t i = 0; i < stream_len; i++) {
+    fprintf(side, "%s[%.0f", i ? ", " : "", stream_buf[i][0]);
+    for (int c = 0; c < COILS; c++) fprintf(side, ",%.6f", stream_buf[i][1 + c]);
+    fputc(']', side);
+  }
+  fprintf(side, "]}\n");
+  stream_len = 0;
+  stream_dropped = 0;
+}
+
 static char line[256];
 static size_t line_len;
 
@@ -465,6 +520,7 @@ static int handle_line(const char *s)
 {
   int n, k;
   unsigned addr = 0, len = 0;
+  unsigned long long c;
   if (!strcmp(s, "coils")) cmd_coils();
   else if (!strcmp(s, "stats")) cmd_stats();
   else if (!strcmp(s, "reset_stats")) { reset_stats(); fprintf(side, "{\"ok\": true}\n"); }
@@ -484,7 +540,25 @@ static int handle_line(const char *s)
     fprintf(side, "{\"t0\": %llu, \"t1\": %llu, \"cycles\": %lld, \"done\": %s}\n", (unsigned long long)lat_t0,
             (unsigned long long)lat_t1, lat_t1 ? (long long)(lat_t1 - lat_t0) : -1LL,
             (lat_t1 && !lat_waiting) ? "true" : "false");
-  } else if (!strcmp(s, "hang")) {
+  } else if (sscanf(s, "stream %d", &k) == 1 && k >= 0) {
+    if (k && !stream_buf) stream_buf = calloc(STREAM_MAX, sizeof *stream_buf);
+    stream_k = stream_buf ? k : 0;
+    stream_skip = 0;
+    stream_len = 0;
+    fprintf(side, stream_k == k ? "{\"ok\": true}\n" : "{\"error\": \"out of memory\"}\n");
+  } else if (!strcmp(s, "drain")) cmd_drain();
+  else if (sscanf(s, "lockstep %d", &k) == 1 && (k == 0 || k == 1)) {
+    lockstep = k;
+    run_target = avr->cycle;
+    run_pending = 0;
+    fprintf(side, "{\"ok\": true, \"cycle\": %llu}\n", (unsigned long long)avr->cycle);
+  } else if (sscanf(s, "run_until %llu", &c) == 1 && lockstep) {
+    run_target = c;
+    if (avr->cycle >= run_target) cmd_drain(); /* already there */
+    else run_pending = 1;                       /* replies when it gets there */
+  } else if (!strcmp(s, "unplug")) { unplugged = 1; fprintf(side, "{\"ok\": true}\n"); }
+  else if (!strcmp(s, "plug")) { unplugged = 0; fprintf(side, "{\"ok\": true}\n"); }
+  else if (!strcmp(s, "hang")) {
     hang_pending = 1;
     fprintf(side, "{\"ok\": true}\n");
   } else if (!strcmp(s, "quit")) { fprintf(side, "{\"ok\": true}\n"); fflush(side); return 1; }
@@ -625,6 +699,21 @@ int main(int argc, char **argv)
   uint64_t max_cycles = max_seconds > 0 ? (uint64_t)(max_seconds * avr->frequency) : 0;
   int rc = 0;
   for (;;) {
+    if (lockstep && avr->cycle >= run_target) {
+      /* The twin's clock stops here until the next run_until. */
+      if (run_pending) {
+        run_pending = 0;
+        cmd_drain();
+        fflush(side);
+      }
+      pty_service();
+      struct pollfd p = {0, POLLIN, 0};
+      poll(&p, 1, 100);
+      if (service_stdin()) break;
+      if (getppid() == 1) break;
+      wall0 = now_s() - (double)(avr->cycle - cyc0) / avr->frequency / (speed > 0 ? speed : 1.0);
+      continue;
+    }
     int state = avr_run(avr);
     if (state == cpu_Done || state == cpu_Crashed) {
       fprintf(stderr, "ubot_emu: cpu stopped (state %d) at cycle %llu\n", state, (unsigned long long)avr->cycle);
@@ -649,7 +738,7 @@ int main(int argc, char **argv)
       if (service_stdin()) break;
       if (max_cycles && avr->cycle >= max_cycles) break;
       if (getppid() == 1) break;
-      if (speed > 0) {
+      if (speed > 0 && !lockstep) {
         double emu_s = (double)(avr->cycle - cyc0) / avr->frequency / speed;
         double ahead = emu_s - (now_s() - wall0);
         if (ahead > 0.002) {

@@ -151,6 +151,40 @@ class Emulator:
     def cycle(self) -> int:
         return int(self.coils()["cycle"])
 
+    # -- digital twin: continuous drive stream, lockstep clock, cut line
+    def stream(self, every_isr: int) -> None:
+        """Keep the coil drives at every ``every_isr``-th synthesis ISR exit (0 = stop);
+        ``drain``/``run_until`` return and clear them."""
+        r = self.command("stream %d" % int(every_isr))
+        if not r.get("ok"):
+            raise EmulatorError("stream rejected: %r" % r)
+
+    def drain(self) -> Dict[str, Any]:
+        """Streamed samples since the last drain: ``samples`` = [[cycle, d0..d5], ...],
+        plus ``cycle`` (now), ``last_rx_cycle`` (last byte into UART0), ``resets``, ``dropped``."""
+        return self.command("drain")
+
+    def lockstep(self, on: bool) -> int:
+        """On: the chip stops now and runs only in ``run_until``; off: it runs freely. Returns the cycle."""
+        r = self.command("lockstep %d" % (1 if on else 0))
+        if not r.get("ok"):
+            raise EmulatorError("lockstep rejected: %r" % r)
+        return int(r["cycle"])
+
+    def run_until(self, cycle: int, timeout_s: float = 120.0) -> Dict[str, Any]:
+        """(Lockstep) execute up to ``cycle``; returns what ``drain`` returns."""
+        r = self.command("run_until %d" % int(cycle), timeout_s=timeout_s)
+        if "samples" not in r:
+            raise EmulatorError("run_until rejected: %r" % r)
+        return r
+
+    def unplug(self) -> None:
+        """Cut the serial line (bytes written by the host are lost, nothing reaches it)."""
+        self.command("unplug")
+
+    def plug(self) -> None:
+        self.command("plug")
+
     def close(self) -> None:
         if self.proc.poll() is None:
             try:
