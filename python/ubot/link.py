@@ -17,7 +17,7 @@ All commands are idempotent, so a retry after a lost reply is safe.
 from __future__ import annotations
 
 import time
-from typing import Any, Dict, Optional, Sequence
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import serial
 
@@ -57,10 +57,14 @@ class Link:
 
     ``port``: device path or pyserial URL; or pass an open ``serial_port``.
     ``timeout_s``: time to wait for each reply; ``retries``: extra attempts.
+    ``clock``: the time base of ``timeout_s`` (default ``time.monotonic``); ``pump``:
+    called while waiting for a reply with nothing to read (the digital twin advances
+    the emulated firmware there, and gives its emulated time as ``clock``).
     """
 
     def __init__(self, port: Optional[str] = None, *, baud: int = 115200, timeout_s: float = 0.5,
-                 retries: int = 3, serial_port: Any = None, off_on_close: bool = True) -> None:
+                 retries: int = 3, serial_port: Any = None, off_on_close: bool = True,
+                 clock: Optional[Callable[[], float]] = None, pump: Optional[Callable[[], None]] = None) -> None:
         if port is None and serial_port is None:
             raise ValueError("give a port name/URL or an open serial_port")
         if timeout_s <= 0:
@@ -72,6 +76,8 @@ class Link:
         self.timeout_s = float(timeout_s)
         self.retries = int(retries)
         self.off_on_close = off_on_close
+        self.clock = clock or time.monotonic
+        self.pump = pump
         self._seq = 0
         self._reader = P.FrameReader()
         self.stats = {"sent": 0, "retries": 0, "bad_frames": 0, "reconnects": 0, "stray": 0}
@@ -110,10 +116,13 @@ class Link:
     def _read_reply(self, seq: int, deadline: float):
         """Return (kind, reply): kind 'ok' (matching seq), 'damaged' (transport NAK) or None on timeout."""
         while True:
-            now = time.monotonic()
+            now = self.clock()
             if now >= deadline:
                 return None, None
             n = self._ser.in_waiting if hasattr(self._ser, "in_waiting") else 0
+            if n == 0 and self.pump is not None:
+                self.pump()
+                continue
             data = self._ser.read(n if n > 0 else 1)
             for enc in self._reader.feed(data):
                 try:
@@ -149,7 +158,7 @@ class Link:
                 self._ser.write(b"\x00" + frame)
                 self._ser.flush()
                 self.stats["sent"] += 1
-                kind, reply = self._read_reply(seq, time.monotonic() + self.timeout_s)
+                kind, reply = self._read_reply(seq, self.clock() + self.timeout_s)
             except (serial.SerialException, OSError) as exc:
                 last = "port error: %s" % exc
                 if self.port_name is None:
@@ -167,10 +176,44 @@ class Link:
             last = "damaged frame (%s)" % reply.error_name if kind == "damaged" else "timeout"
         raise LinkTimeout("%s: no valid reply after %d attempts (%s)" % (name, self.retries + 1, last))
 
+    # ------------------------------------------------- pipelined (no waiting)
+    def send(self, name: str, payload: bytes = b"") -> int:
+        """Write one request and return its seq at once; collect the reply with
+        ``poll``. For a control loop that must not wait out the round trip."""
+        seq = self._next_seq()
+        frame = P.encode_frame(P.MSG[name], seq, payload)
+        if self._ser is None:
+            raise LinkError("link is closed")
+        try:
+            self._ser.write(b"\x00" + frame)
+            self._ser.flush()
+        except (serial.SerialException, OSError) as exc:
+            raise LinkError("port error: %s" % exc) from exc
+        self.stats["sent"] += 1
+        return seq
+
+    def poll(self) -> List[Tuple[int, P.Reply]]:
+        """Replies that have arrived, as (seq, reply), without waiting."""
+        if self._ser is None:
+            raise LinkError("link is closed")
+        out = []
+        try:
+            n = self._ser.in_waiting
+            data = self._ser.read(n) if n > 0 else b""
+        except (serial.SerialException, OSError) as exc:
+            raise LinkError("port error: %s" % exc) from exc
+        for enc in self._reader.feed(data):
+            try:
+                mtype, rseq, payload = P.decode_frame(enc)
+                out.append((rseq, P.parse_reply(mtype, payload)))
+            except P.ProtocolError:
+                self.stats["bad_frames"] += 1
+        return out
+
     def wait_ready(self, timeout_s: float = 3.0) -> Dict[str, Any]:
         """Ping until the device answers: opening a Mega's USB port resets it and its
         bootloader needs ~1-2 s before the firmware listens. Returns the PING reply."""
-        deadline = time.monotonic() + timeout_s
+        deadline = self.clock() + timeout_s
         saved = self.retries
         self.retries = 0
         try:
@@ -178,7 +221,7 @@ class Link:
                 try:
                     return self.ping()
                 except LinkTimeout:
-                    if time.monotonic() >= deadline:
+                    if self.clock() >= deadline:
                         raise
         finally:
             self.retries = saved
