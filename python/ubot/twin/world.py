@@ -1,0 +1,124 @@
+"""The twin's world: the emulated firmware, the rig it drives and the microscope.
+
+Time is the emulator's: the chip runs in lockstep (``ubot_emu`` ``lockstep``), and only
+``advance_to`` moves it, executing the real firmware up to that instant and feeding the
+coil drives it output (every ``stream_every``-th synthesis tick, 2.5 kHz by default)
+into ``CoilPlant``.  So the host's own computing takes no emulated time, and a loop's
+latency is measured without the emulator's (slower than real time) execution in it.
+
+The host talks to the firmware over the emulator's pty like over a USB serial port;
+``link_clock`` and ``link_pump`` make ``ubot.link.Link``'s blocking requests advance the
+world while they wait (1 ms of emulated time per step).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..firmware_cli import Emulator, EmulatorError
+from ..render import Microscope, RenderConfig
+from ..sim.physics import RigParams
+from ..track import Calibration
+from .plant import CoilPlant
+
+PUMP_STEP_S = 1e-3
+
+
+@dataclass
+class Frame:
+    """One camera frame: capture time (s, the twin's or the rig's clock), image, and in
+    the twin the true position (µm) the frame was rendered from."""
+
+    t_s: float
+    image: np.ndarray
+    truth_um: tuple | None = None
+
+
+class TwinWorld:
+    """Emulator + coil plant + synthetic microscope; ``port`` is the firmware's serial port."""
+
+    def __init__(self, rig: RigParams, seed: int = 0, unit_drive: float = 0.8, stream_every: int = 4,
+                 render_cfg: RenderConfig | None = None, calibration: Calibration | None = None,
+                 start_um=(0.0, 0.0), elf=None, emulator=None):
+        self.rig = rig
+        self.render_cfg = render_cfg or RenderConfig()
+        c = self.render_cfg
+        self.calibration = calibration or Calibration.from_objective(10.0, origin_px=(c.width / 2, c.height / 2))
+        self.microscope = Microscope(self.render_cfg, seed=seed, calibration=self.calibration)
+        self.plant = CoilPlant(rig, unit_drive=unit_drive, position_um=start_um, seed=seed + 7919)
+        self.emu = Emulator.start(elf=elf, emulator=emulator, speed=0)
+        try:
+            self.freq_hz = self.emu.freq_hz
+            self.emu.stream(stream_every)
+            self.cycle0 = self.emu.lockstep(True)
+        except Exception:
+            self.emu.close()
+            raise
+        self.t_s = 0.0
+        self.last_rx_s: float | None = None
+        self.resets = 0
+        self.dropped = 0
+        self.last_on_s: float | None = None  # last sample with a coil driven
+        self.coils_off_at_s: float | None = None  # first sample after it with every coil at 0
+
+    @property
+    def port(self) -> str:
+        return self.emu.port
+
+    def _seconds(self, cycle) -> float:
+        return (float(cycle) - self.cycle0) / self.freq_hz
+
+    def advance_to(self, t_s: float) -> None:
+        """Run the firmware and the rig up to ``t_s`` (s since the world started)."""
+        if t_s <= self.t_s:
+            return
+        r = self.emu.run_until(self.cycle0 + int(round(t_s * self.freq_hz)))
+        s = np.asarray(r["samples"], dtype=float).reshape(-1, 7)
+        if len(s):
+            t = (s[:, 0] - self.cycle0) / self.freq_hz
+            self.plant.advance(t, s[:, 1:])
+            on = np.flatnonzero(np.any(s[:, 1:] != 0.0, axis=1))
+            if len(on):
+                self.last_on_s = float(t[on[-1]])
+                self.coils_off_at_s = float(t[on[-1] + 1]) if on[-1] + 1 < len(t) else None
+            elif self.last_on_s is not None and self.coils_off_at_s is None:
+                self.coils_off_at_s = float(t[0])
+        self.plant.drift_and_diffuse(t_s - self.t_s)
+        self.t_s = t_s
+        if r.get("last_rx_cycle"):
+            self.last_rx_s = self._seconds(r["last_rx_cycle"])
+        self.resets = int(r.get("resets", 0))
+        self.dropped += int(r.get("dropped", 0))
+
+    @property
+    def coils_on(self) -> bool:
+        return self.last_on_s is not None and self.coils_off_at_s is None
+
+    def capture(self) -> Frame:
+        """A frame of the bot where it is now."""
+        p = tuple(self.plant.position_um)
+        return Frame(self.t_s, self.microscope.render_um([p]), p)
+
+    # -- for ubot.link.Link: its timeouts in emulated time, its waits advance the world
+    def link_clock(self) -> float:
+        return self.t_s
+
+    def link_pump(self) -> None:
+        self.advance_to(self.t_s + PUMP_STEP_S)
+
+    def unplug(self) -> None:
+        """Cut the serial line between host and firmware (fault injection)."""
+        self.emu.unplug()
+
+    def close(self) -> None:
+        try:
+            self.emu.close()
+        except EmulatorError:
+            pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
