@@ -35,8 +35,11 @@ def cmd_demo(args) -> int:
         out_dir=args.out, seed=args.seed, trials=args.trials, idle_steps=args.idle_steps,
         learn_steps=args.learn_steps, run_steps=args.run_steps, f_hz=args.f, reference=args.reference,
         rig_seed=args.rig_seed, kappa=args.kappa, free_f=args.free_f, progress=not args.quiet,
+        twin=args.twin, twin_trials=args.twin_trials,
     )
     print(demo.format_table(metrics))
+    if args.twin:
+        print(demo.format_twin(metrics))
     print(f"report: {Path(args.out) / 'report.html'}  (training {metrics['timings']['train_s']:.1f} s, "
           f"total {metrics['timings']['total_s']:.1f} s)")
     return 0
@@ -202,6 +205,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--kappa", type=float, default=0.0, help="uncertainty penalty κ on σ² in eq. 14 (default 0)")
     d.add_argument("--free-f", action="store_true",
                    help="future work of the paper: learn at 0.5, 0.75, 1, 1.25 × f and solve for (α, f) (C++ core)")
+    d.add_argument("--twin", action="store_true",
+                   help="also run the experiment through the whole chain: the firmware in simavr drives a simulated "
+                        "rig filmed by a synthetic microscope, tracked, controlled by the C++ core (ubot run --twin)")
+    d.add_argument("--twin-trials", type=int, default=3, help="trials per controller in the twin (default: %(default)s)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=cmd_demo)
 
@@ -254,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("-o", "--output", required=True, help="output CSV (input + vx_pred,vy_pred,vx_sigma,vy_sigma)")
     pr.set_defaults(func=cmd_predict)
 
-    for name in ("firmware_cli", "vision_cli"):
+    for name in ("firmware_cli", "vision_cli", "loop.cli"):
         try:
             mod = __import__(f"ubot.{name}", fromlist=["add_commands"])
         except ImportError:

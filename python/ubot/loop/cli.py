@@ -1,0 +1,96 @@
+"""``ubot run MODE [--config FILE] [--twin] [flags]``: every setting of ``RunConfig`` is
+also a flag (``--learn-steps 600``, ``--twin``/``--no-twin``); flags beat the file."""
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import fields
+
+from .config import MODES, ConfigError, RunConfig, resolve
+
+EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def add_commands(sub) -> None:
+    r = sub.add_parser(
+        "run", help="the control loop on the rig or its digital twin (experiment or path following)",
+        description="Frame source -> tracker -> controller (C++ core) -> link -> firmware, one row per frame in "
+                    "run_log.csv. On the rig give --port and --camera; --twin runs the emulated firmware on a "
+                    "simulated rig filmed by a synthetic microscope. Settings: --config FILE (TOML or JSON) and "
+                    "flags; the resolved ones are written to config.json beside the log (docs/run.md).")
+    r.add_argument("mode", choices=MODES, help="experiment: the paper's protocol; follow: trace --path")
+    r.add_argument("--config", help="settings file (.toml or .json)")
+    for f in fields(RunConfig):
+        if f.name == "mode":
+            continue
+        default = getattr(RunConfig, f.name)
+        if isinstance(default, bool):
+            r.add_argument(_flag(f.name), dest=f.name, action=argparse.BooleanOptionalAction, default=argparse.SUPPRESS)
+        else:
+            r.add_argument(_flag(f.name), dest=f.name, type=type(default), default=argparse.SUPPRESS,
+                           metavar=f.name.split("_")[-1].upper() if f.name.endswith(("_s", "_hz", "_um", "_ms")) else None,
+                           help=f"default: {default!r}")
+    r.add_argument("--out", dest="out_dir", default=argparse.SUPPRESS, help="output folder (default: runs/MODE-DATE-TIME)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_run)
+
+
+def cmd_run(args) -> int:
+    from .run import RunError, run
+
+    overrides = {k: v for k, v in vars(args).items() if k not in ("func", "command", "config", "quiet")}
+    if args.quiet:
+        overrides["progress"] = False
+    try:
+        cfg = resolve(args.config, overrides)
+    except ConfigError as exc:
+        print(f"ubot run: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        report = run(cfg, say=lambda m: print(m, file=sys.stderr))
+    except KeyboardInterrupt:
+        print("ubot run: interrupted; coils off", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except RunError as exc:
+        print(f"ubot run: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    print(summary(report))
+    return 0
+
+
+def summary(report: dict) -> str:
+    lines = [f"log: {report['log']} ({report.get('rows', 0)} rows)"]
+    if "table" in report:
+        from ..demo import format_table
+
+        lines.append(format_table(report))
+    if report.get("follow_metrics"):
+        m = report["follow_metrics"]
+        lines.append(f"path error: rms {m['rms_error_um']:.2f} um, max {m['max_error_um']:.2f} um, "
+                     f"final {m['final_error_um']:.2f} um")
+    lat = report.get("latency", {})
+    if lat.get("frames"):
+        lines.append(f"latency capture->sent: p50 {lat['p50_ms']:.2f} ms, p99 {lat['p99_ms']:.2f} ms, "
+                     f"max {lat['max_ms']:.2f} ms ({lat['frames']} frames; budget {lat['frame_budget_ms']:.1f} ms, "
+                     f"p99 = {100 * lat['p99_share_of_budget']:.0f} %)")
+    lines.append(f"report: {report['out_dir']}/report.json")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="ubot")
+    sub = p.add_subparsers(dest="command")
+    add_commands(sub)
+    args = p.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+__all__ = ["add_commands", "cmd_run", "summary"]

@@ -1,0 +1,175 @@
+"""Settings of ``ubot run``: one validated file (TOML or JSON) plus command-line flags.
+
+Precedence: defaults < config file < flags.  Every key is checked: an unknown key, a
+wrong type or a value out of range is one error naming the key and the file.  The
+resolved settings are written beside the run's log (``config.json``), so every run says
+exactly how it ran.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+MODES = ("experiment", "follow")
+SHAPES = ("line", "circle", "figure8", "square")
+EXPERIMENT_REFERENCES = ("circle", "scurve", "line")
+RIGS = ("mismatched", "nominal")
+METHODS = ("corrected", "baseline")
+
+
+class ConfigError(ValueError):
+    """A bad setting; the message names the key and where it came from."""
+
+
+@dataclass
+class RunConfig:
+    """Every setting of ``ubot run`` (units in names; see docs/run.md)."""
+
+    mode: str = "experiment"
+    out_dir: str = ""  # default: runs/<mode>-<date>-<time>
+    seed: int = 0
+    progress: bool = True
+    view: bool = False  # live window (needs an OpenCV build with GUI support)
+    # -- rig: serial port and camera
+    port: str = ""
+    baud: int = 115200
+    camera: str = ""  # OpenCV camera index ("0") or a video file / stream URL
+    um_per_px: float = 0.0  # 0: from objective
+    objective: float = 4.0  # the twin films at 4x too: 1670 x 1263 um holds the learning sweep
+    bot_diameter_um: float = 24.0  # the twin uses its rig's bot
+    fps: float = 30.0  # frame rate of the loop (the twin's camera; the rig's is the camera's)
+    # -- field and firmware
+    amplitude: float = 0.8  # fraction of full duty
+    gamma_rad: float = math.pi / 2
+    f_hz: float = 10.0
+    watchdog_ms: int = 500
+    link_timeout_s: float = 0.25  # a command unanswered this long (frame clock) is a lost link
+    lost_frames_max: int = 15  # consecutive frames without the bot before the run stops
+    # -- experiment mode (the paper's protocol)
+    idle_steps: int = 100
+    learn_steps: int = 1800
+    sweeps: int = 3
+    run_steps: int = 300
+    trials: int = 1
+    reference: str = "circle"
+    return_tolerance_um: float = 2.0
+    return_timeout_s: float = 10.0
+    # -- follow mode
+    path: str = "circle"  # a built-in shape or a CSV file with t_s, x_um, y_um
+    path_size_um: float = 100.0
+    model: str = ""  # trained model (ubot train); empty: eq. 7 with the nominal a0
+    method: str = "corrected"
+    feedback_gain_per_s: float = 0.0  # 0: open loop (the paper); > 0: closed loop
+    vary_f: bool = True  # closed loop: f sets the speed too (within 0.25..1.5 f_hz), to catch up or wait
+    # -- digital twin
+    twin: bool = False
+    rig: str = "mismatched"
+    rig_seed: int = -1  # >= 0: a random off-model rig
+    twin_unplug_at_s: float = -1.0  # >= 0: cut the serial line then (fault injection)
+
+
+_FIELDS = {f.name: f for f in fields(RunConfig)}
+
+
+def _coerce(key: str, value, where: str):
+    default = getattr(RunConfig, key)
+    typ = type(default)
+    if typ is bool:
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(f"{where}: '{key}' must be true or false, not {value!r}")
+    if typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: '{key}' must be an integer, not {value!r}")
+        return value
+    if typ is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigError(f"{where}: '{key}' must be a finite number, not {value!r}")
+        return float(value)
+    if not isinstance(value, str):
+        raise ConfigError(f"{where}: '{key}' must be a string, not {value!r}")
+    return value
+
+
+def read_file(path) -> dict:
+    """Settings from a ``.toml`` or ``.json`` file (a flat table of keys)."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read config: {exc.strerror or exc}") from exc
+    try:
+        if p.suffix == ".json":
+            data = json.loads(text)
+        else:
+            import tomllib
+
+            data = tomllib.loads(text)
+    except (ValueError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{p}: not valid {'JSON' if p.suffix == '.json' else 'TOML'}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: the config must be a table of keys")
+    return data
+
+
+def resolve(file_path=None, overrides: dict | None = None) -> RunConfig:
+    """Defaults, then the file's keys, then ``overrides`` (flags given); validated."""
+    values = {}
+    sources = [(str(file_path), read_file(file_path))] if file_path else []
+    sources.append(("command line", overrides or {}))
+    for where, data in sources:
+        for key, value in data.items():
+            if key not in _FIELDS:
+                raise ConfigError(f"{where}: unknown setting '{key}'")
+            values[key] = _coerce(key, value, where)
+    cfg = RunConfig(**values)
+    validate(cfg)
+    return cfg
+
+
+def validate(cfg: RunConfig, where: str = "config") -> None:
+    def bad(key, why):
+        raise ConfigError(f"{where}: '{key}' {why} (got {getattr(cfg, key)!r})")
+
+    if cfg.mode not in MODES:
+        bad("mode", f"must be one of {', '.join(MODES)}")
+    if cfg.rig not in RIGS:
+        bad("rig", f"must be one of {', '.join(RIGS)}")
+    if cfg.method not in METHODS:
+        bad("method", f"must be one of {', '.join(METHODS)}")
+    if cfg.mode == "experiment" and cfg.reference not in EXPERIMENT_REFERENCES:
+        bad("reference", f"must be one of {', '.join(EXPERIMENT_REFERENCES)}")
+    positive = ("fps", "f_hz", "objective", "bot_diameter_um", "link_timeout_s", "return_tolerance_um",
+                "path_size_um")
+    for key in positive:
+        if not getattr(cfg, key) > 0:
+            bad(key, "must be > 0")
+    if not 0 < cfg.amplitude <= 0.95:
+        bad("amplitude", "must be in (0, 0.95] (the firmware's duty ceiling)")
+    if not 100 <= cfg.watchdog_ms <= 10000:
+        bad("watchdog_ms", "must be 100..10000")
+    if cfg.um_per_px < 0:
+        bad("um_per_px", "must be >= 0 (0: from the objective)")
+    if cfg.return_timeout_s < 0:
+        bad("return_timeout_s", "must be >= 0")
+    for key, lo in (("idle_steps", 2), ("learn_steps", 10), ("sweeps", 1), ("run_steps", 2), ("trials", 1),
+                    ("lost_frames_max", 1), ("baud", 1)):
+        if getattr(cfg, key) < lo:
+            bad(key, f"must be >= {lo}")
+    if cfg.feedback_gain_per_s < 0:
+        bad("feedback_gain_per_s", "must be >= 0")
+    if not cfg.twin:
+        if not cfg.port:
+            bad("port", "is needed without --twin (the firmware's serial port)")
+        if not cfg.camera:
+            bad("camera", "is needed without --twin (an OpenCV camera index or video source)")
+    if cfg.mode == "follow" and cfg.path not in SHAPES and not Path(cfg.path).is_file():
+        bad("path", f"must be one of {', '.join(SHAPES)} or an existing CSV file")
+    if cfg.mode == "follow" and cfg.model and not Path(cfg.model).is_file():
+        bad("model", "is not a file")
+
+
+def to_json(cfg: RunConfig) -> str:
+    return json.dumps(asdict(cfg), indent=2) + "\n"

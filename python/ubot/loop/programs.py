@@ -1,0 +1,150 @@
+"""What ``ubot run`` does with the loop: the paper's experiment, or following a path.
+
+``experiment``: idle (field off: D̂) → learning sweep → coils off, train the mismatch
+model on the log so far (read back from disk, as ``ubot train`` would) and save it →
+``trials`` × (return to the start, baseline run with eq. 7's headings, return, corrected
+run with eq. 14's) → coils off.  The runs are open loop, as in the paper: the commands
+come from the desired velocity alone; the heading is solved frame by frame by the C++
+core.  Trial phases carry ``trial`` (0, 1, …) and the desired velocity ``vx_des, vy_des``.
+
+``follow``: trace a reference path from where the bot is, open loop or with the outer
+position feedback ``v = v_ref + K (p_ref − p)`` on top of the learned feed-forward.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import control, experiment, learn, runlog
+from ..demo import reference_headings
+from ..sim import RigParams, nominal_velocity
+from . import references
+from .config import RunConfig
+from .session import Session
+
+RETURN_GAIN_PER_S = 3.0
+RETURN_F_MIN_HZ = 1.0
+
+
+VARY_F_RANGE = (0.25, 1.5)  # f within these multiples of f_hz when the loop sets the speed too
+SPEED_GRID = 4096
+
+
+class Steering:
+    """Command (α, f) for a desired velocity: eq. 7 (``baseline``) or eq. 14 (``corrected``).
+
+    f is ``f_hz`` (the paper), unless ``vary_f``: then f sets the speed too, which a
+    closed loop needs to catch up or wait.  A model with f as input is solved for (α, f)
+    by the C++ core; a fixed-f model is scaled by eq. 2, ``v(α, f) = (f/f0)·(v(α, f0) − D̂)
+    + D̂``, and minimised over a fine heading grid with the best f for each heading.
+    """
+
+    def __init__(self, model: learn.MismatchModel, f_hz: float, method: str, vary_f: bool = False):
+        self.model, self.f_hz, self.method, self.vary_f = model, float(f_hz), method, vary_f
+        self.f_range = (VARY_F_RANGE[0] * self.f_hz, VARY_F_RANGE[1] * self.f_hz)
+        self.free_f = model.f_is_input
+        if method == "corrected":
+            if self.free_f:
+                lo, hi = model.f_train_hz
+                self._free = control.FreeFrequencySolver(model, lo, hi)
+            elif vary_f:
+                self._alpha = -np.pi + 2 * np.pi * np.arange(SPEED_GRID) / SPEED_GRID
+                self._roll = model.predict_velocity(self._alpha, self.f_hz) - model.drift_hat_um_s
+                self._roll2 = (self._roll**2).sum(1)
+            else:
+                self._solver = control.HeadingSolver(model, self.f_hz)
+
+    def __call__(self, v_des_um_s) -> tuple[float, float]:
+        v = np.asarray(v_des_um_s, float).reshape(1, 2)
+        if self.method == "baseline":
+            f = self.f_hz
+            if self.vary_f:
+                f = float(np.clip(control.baseline_frequency(self.model, v)[0], *self.f_range))
+            return float(control.baseline_heading(self.model, v)[0]), f
+        if self.free_f:
+            a, f = self._free.solve(v)
+            return float(a[0]), float(f[0])
+        if self.vary_f:
+            w = v[0] - self.model.drift_hat_um_s
+            s = np.clip((self._roll @ w) / self._roll2, self.f_range[0] / self.f_hz, self.f_range[1] / self.f_hz)
+            i = int(np.argmin(((s[:, None] * self._roll - w) ** 2).sum(1)))
+            return float(self._alpha[i]), float(s[i] * self.f_hz)
+        return float(self._solver.solve(v)[0]), self.f_hz
+
+
+def nominal_model(f_hz: float) -> learn.MismatchModel:
+    """Eq. 2 with the nominal a0 and no drift: what to steer with before any learning."""
+    return learn.MismatchModel(a0_hat_um=RigParams.nominal().a0_um, drift_hat_um_s=np.zeros(2),
+                               gamma_rad=math.pi / 2, f_train_hz=(f_hz, f_hz), features=learn.FeatureMap(),
+                               axes=None, training={})
+
+
+def return_to(s: Session, home_um, model: learn.MismatchModel, cfg: RunConfig, phase: str = "return") -> bool:
+    """Drive the bot back to ``home_um`` (eq. 7 with D̂, slowing down near it). True if it got there."""
+    t0 = s.frame.t_s
+    while True:
+        e = np.asarray(home_um) - s.position_um
+        if np.linalg.norm(e) <= cfg.return_tolerance_um:
+            return True
+        if s.frame.t_s - t0 > cfg.return_timeout_s:
+            return False
+        v = RETURN_GAIN_PER_S * e
+        v_roll = v - model.drift_hat_um_s
+        speed = np.linalg.norm(v_roll)
+        f = float(np.clip(speed / model.a0_hat_um, RETURN_F_MIN_HZ, cfg.f_hz))
+        s.act(phase, float(math.atan2(v_roll[1], v_roll[0])), f)
+
+
+def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print) -> dict:
+    """The paper's protocol on the loop; returns ``{"model": path, "trials": [...]}``."""
+    for _ in range(cfg.idle_steps):
+        s.act("idle", 0.0, 0.0)
+    sched = experiment.learn_schedule(cfg.learn_steps, cfg.f_hz, cfg.sweeps, cfg.gamma_rad)
+    for a in sched["alpha"]:
+        s.act("learn", float(a), cfg.f_hz)
+    s.act("learn", 0.0, 0.0)  # coils off while the model trains
+
+    learned = runlog.read(log_path)  # every row is on disk already
+    say(f"training on {int(learned.phase_mask('learn').sum())} learn rows of {log_path} ...")
+    model = learn.fit_from_log(learned, random_state=cfg.seed)
+    model_path = out_dir / "model.json"
+    model.save(model_path)
+    say(f"model: {model_path} (a0_hat {model.a0_hat_um:.3f} um, drift_hat {np.round(model.drift_hat_um_s, 3).tolist()} um/s)")
+    s.source.resync()
+    s.grab()
+
+    alpha_ref = reference_headings(cfg.reference, cfg.run_steps)
+    v_des = nominal_velocity(alpha_ref, cfg.f_hz, RigParams.nominal().a0_um)
+    steer = {m: Steering(model, cfg.f_hz, m) for m in ("baseline", "corrected")}
+    home = s.position_um.copy()
+    returns = []
+    for trial in range(cfg.trials):
+        for method in ("baseline", "corrected"):
+            returns.append(return_to(s, home, model, cfg))
+            for k in range(cfg.run_steps):
+                a, f = steer[method](v_des[k])
+                s.act(method, a, f, trial=trial, vx_des=v_des[k, 0], vy_des=v_des[k, 1])
+    s.act("corrected", 0.0, 0.0, trial=cfg.trials - 1)
+    return {"model": str(model_path), "returned_home": returns, "v_des_um_s": v_des}
+
+
+def run_follow(s: Session, cfg: RunConfig) -> dict:
+    """Follow ``cfg.path`` from the bot's position; returns the reference used."""
+    model = learn.MismatchModel.load(cfg.model) if cfg.model else nominal_model(cfg.f_hz)
+    method = cfg.method if cfg.model else "baseline"
+    steer = Steering(model, cfg.f_hz, method, vary_f=cfg.vary_f and cfg.feedback_gain_per_s > 0)
+    speed = model.a0_hat_um * cfg.f_hz
+    ref = references.load(cfg.path, cfg.path_size_um, speed)
+    start, t0 = s.position_um.copy(), s.frame.t_s
+    while True:
+        t = s.frame.t_s - t0
+        if t > ref.duration_s:
+            break
+        p_ref = start + ref.position(t)
+        v = ref.velocity(t) + cfg.feedback_gain_per_s * (p_ref - s.position_um)
+        a, f = steer(v)
+        s.act("follow", a, f, vx_des=v[0], vy_des=v[1], x_ref=p_ref[0], y_ref=p_ref[1])
+    p_end = start + ref.position(ref.duration_s)
+    s.act("follow", 0.0, 0.0, x_ref=p_end[0], y_ref=p_end[1])
+    return {"reference": ref.name, "duration_s": ref.duration_s, "speed_um_s": speed, "method": method}

@@ -1,0 +1,252 @@
+"""``ubot run``: set up rig or twin, run a program on the loop, always end with the coils off.
+
+Output folder (never overwritten): ``config.json`` (the resolved settings, written
+first), ``run_log.csv`` (one row per frame, as it happens), ``model.json`` (experiment),
+and at the end ``report.json`` with the metrics, the latency distribution and, in the
+twin, what the coils did when the run ended.
+
+Teardown, whatever ended the run (its end, an error, Ctrl-C, SIGTERM): coils off over
+the link; if the link is gone, the firmware's command watchdog turns them off, and the
+twin runs on until it has (and reports when).  A ``kill -9`` or a power cut skips this
+teardown: the log on disk is then short of at most its last second (fsync period), and
+the firmware's watchdog still turns the coils off.
+"""
+from __future__ import annotations
+
+import json
+import signal
+import time
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+from .. import runlog
+from ..link import Link, LinkError
+from ..sim import RigParams
+from ..track import Calibration, Tracker, TrackerConfig
+from . import metrics, programs
+from .commander import Commander
+from .config import RunConfig, to_json
+from .session import EXTRA_COLUMNS, TRUTH_COLUMNS, Session
+
+WATCHDOG_GRACE_S = 0.1  # the twin runs this long past the watchdog before judging the coils
+
+
+class RunError(RuntimeError):
+    """A run that could not complete; the message is one line for the user."""
+
+
+class Terminated(Exception):
+    """SIGTERM: handled like Ctrl-C."""
+
+
+def _rig(cfg: RunConfig) -> RigParams:
+    if cfg.rig_seed >= 0:
+        return RigParams.sample(np.random.default_rng(cfg.rig_seed))
+    return RigParams.mismatched() if cfg.rig == "mismatched" else RigParams.nominal()
+
+
+def _out_dir(cfg: RunConfig) -> Path:
+    out = Path(cfg.out_dir or f"runs/{cfg.mode}-{datetime.now():%Y%m%d-%H%M%S}")
+    if (out / "run_log.csv").exists():
+        raise RunError(f"{out}: holds a run already (run_log.csv); choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+class LiveView:
+    """The frame with the tracked bot, its trajectory and the reference (OpenCV window)."""
+
+    def __init__(self, calibration: Calibration):
+        import cv2
+
+        self.cv2, self.cal = cv2, calibration
+        try:
+            cv2.namedWindow("ubot run", cv2.WINDOW_NORMAL)
+        except cv2.error as exc:
+            raise RunError("--view needs OpenCV with GUI support (pip install opencv-python); "
+                           "this build is headless") from exc
+        self.track, self.ref = [], []
+
+    def show(self, frame, p_um, row) -> None:
+        cv2 = self.cv2
+        img = cv2.cvtColor(frame.image, cv2.COLOR_GRAY2BGR) if frame.image.ndim == 2 else frame.image.copy()
+        self.track.append(self.cal.to_px(p_um)[0])
+        if row.get("x_ref") or row.get("y_ref"):
+            self.ref.append(self.cal.to_px([row["x_ref"], row["y_ref"]])[0])
+        for pts, colour in ((self.ref, (0, 200, 0)), (self.track[-3000:], (0, 0, 255))):
+            if len(pts) > 1:
+                cv2.polylines(img, [np.int32(pts)], False, colour, 2)
+        x, y = np.int32(self.track[-1])
+        cv2.circle(img, (int(x), int(y)), 20, (255, 0, 0), 2)
+        cv2.putText(img, f"{row['phase']} t={row['t']:.2f}s", (20, 40), cv2.FONT_HERSHEY_SIMPLEX, 1.2, (255, 255, 0), 2)
+        cv2.imshow("ubot run", img)
+        cv2.waitKey(1)
+
+
+def run(cfg: RunConfig, say=print) -> dict:
+    """Run ``cfg``; returns the report (also in ``report.json``). Raises ``RunError`` with
+    the report saved when the run failed part way."""
+    out = _out_dir(cfg)
+    runlog.atomic_write_text(out / "config.json", to_json(cfg))
+    log_path = out / "run_log.csv"
+    world = link = source = None
+    report: dict = {"config": json.loads(to_json(cfg)), "out_dir": str(out), "log": str(log_path)}
+    error: BaseException | None = None
+    session = None
+    old_term = signal.getsignal(signal.SIGTERM)
+
+    def _term(*_a):
+        raise Terminated()
+
+    signal.signal(signal.SIGTERM, _term)
+    t_wall0 = time.perf_counter()
+    try:
+        if cfg.twin:
+            from ..render import RenderConfig
+            from ..twin.world import TwinWorld
+            from .sources import TwinCamera
+
+            rig = _rig(cfg)
+            cal = Calibration.from_objective(cfg.objective)
+            d_px = 2 * rig.radius_um / cal.um_per_px
+            rcfg = RenderConfig(diameter_px=d_px)
+            cal = Calibration(um_per_px=cal.um_per_px, origin_px=(rcfg.width / 2, rcfg.height / 2))
+            world = TwinWorld(rig, seed=cfg.seed, unit_drive=cfg.amplitude, render_cfg=rcfg, calibration=cal)
+            link = Link(world.port, timeout_s=0.5, clock=world.link_clock, pump=world.link_pump)
+            source = TwinCamera(world, cfg.fps)
+            tracker_cfg = TrackerConfig(diameter_px=d_px, polarity="dark")
+            report["rig"] = {k: v for k, v in rig.__dict__.items()}
+        else:
+            from .sources import OpenCVCamera
+
+            cal = Calibration(um_per_px=cfg.um_per_px) if cfg.um_per_px > 0 else Calibration.from_objective(cfg.objective)
+            link = Link(cfg.port, baud=cfg.baud, timeout_s=0.5)
+            source = OpenCVCamera(cfg.camera)
+            tracker_cfg = TrackerConfig(diameter_px=cfg.bot_diameter_um / cal.um_per_px)
+        report["firmware"] = link.wait_ready(3.0)
+        link.set_limits(duty_limit=0.95, watchdog_ms=cfg.watchdog_ms)
+        link.off()
+
+        unplugged = {"done": cfg.twin_unplug_at_s < 0}
+        bar = None
+        if cfg.progress:
+            from tqdm import tqdm
+
+            total = (cfg.idle_steps + cfg.learn_steps + 2 * cfg.trials * cfg.run_steps) if cfg.mode == "experiment" else None
+            bar = tqdm(total=total, desc=f"ubot run {cfg.mode}", unit="frame", leave=False)
+
+        def on_frame(frame):
+            if bar is not None:
+                bar.update()
+            if not unplugged["done"] and frame.t_s >= cfg.twin_unplug_at_s:
+                world.unplug()
+                unplugged["done"] = True
+                report["twin_unplugged_at_s"] = frame.t_s
+
+        commander = Commander(link, cfg.link_timeout_s, cfg.amplitude)
+        columns = EXTRA_COLUMNS + (TRUTH_COLUMNS if cfg.twin else ())
+        with runlog.RunLogAppender(log_path, extra=columns) as log:
+            session = Session(source, Tracker(tracker_cfg), cal, commander, log, cfg.gamma_rad, cfg.lost_frames_max,
+                              on_frame=on_frame, view=LiveView(cal) if cfg.view else None)
+            session.grab()
+            try:
+                if cfg.mode == "experiment":
+                    report["experiment"] = programs.run_experiment(session, cfg, out, log_path, say=say)
+                    report["experiment"].pop("v_des_um_s", None)
+                else:
+                    report["follow"] = programs.run_follow(session, cfg)
+            finally:
+                if bar is not None:
+                    bar.close()
+    except (KeyboardInterrupt, Terminated) as exc:
+        error = exc
+    except Exception as exc:  # every failure still ends with the coils off, below
+        error = exc
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+        report["coils_off"] = _coils_off(link, world, cfg)
+        if source is not None:
+            source.close()
+        if world is not None:
+            world.close()
+    report["wall_s"] = time.perf_counter() - t_wall0
+    if session is not None:
+        report["latency"] = session.latency_summary(1e3 / cfg.fps)
+        report["lost_frames"] = session.lost_frames
+        report["link"] = {"acked": session.commander.acked, "damaged": session.commander.damaged,
+                          **link.stats} if link is not None else {}
+    if log_path.exists():
+        try:
+            log = runlog.read(log_path)
+            report["rows"] = len(log)
+            if cfg.mode == "experiment":
+                res = metrics.trial_metrics(log)
+                if res["baseline"] and res["corrected"]:
+                    report["table"] = metrics.table(res)
+                report["trials"] = {m: [{k: v for k, v in r.items() if not isinstance(v, np.ndarray)} for r in rs]
+                                    for m, rs in res.items()}
+            else:
+                report["follow_metrics"] = metrics.follow_metrics(log)
+        except runlog.RunLogError as exc:
+            report["log_error"] = str(exc)
+    if error is not None:
+        report["error"] = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
+    runlog.atomic_write_text(out / "report.json", json.dumps(report, indent=2, default=_json_default) + "\n")
+    if isinstance(error, (KeyboardInterrupt, Terminated)):
+        raise KeyboardInterrupt()
+    if error is not None:
+        raise RunError(_one_line(error, report)) from error
+    return report
+
+
+def _coils_off(link, world, cfg: RunConfig) -> dict:
+    """Turn the coils off; if the link cannot, rely on (and in the twin, check) the watchdog."""
+    res = {"by": None}
+    if link is not None:
+        try:
+            link.off()
+            res["by"] = "host"
+        except LinkError as exc:
+            res["host_error"] = str(exc)
+        finally:
+            link.off_on_close = False
+            link.close()
+    if world is not None:
+        # Run the world on until the watchdog must have acted, then look at the coils.
+        if res["by"] == "host":
+            world.advance_to(world.t_s + 0.01)
+        else:
+            last = world.last_rx_s if world.last_rx_s is not None else world.t_s
+            world.advance_to(max(world.t_s, last + cfg.watchdog_ms / 1e3 + WATCHDOG_GRACE_S))
+        res["coils_on_at_end"] = world.coils_on
+        if res["by"] is None:
+            res["by"] = "watchdog" if not world.coils_on else None
+            if world.coils_off_at_s is not None and world.last_rx_s is not None:
+                res["off_after_last_byte_s"] = world.coils_off_at_s - world.last_rx_s
+        res["last_byte_s"] = world.last_rx_s
+        res["off_at_s"] = world.coils_off_at_s
+    return res
+
+
+def _one_line(error: BaseException, report: dict) -> str:
+    msg = str(error) or type(error).__name__
+    off = report.get("coils_off", {})
+    if off.get("by") == "watchdog" and "off_after_last_byte_s" in off:
+        msg += f"; coils turned off by the firmware watchdog {1e3 * off['off_after_last_byte_s']:.0f} ms after the last byte it received"
+    elif off.get("by") == "host":
+        msg += "; coils turned off"
+    elif off.get("host_error"):
+        msg += "; could not reach the firmware to turn the coils off: its watchdog does"
+    return msg
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    return str(o)

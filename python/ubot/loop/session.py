@@ -1,0 +1,103 @@
+"""The per-frame cycle of ``ubot run``: frame → tracker → command → link → log row.
+
+``Session.act(phase, alpha, f)`` sends the command for the frame in hand, appends that
+frame's row to the run log (flushed at once, fsync'd at least every second) and takes
+the next frame.  Latency, per frame, is from the moment the frame reached the host
+(``capture``) to the moment its command was written to the serial port (``sent``): it
+covers tracking, the link check, the controller and the write, and is logged as
+``latency_ms``; ``t_host_s`` is the host's clock (Unix time, s) at capture.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .. import runlog
+from ..track import Calibration, Tracker
+from .commander import Commander
+
+
+class TrackingLost(RuntimeError):
+    """The tracker has not seen the bot for too many frames."""
+
+
+class Session:
+    def __init__(self, source, tracker: Tracker, calibration: Calibration, commander: Commander,
+                 log: runlog.RunLogAppender, gamma_rad: float, lost_frames_max: int, on_frame=None, view=None):
+        self.source = source
+        self.tracker = tracker
+        self.calibration = calibration
+        self.commander = commander
+        self.log = log
+        self.gamma_rad = float(gamma_rad)
+        self.lost_frames_max = int(lost_frames_max)
+        self.on_frame = on_frame  # called with each new frame (fault injection, progress)
+        self.view = view
+        self.has_truth = "x_true" in log.columns
+        self.latency_ms: list[float] = []
+        self.lost_frames = 0
+        self.frame = None
+        self.position_um = None
+        self.t_capture = 0.0
+        self.t_host = 0.0
+
+    def grab(self) -> None:
+        """Take frames until one shows the bot (a skipped frame re-sends the command in force)."""
+        missed = 0
+        while True:
+            frame = self.source.next()
+            self.t_capture = time.perf_counter()
+            self.t_host = time.time()
+            if self.on_frame is not None:
+                self.on_frame(frame)
+            px = self.tracker.update(frame.image)[0]
+            if np.all(np.isfinite(px)):
+                break
+            missed += 1
+            self.lost_frames += 1
+            if missed > self.lost_frames_max:
+                raise TrackingLost(f"{self.source.name}: the tracker lost the bot for {missed} frames "
+                                   f"(t={frame.t_s:.3f} s)")
+            self.commander.check(frame.t_s)
+            self.commander.repeat(frame.t_s)
+        self.frame = frame
+        self.position_um = self.calibration.to_um(px)[0]
+
+    def act(self, phase: str, alpha_rad: float, f_hz: float, **extra) -> None:
+        """Command the frame in hand, log its row, take the next frame."""
+        fr = self.frame
+        self.commander.check(fr.t_s)
+        self.commander.field(fr.t_s, alpha_rad, self.gamma_rad, f_hz)
+        latency = 1e3 * (time.perf_counter() - self.t_capture)
+        row = {"t": fr.t_s, "x": self.position_um[0], "y": self.position_um[1], "alpha": alpha_rad, "f": f_hz,
+               "gamma": self.gamma_rad, "phase": phase, "latency_ms": latency,
+               "t_host_s": self.t_host}
+        row.update({"trial": -1, "vx_des": 0.0, "vy_des": 0.0, "x_ref": 0.0, "y_ref": 0.0})
+        row.update(extra)
+        if self.has_truth:
+            row["x_true"], row["y_true"] = fr.truth_um
+        self.log.append(**row)
+        self.latency_ms.append(latency)
+        if self.view is not None:
+            self.view.show(fr, self.position_um, row)
+        self.grab()
+
+    def latency_summary(self, frame_budget_ms: float) -> dict:
+        lat = np.asarray(self.latency_ms)
+        if not len(lat):
+            return {"frames": 0}
+        q = np.percentile(lat, [50, 90, 99, 99.9])
+        return {
+            "frames": int(len(lat)),
+            "p50_ms": float(q[0]), "p90_ms": float(q[1]), "p99_ms": float(q[2]), "p999_ms": float(q[3]),
+            "max_ms": float(lat.max()), "mean_ms": float(lat.mean()),
+            "frame_budget_ms": float(frame_budget_ms),
+            "p99_share_of_budget": float(q[2] / frame_budget_ms) if frame_budget_ms > 0 else math.nan,
+            "over_budget_frames": int((lat > frame_budget_ms).sum()),
+        }
+
+
+EXTRA_COLUMNS = ("trial", "vx_des", "vy_des", "x_ref", "y_ref", "latency_ms", "t_host_s")
+TRUTH_COLUMNS = ("x_true", "y_true")

@@ -1,0 +1,177 @@
+"""`ubot run --twin`: the real firmware in simavr drives the simulated rig in the loop.
+
+Runs the CLI as a user would (a subprocess), on small experiments: a few hundred frames
+each, 20-60 s of wall time.
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ubot
+from ubot import runlog
+
+REPO = Path(__file__).resolve().parents[2]
+SMALL = ["--twin", "--idle-steps", "30", "--learn-steps", "240", "--sweeps", "1", "--run-steps", "45", "--quiet"]
+
+
+def _env():
+    env = dict(os.environ)
+    if str(REPO / "python" / "ubot") in ubot.__path__:  # conftest: the installed copy is stale
+        env["PYTHONPATH"] = str(REPO / "python")
+    return env
+
+
+def _ubot(*args, timeout=900, **kw):
+    return subprocess.run([sys.executable, "-m", "ubot.cli", *map(str, args)], capture_output=True, text=True,
+                          env=_env(), timeout=timeout, **kw)
+
+
+@pytest.fixture(scope="module")
+def experiment(fw_build, tmp_path_factory):
+    out = tmp_path_factory.mktemp("twin") / "exp"
+    r = _ubot("run", "experiment", *SMALL, "--out", out)
+    return out, r
+
+
+def test_experiment_runs_through_the_whole_chain(experiment):
+    out, r = experiment
+    assert r.returncode == 0, r.stderr
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["twin"] is True and cfg["learn_steps"] == 240 and cfg["mode"] == "experiment"
+    log = runlog.read(out / "run_log.csv")
+    for phase in ("idle", "learn", "baseline", "corrected"):
+        assert log.phase_mask(phase).any(), phase
+    # tracked positions (synthetic microscope + real tracker) against the plant's truth
+    err = np.hypot(log.x - log.extra["x_true"], log.y - log.extra["y_true"])
+    assert np.median(err) < 0.05 and err.max() < 0.3
+    # the firmware's duties really roll the bot: learn-phase speed ≈ the rig's a0·f (3.3 µm × 10 Hz)
+    learn = np.flatnonzero(log.phase_mask("learn") & (log.f > 0))[5:-1]
+    v = np.hypot(np.diff(log.extra["x_true"])[learn], np.diff(log.extra["y_true"])[learn]) / np.diff(log.t)[learn]
+    assert 28 < np.median(v) < 38
+    assert np.all(log.extra["latency_ms"] > 0)
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["coils_off"]["by"] == "host" and rep["coils_off"]["coils_on_at_end"] is False
+    assert rep["latency"]["frames"] == len(log) and rep["latency"]["p99_ms"] > 0
+    assert rep["link"]["acked"] >= len(log) - 2
+    # the learned model corrects the largest error of the uncorrected controller
+    assert rep["table"]["median_vx_error_um_s"]["improvement_pct"] > 20
+    assert "Median |vx| error" in r.stdout and "latency capture->sent" in r.stdout
+
+
+def test_the_log_trains_a_model(experiment, tmp_path):
+    out, _ = experiment
+    r = _ubot("train", out / "run_log.csv", "-o", tmp_path / "m.json")
+    assert r.returncode == 0, r.stderr
+    saved = json.loads((out / "model.json").read_text())
+    again = json.loads((tmp_path / "m.json").read_text())
+    assert again["a0_hat_um"] == pytest.approx(saved["a0_hat_um"], rel=1e-9)
+
+
+def test_an_existing_run_is_never_overwritten(experiment):
+    out, _ = experiment
+    before = (out / "run_log.csv").read_bytes()
+    r = _ubot("run", "experiment", *SMALL, "--out", out)
+    assert r.returncode == 1 and "holds a run already" in r.stderr
+    assert (out / "run_log.csv").read_bytes() == before
+
+
+def _children(pid):
+    try:
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def test_sigkill_mid_experiment_leaves_a_readable_log_at_most_a_second_short(fw_build, tmp_path):
+    out = tmp_path / "killed"
+    args = [sys.executable, "-m", "ubot.cli", "run", "experiment", "--twin", "--idle-steps", "30",
+            "--learn-steps", "3000", "--quiet", "--out", str(out)]
+    p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env())
+    log_path = out / "run_log.csv"
+    deadline = time.monotonic() + 300
+    try:
+        while time.monotonic() < deadline:
+            if log_path.exists() and log_path.read_bytes().count(b"\n") > 150:  # well into the learning sweep
+                break
+            assert p.poll() is None, p.stderr.read().decode()
+            time.sleep(0.05)
+        else:
+            pytest.fail("the run did not get going")
+        emulators = _children(p.pid)
+        time.sleep(0.37)
+        t_kill = time.time()
+        p.send_signal(signal.SIGKILL)
+        p.wait(10)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    log = runlog.read(log_path)
+    assert log.phase_mask("learn").sum() > 100
+    assert log.extra["t_host_s"][-1] >= t_kill - 1.0  # at most the last second is missing
+    # the emulated firmware died with its host (PR_SET_PDEATHSIG)
+    for pid in emulators:
+        for _ in range(100):
+            if not Path(f"/proc/{pid}").exists():
+                break
+            time.sleep(0.05)
+        assert not Path(f"/proc/{pid}").exists()
+    r = _ubot("train", log_path, "-o", tmp_path / "m.json")
+    assert r.returncode == 0, r.stderr
+
+
+def test_a_cut_serial_line_stops_the_run_and_the_watchdog_turns_the_coils_off(fw_build, tmp_path):
+    out = tmp_path / "unplugged"
+    r = _ubot("run", "experiment", *SMALL, "--watchdog-ms", "300", "--twin-unplug-at-s", "3.0", "--out", out)
+    assert r.returncode == 1
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ubot run: error: no answer from the firmware"), r.stderr
+    assert "watchdog" in err[0]
+    rep = json.loads((out / "report.json").read_text())
+    off = rep["coils_off"]
+    assert off["by"] == "watchdog" and off["coils_on_at_end"] is False
+    # the firmware's 300 ms command watchdog (it trips past 300 ms on a 1 ms clock), not the host
+    assert 0.300 < off["off_after_last_byte_s"] <= 0.306
+    log = runlog.read(out / "run_log.csv")
+    assert 3.0 <= log.t[-1] <= 3.0 + 0.25 + 0.1  # stopped within the link timeout of the cut
+
+
+def test_follow_a_square_closed_loop_beats_open_loop(experiment, tmp_path):
+    # With the learned model the path is traced at the bot's learned speed; what is left
+    # open loop (drift error, GP residual, noise) adds up, and the feedback removes it.
+    model = experiment[0] / "model.json"
+    rms = {}
+    for gain in (0.0, 3.0):
+        out = tmp_path / f"follow-{gain}"
+        r = _ubot("run", "follow", "--twin", "--path", "square", "--path-size-um", "40", "--model", model,
+                  "--feedback-gain-per-s", gain, "--quiet", "--out", out)
+        assert r.returncode == 0, r.stderr
+        rep = json.loads((out / "report.json").read_text())
+        assert rep["follow"]["reference"] == "square" and rep["follow"]["method"] == "corrected"
+        assert runlog.read(out / "run_log.csv").phase_mask("follow").sum() > 100
+        rms[gain] = rep["follow_metrics"]["rms_error_um"]
+    assert rms[3.0] < 0.7 * rms[0.0], rms
+
+
+def test_emulator_lockstep_holds_time_still_between_runs(fw_build):
+    from ubot.firmware_cli import Emulator
+
+    with Emulator.start(elf=fw_build / "avr" / "ubot_fw.elf", emulator=fw_build / "ubot_emu", speed=0) as emu:
+        emu.stream(4)
+        c0 = emu.lockstep(True)
+        time.sleep(0.3)
+        assert emu.cycle() == c0  # paused: no emulated time passes
+        r = emu.run_until(c0 + 160_000)  # 10 ms
+        assert r["cycle"] >= c0 + 160_000 and r["cycle"] - (c0 + 160_000) < 200
+        n = len(r["samples"])
+        assert 23 <= n <= 27  # 100 synthesis ticks in 10 ms, every 4th kept
+        assert emu.drain()["samples"] == []
+        emu.lockstep(False)
+        time.sleep(0.3)
+        assert emu.cycle() > r["cycle"]
