@@ -45,6 +45,8 @@ class DemoConfig:
     free_f: bool = False  # the paper's future work: learn at several f, solve for (α, f)
     progress: bool = True
     figures: bool = True
+    twin: bool = False  # also run the experiment through the whole chain (ubot run --twin)
+    twin_trials: int = 3  # trials per controller in the twin (each is 10 s of emulated firmware)
 
 
 REFERENCES = ("circle", "scurve", "line")
@@ -86,6 +88,10 @@ def run(**kwargs) -> dict:
         raise ValueError(f"unknown reference {cfg.reference!r}: choose one of {', '.join(REFERENCES)}")
     if cfg.trials < 1 or cfg.run_steps < 2 or cfg.learn_steps < 10 or cfg.idle_steps < 2:
         raise ValueError("demo: trials >= 1, run_steps >= 2, learn_steps >= 10 and idle_steps >= 2 are needed")
+    if cfg.twin and (cfg.free_f or cfg.kappa):
+        raise ValueError("demo --twin runs the paper's fixed-f protocol: it takes neither --free-f nor --kappa")
+    if cfg.twin and cfg.twin_trials < 1:
+        raise ValueError("demo: twin_trials >= 1 is needed")
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     timings = {}
@@ -174,12 +180,53 @@ def run(**kwargs) -> dict:
         "rig": asdict(rig),
         "timings": timings,
     }
+    if cfg.twin:
+        metrics["twin"] = _run_twin(cfg, out, table)
     if cfg.figures:
         from . import report
 
         metrics["figures"] = report.write_demo_report(out, cfg, metrics, model, p_des, v_des, results, logs0, learn_log)
     runlog.atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     return metrics
+
+
+def _run_twin(cfg: DemoConfig, out: Path, sim_table: dict) -> dict:
+    """The same experiment through the whole chain: firmware in simavr, coil plant,
+    synthetic microscope, tracker, C++ core (``ubot run experiment --twin``)."""
+    from .loop.config import resolve
+    from .loop.run import run as run_loop
+
+    twin_out = out / "twin"
+    if (twin_out / "run_log.csv").exists():
+        # a report folder is rewritten by each demo; the twin's recording is kept aside
+        twin_out.rename(out / f"twin-{time.strftime('%Y%m%d-%H%M%S')}")
+    run_cfg = resolve(overrides={
+        "mode": "experiment", "twin": True, "out_dir": str(twin_out), "seed": cfg.seed, "trials": cfg.twin_trials,
+        "idle_steps": cfg.idle_steps, "learn_steps": cfg.learn_steps, "sweeps": cfg.sweeps,
+        "run_steps": cfg.run_steps, "f_hz": cfg.f_hz, "reference": cfg.reference,
+        "rig_seed": -1 if cfg.rig_seed is None else cfg.rig_seed, "progress": cfg.progress,
+    })
+    t0 = time.perf_counter()
+    rep = run_loop(run_cfg, say=lambda m: None)
+    diff = {k: rep["table"][k]["improvement_pct"] - sim_table[k]["improvement_pct"] for k in sim_table}
+    return {"table": rep["table"], "improvement_difference_pp": diff, "latency": rep.get("latency"),
+            "coils_off": rep.get("coils_off"), "log": rep["log"], "wall_s": time.perf_counter() - t0,
+            "trials": cfg.twin_trials}
+
+
+def format_twin(metrics: dict) -> str:
+    """The twin's table and how far its improvements are from the simulation's."""
+    tw = metrics["twin"]
+    lines = [f"Digital twin (firmware in simavr, {tw['trials']} trials per controller):",
+             format_table({"table": tw["table"]}),
+             "Improvement, twin minus simulation: " + ", ".join(
+                 f"{name} {tw['improvement_difference_pp'][k]:+.1f} pp" for name, k in
+                 (("final", "final_position_error_um"), ("|vx|", "median_vx_error_um_s"), ("|vy|", "median_vy_error_um_s")))]
+    lat = tw.get("latency") or {}
+    if lat.get("frames"):
+        lines.append(f"loop latency capture->sent: p50 {lat['p50_ms']:.2f} ms, p99 {lat['p99_ms']:.2f} ms, "
+                     f"max {lat['max_ms']:.2f} ms over {lat['frames']} frames (budget {lat['frame_budget_ms']:.1f} ms)")
+    return "\n".join(lines)
 
 
 def format_table(metrics: dict) -> str:
