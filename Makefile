@@ -15,7 +15,8 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 PY_SOURCES := $(shell find python cpp_core -type f \( -name '*.py' -o -name '*.pyi' -o -name '*.cpp' -o -name '*.hpp' -o -name 'CMakeLists.txt' \) 2>/dev/null)
 
-.PHONY: all setup deps demo test test-python test-cpp test-cpp-asan bench clean
+# demo-twin: the same experiment through the whole chain (firmware in simavr, ~10 min)
+.PHONY: all setup deps demo demo-twin test test-python test-cpp test-cpp-asan bench clean
 all: setup
 
 deps: .stamp-apt
@@ -43,6 +44,9 @@ setup: .stamp-install
 
 demo: setup
 	$(VENV)/bin/ubot demo
+
+demo-twin: setup firmware-build
+	$(VENV)/bin/ubot demo --twin
 
 test: setup test-python test-cpp test-cpp-asan firmware-test
 

@@ -175,3 +175,27 @@ def test_emulator_lockstep_holds_time_still_between_runs(fw_build):
         emu.lockstep(False)
         time.sleep(0.3)
         assert emu.cycle() > r["cycle"]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_and_sigterm_end_the_run_with_the_coils_off(fw_build, tmp_path, sig):
+    out = tmp_path / "stopped"
+    p = subprocess.Popen([sys.executable, "-m", "ubot.cli", "run", "experiment", *SMALL, "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            log = out / "run_log.csv"
+            if log.exists() and log.read_bytes().count(b"\n") > 60:  # the learning sweep is on
+                break
+            time.sleep(0.05)
+        p.send_signal(sig)
+        _, stderr = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, stderr
+    assert "interrupted; coils off" in stderr
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["coils_off"]["by"] == "host" and rep["coils_off"]["coils_on_at_end"] is False
+    assert runlog.read(out / "run_log.csv").phase_mask("learn").any()

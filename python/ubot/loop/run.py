@@ -58,10 +58,10 @@ def _out_dir(cfg: RunConfig) -> Path:
 class LiveView:
     """The frame with the tracked bot, its trajectory and the reference (OpenCV window)."""
 
-    def __init__(self, calibration: Calibration):
+    def __init__(self):
         import cv2
 
-        self.cv2, self.cal = cv2, calibration
+        self.cv2, self.cal = cv2, None
         try:
             cv2.namedWindow("ubot run", cv2.WINDOW_NORMAL)
         except cv2.error as exc:
@@ -103,6 +103,7 @@ def run(cfg: RunConfig, say=print) -> dict:
     signal.signal(signal.SIGTERM, _term)
     t_wall0 = time.perf_counter()
     try:
+        view = LiveView() if cfg.view else None  # before anything starts: a headless OpenCV refuses
         if cfg.twin:
             from ..render import RenderConfig
             from ..twin.world import TwinWorld
@@ -123,7 +124,7 @@ def run(cfg: RunConfig, say=print) -> dict:
 
             cal = Calibration(um_per_px=cfg.um_per_px) if cfg.um_per_px > 0 else Calibration.from_objective(cfg.objective)
             link = Link(cfg.port, baud=cfg.baud, timeout_s=0.5)
-            source = OpenCVCamera(cfg.camera)
+            source = OpenCVCamera(cfg.camera, cfg.fps)
             tracker_cfg = TrackerConfig(diameter_px=cfg.bot_diameter_um / cal.um_per_px)
         report["firmware"] = link.wait_ready(3.0)
         link.set_limits(duty_limit=0.95, watchdog_ms=cfg.watchdog_ms)
@@ -149,7 +150,9 @@ def run(cfg: RunConfig, say=print) -> dict:
         columns = EXTRA_COLUMNS + (TRUTH_COLUMNS if cfg.twin else ())
         with runlog.RunLogAppender(log_path, extra=columns) as log:
             session = Session(source, Tracker(tracker_cfg), cal, commander, log, cfg.gamma_rad, cfg.lost_frames_max,
-                              on_frame=on_frame, view=LiveView(cal) if cfg.view else None)
+                              on_frame=on_frame, view=view)
+            if view is not None:
+                view.cal = cal
             session.grab()
             try:
                 if cfg.mode == "experiment":

@@ -41,24 +41,40 @@ class TwinCamera:
 
 
 class OpenCVCamera:
-    """A camera (index) or video source through OpenCV; time = host monotonic clock."""
+    """A camera (index) or a video file / stream through OpenCV; time = host monotonic clock.
 
-    def __init__(self, source: str):
+    A camera delivers frames at its own rate. A video file is paced to its frame rate
+    (``fps`` if it reports none), so a recording replays as a camera would deliver it.
+    """
+
+    def __init__(self, source: str, fps: float = 30.0):
         self.name = f"camera {source}"
         arg = int(source) if source.isdigit() else source
         self.cap = cv2.VideoCapture(arg)
         if not self.cap.isOpened():
             raise SourceError(f"{self.name}: cannot open (OpenCV VideoCapture)")
+        self.is_file = not source.isdigit() and "://" not in source
+        rate = self.cap.get(cv2.CAP_PROP_FPS) if self.is_file else 0.0
+        self.period_s = 1.0 / (rate if rate and rate > 0 else fps)
         self._t0 = time.monotonic()
+        self._frames = 0
 
     def next(self) -> Frame:
+        if self.is_file:
+            wait = self._t0 + self._frames * self.period_s - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
         ok, img = self.cap.read()
         t = time.monotonic() - self._t0
         if not ok or img is None:
             raise SourceError(f"{self.name}: no frame (camera unplugged or end of video)")
+        self._frames += 1
         return Frame(t, img)
 
     def resync(self) -> None:
+        if self.is_file:  # a recording has no stale frames; the clock moves on
+            self._frames = int((time.monotonic() - self._t0) / self.period_s)
+            return
         # Drop what the driver buffered while the loop was busy.
         for _ in range(5):
             self.cap.grab()
