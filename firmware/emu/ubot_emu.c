@@ -553,6 +553,7 @@ static int handle_line(const char *s)
     run_pending = 0;
     fprintf(side, "{\"ok\": true, \"cycle\": %llu}\n", (unsigned long long)avr->cycle);
   } else if (sscanf(s, "run_until %llu", &c) == 1 && lockstep) {
+    if (run_pending) cmd_drain(); /* one reply per command, even for a superseded run */
     run_target = c;
     if (avr->cycle >= run_target) cmd_drain(); /* already there */
     else run_pending = 1;                       /* replies when it gets there */
@@ -701,12 +702,12 @@ int main(int argc, char **argv)
   for (;;) {
     if (lockstep && avr->cycle >= run_target) {
       /* The twin's clock stops here until the next run_until. */
+      pty_service(); /* bytes the firmware sent reach the pty before the host hears the clock stopped */
       if (run_pending) {
         run_pending = 0;
         cmd_drain();
         fflush(side);
       }
-      pty_service();
       struct pollfd p = {0, POLLIN, 0};
       poll(&p, 1, 100);
       if (service_stdin()) break;

@@ -65,6 +65,7 @@ class Emulator:
         self.info = info
         self.port: str = info["pty"]
         self.freq_hz: int = int(info.get("freq_hz", 16000000))
+        self.broken: Optional[str] = None  # after a timed-out command, replies can no longer be matched
 
     @classmethod
     def start(cls, elf: Optional[os.PathLike] = None, emulator: Optional[os.PathLike] = None,
@@ -80,7 +81,10 @@ class Emulator:
         cmd = [str(emu), "--elf", str(fw), "--speed", repr(float(speed)), "--isr-vector", str(int(isr_vector))]
         if probe:
             cmd += ["--probe", probe]
+        # Own session: a Ctrl-C at the terminal is for the host, which then still needs the
+        # emulated firmware to turn the coils off (the emulator dies with its parent anyway).
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                start_new_session=True,
                                 text=True, bufsize=1)
         try:
             line = cls._readline(proc, startup_timeout_s)
@@ -112,13 +116,19 @@ class Emulator:
         """Send one side-channel command, return its JSON reply."""
         if self.proc.poll() is not None:
             raise EmulatorError("emulator is not running (code %s)" % self.proc.returncode)
+        if self.broken:
+            raise EmulatorError("emulator side channel out of step since: %s" % self.broken)
         assert self.proc.stdin is not None
         try:
             self.proc.stdin.write(text + "\n")
             self.proc.stdin.flush()
         except BrokenPipeError as exc:
             raise EmulatorError("emulator side channel closed") from exc
-        return json.loads(self._readline(self.proc, timeout_s))
+        try:
+            return json.loads(self._readline(self.proc, timeout_s))
+        except EmulatorError as exc:
+            self.broken = "%s (%s)" % (text, exc)
+            raise
 
     def coils(self) -> Dict[str, Any]:
         return self.command("coils")

@@ -16,6 +16,7 @@ All commands are idempotent, so a retry after a lost reply is safe.
 """
 from __future__ import annotations
 
+import termios
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
@@ -24,6 +25,10 @@ import serial
 from . import protocol as P
 
 __all__ = ["Link", "LinkError", "LinkTimeout", "NakError"]
+
+# What a vanished port raises: pyserial's termios calls (flush, reset_input_buffer) give
+# termios.error, which is neither an OSError nor a SerialException.
+PORT_ERRORS = (serial.SerialException, OSError, termios.error)
 
 TRANSPORT_ERRORS = {P.ERRORS[n] for n in ("CRC", "FRAMING", "TOO_SHORT", "TOO_LONG")}
 
@@ -104,7 +109,7 @@ class Link:
         try:
             if self._ser is not None:
                 self._ser.close()
-        except (serial.SerialException, OSError):
+        except PORT_ERRORS:
             pass
         self.stats["reconnects"] += 1
         self._open()
@@ -159,7 +164,7 @@ class Link:
                 self._ser.flush()
                 self.stats["sent"] += 1
                 kind, reply = self._read_reply(seq, self.clock() + self.timeout_s)
-            except (serial.SerialException, OSError) as exc:
+            except PORT_ERRORS as exc:
                 last = "port error: %s" % exc
                 if self.port_name is None:
                     raise LinkError(last) from exc
@@ -185,9 +190,11 @@ class Link:
         if self._ser is None:
             raise LinkError("link is closed")
         try:
+            # pyserial writes straight to the OS; no flush(): its tcdrain would wait for
+            # the bytes to leave the UART (~2 ms per frame at 115200 baud) in the loop's
+            # latency, and the firmware's ACK says they arrived anyway.
             self._ser.write(b"\x00" + frame)
-            self._ser.flush()
-        except (serial.SerialException, OSError) as exc:
+        except PORT_ERRORS as exc:
             raise LinkError("port error: %s" % exc) from exc
         self.stats["sent"] += 1
         return seq
@@ -200,7 +207,7 @@ class Link:
         try:
             n = self._ser.in_waiting
             data = self._ser.read(n) if n > 0 else b""
-        except (serial.SerialException, OSError) as exc:
+        except PORT_ERRORS as exc:
             raise LinkError("port error: %s" % exc) from exc
         for enc in self._reader.feed(data):
             try:
@@ -296,10 +303,12 @@ class Link:
         if self.off_on_close:
             try:
                 self.off()
-            except (LinkError, serial.SerialException, OSError):
+            except (LinkError,) + PORT_ERRORS:
                 pass
         try:
             self._ser.close()
+        except PORT_ERRORS:
+            pass
         finally:
             self._ser = None
 
