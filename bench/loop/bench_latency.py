@@ -4,7 +4,7 @@ Runs `ubot run follow --twin` (a closed-loop circle, the C++ core steering) and 
 the latency distribution against the frame budget, and how fast the twin ran. The
 emulator's execution is not in the latency: the twin's clock stops while the host works.
 
-    .venv/bin/python bench/loop/bench_latency.py [--seconds 20]
+    .venv/bin/python bench/loop/bench_latency.py [--size-um 120] [--gain 3]
 """
 import argparse
 import tempfile

@@ -39,6 +39,9 @@ def cmd_demo(args) -> int:
     )
     print(demo.format_table(metrics))
     if args.twin:
+        if "error" in metrics["twin"]:
+            print(f"ubot demo: error: twin: {metrics['twin']['error']}", file=sys.stderr)
+            return 1
         print(demo.format_twin(metrics))
     print(f"report: {Path(args.out) / 'report.html'}  (training {metrics['timings']['train_s']:.1f} s, "
           f"total {metrics['timings']['total_s']:.1f} s)")

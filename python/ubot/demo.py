@@ -180,13 +180,19 @@ def run(**kwargs) -> dict:
         "rig": asdict(rig),
         "timings": timings,
     }
-    if cfg.twin:
-        metrics["twin"] = _run_twin(cfg, out, table)
     if cfg.figures:
         from . import report
 
         metrics["figures"] = report.write_demo_report(out, cfg, metrics, model, p_des, v_des, results, logs0, learn_log)
     runlog.atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    if cfg.twin:  # after the simulation's results are safe on disk
+        from .loop.run import RunError
+
+        try:
+            metrics["twin"] = _run_twin(cfg, out, table)
+        except RunError as exc:
+            metrics["twin"] = {"error": str(exc)}
+        runlog.atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     return metrics
 
 
@@ -194,6 +200,7 @@ def _run_twin(cfg: DemoConfig, out: Path, sim_table: dict) -> dict:
     """The same experiment through the whole chain: firmware in simavr, coil plant,
     synthetic microscope, tracker, C++ core (``ubot run experiment --twin``)."""
     from .loop.config import resolve
+    from .loop.run import RunError
     from .loop.run import run as run_loop
 
     twin_out = out / "twin"
@@ -208,6 +215,8 @@ def _run_twin(cfg: DemoConfig, out: Path, sim_table: dict) -> dict:
     })
     t0 = time.perf_counter()
     rep = run_loop(run_cfg, say=lambda m: None)
+    if "table" not in rep:
+        raise RunError(f"{rep['log']}: the twin run has no complete baseline and corrected trials")
     diff = {k: rep["table"][k]["improvement_pct"] - sim_table[k]["improvement_pct"] for k in sim_table}
     return {"table": rep["table"], "improvement_difference_pp": diff, "latency": rep.get("latency"),
             "coils_off": rep.get("coils_off"), "log": rep["log"], "wall_s": time.perf_counter() - t0,

@@ -55,8 +55,8 @@ def test_experiment_runs_through_the_whole_chain(experiment):
     learn = np.flatnonzero(log.phase_mask("learn") & (log.f > 0))[5:-1]
     v = np.hypot(np.diff(log.extra["x_true"])[learn], np.diff(log.extra["y_true"])[learn]) / np.diff(log.t)[learn]
     assert 28 < np.median(v) < 38
-    assert np.all(log.extra["latency_ms"] > 0)
     rep = json.loads((out / "report.json").read_text())
+    assert rep["latency"]["p99_ms"] == pytest.approx(np.percentile(log.extra["latency_ms"], 99))
     assert rep["coils_off"]["by"] == "host" and rep["coils_off"]["coils_on_at_end"] is False
     assert rep["latency"]["frames"] == len(log) and rep["latency"]["p99_ms"] > 0
     assert rep["link"]["acked"] >= len(log) - 2
@@ -105,6 +105,7 @@ def test_sigkill_mid_experiment_leaves_a_readable_log_at_most_a_second_short(fw_
         else:
             pytest.fail("the run did not get going")
         emulators = _children(p.pid)
+        assert emulators, "the run's emulator process was not found"
         time.sleep(0.37)
         t_kill = time.time()
         p.send_signal(signal.SIGKILL)
@@ -165,6 +166,7 @@ def test_emulator_lockstep_holds_time_still_between_runs(fw_build):
     with Emulator.start(elf=fw_build / "avr" / "ubot_fw.elf", emulator=fw_build / "ubot_emu", speed=0) as emu:
         emu.stream(4)
         c0 = emu.lockstep(True)
+        emu.drain()  # what the stream kept before the clock stopped
         time.sleep(0.3)
         assert emu.cycle() == c0  # paused: no emulated time passes
         r = emu.run_until(c0 + 160_000)  # 10 ms
@@ -180,8 +182,10 @@ def test_emulator_lockstep_holds_time_still_between_runs(fw_build):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_and_sigterm_end_the_run_with_the_coils_off(fw_build, tmp_path, sig):
     out = tmp_path / "stopped"
+    # its own process group, signalled as a whole: what a Ctrl-C at a terminal does
     p = subprocess.Popen([sys.executable, "-m", "ubot.cli", "run", "experiment", *SMALL, "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
+                         start_new_session=True)
     try:
         deadline = time.monotonic() + 300
         while time.monotonic() < deadline:
@@ -189,7 +193,7 @@ def test_ctrl_c_and_sigterm_end_the_run_with_the_coils_off(fw_build, tmp_path, s
             if log.exists() and log.read_bytes().count(b"\n") > 60:  # the learning sweep is on
                 break
             time.sleep(0.05)
-        p.send_signal(sig)
+        os.killpg(p.pid, sig)
         _, stderr = p.communicate(timeout=120)
     finally:
         if p.poll() is None:
@@ -199,3 +203,11 @@ def test_ctrl_c_and_sigterm_end_the_run_with_the_coils_off(fw_build, tmp_path, s
     rep = json.loads((out / "report.json").read_text())
     assert rep["coils_off"]["by"] == "host" and rep["coils_off"]["coils_on_at_end"] is False
     assert runlog.read(out / "run_log.csv").phase_mask("learn").any()
+
+
+def test_a_cut_line_while_idle_reports_the_coils_were_off(fw_build, tmp_path):
+    out = tmp_path / "unplugged-idle"
+    r = _ubot("run", "experiment", *SMALL, "--twin-unplug-at-s", "0.3", "--out", out)
+    assert r.returncode == 1 and "no answer from the firmware" in r.stderr and "the coils were off" in r.stderr
+    off = json.loads((out / "report.json").read_text())["coils_off"]
+    assert off["by"] == "already off" and off["coils_on_at_end"] is False

@@ -29,7 +29,7 @@ def _mean_velocity(plant, alpha, f, amplitude, settle_s=0.5, span_s=2.0):
 def test_synchronous_rolling_matches_the_mean_model(alpha, f_hz):
     rig = _quiet(RigParams.mismatched())
     v = _mean_velocity(CoilPlant(rig, unit_drive=0.8, seed=1), alpha, f_hz, 0.8)
-    np.testing.assert_allclose(v, rolling_velocity(alpha, math.pi / 2, f_hz, rig), atol=0.05)
+    np.testing.assert_allclose(v, rolling_velocity(alpha, math.pi / 2, f_hz, rig), atol=1e-6)
 
 
 def test_above_step_out_the_dipole_slips_and_the_bot_slows():

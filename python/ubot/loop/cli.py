@@ -40,7 +40,7 @@ def add_commands(sub) -> None:
 
 
 def cmd_run(args) -> int:
-    from .run import RunError, run
+    from .run import Interrupted, RunError, run
 
     overrides = {k: v for k, v in vars(args).items() if k not in ("func", "command", "config", "quiet")}
     if args.quiet:
@@ -52,8 +52,10 @@ def cmd_run(args) -> int:
         return EXIT_USAGE
     try:
         report = run(cfg, say=lambda m: print(m, file=sys.stderr))
-    except KeyboardInterrupt:
-        print("ubot run: interrupted; coils off", file=sys.stderr)
+    except Interrupted as exc:
+        how = exc.coils_off.get("by")
+        print("ubot run: interrupted; " + ("coils off" if how else "could not turn the coils off: the firmware's "
+                                           "command watchdog does"), file=sys.stderr)
         return EXIT_INTERRUPTED
     except RunError as exc:
         print(f"ubot run: error: {exc}", file=sys.stderr)

@@ -16,6 +16,7 @@ MODES = ("experiment", "follow")
 SHAPES = ("line", "circle", "figure8", "square")
 EXPERIMENT_REFERENCES = ("circle", "scurve", "line")
 RIGS = ("mismatched", "nominal")
+F_LIMIT_HZ = 50.0  # the frequency limit ubot run sets in the firmware (SET_LIMITS f_max)
 METHODS = ("corrected", "baseline")
 
 
@@ -146,6 +147,8 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
     for key in positive:
         if not getattr(cfg, key) > 0:
             bad(key, "must be > 0")
+    if cfg.f_hz * 1.5 > F_LIMIT_HZ:
+        bad("f_hz", f"must be <= {F_LIMIT_HZ / 1.5:.1f} Hz (the firmware's {F_LIMIT_HZ:g} Hz limit, with room for vary_f)")
     if not 0 < cfg.amplitude <= 0.95:
         bad("amplitude", "must be in (0, 0.95] (the firmware's duty ceiling)")
     if not 100 <= cfg.watchdog_ms <= 10000:

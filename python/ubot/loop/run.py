@@ -5,11 +5,12 @@ first), ``run_log.csv`` (one row per frame, as it happens), ``model.json`` (expe
 and at the end ``report.json`` with the metrics, the latency distribution and, in the
 twin, what the coils did when the run ended.
 
-Teardown, whatever ended the run (its end, an error, Ctrl-C, SIGTERM): coils off over
+Teardown, whatever ended the run (its end, an error, Ctrl-C, SIGTERM, SIGHUP): coils off over
 the link; if the link is gone, the firmware's command watchdog turns them off, and the
-twin runs on until it has (and reports when).  A ``kill -9`` or a power cut skips this
-teardown: the log on disk is then short of at most its last second (fsync period), and
-the firmware's watchdog still turns the coils off.
+twin runs on until it has (and reports when).  Stop signals are ignored during this
+teardown.  A ``kill -9`` skips it: the log loses nothing (every row is flushed), a power
+cut at most its last second (fsync period), and the firmware's watchdog still turns the
+coils off.
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ from ..sim import RigParams
 from ..track import Calibration, Tracker, TrackerConfig
 from . import metrics, programs
 from .commander import Commander
-from .config import RunConfig, to_json
+from .config import F_LIMIT_HZ, RunConfig, to_json
 from .session import EXTRA_COLUMNS, TRUTH_COLUMNS, Session
 
 WATCHDOG_GRACE_S = 0.1  # the twin runs this long past the watchdog before judging the coils
@@ -38,7 +39,18 @@ class RunError(RuntimeError):
 
 
 class Terminated(Exception):
-    """SIGTERM: handled like Ctrl-C."""
+    """SIGTERM or SIGHUP: handled like Ctrl-C."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was stopped by Ctrl-C, SIGTERM or SIGHUP; ``coils_off`` says how they went off."""
+
+    def __init__(self, coils_off: dict):
+        super().__init__("interrupted")
+        self.coils_off = coils_off
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 def _rig(cfg: RunConfig) -> RigParams:
@@ -95,12 +107,13 @@ def run(cfg: RunConfig, say=print) -> dict:
     report: dict = {"config": json.loads(to_json(cfg)), "out_dir": str(out), "log": str(log_path)}
     error: BaseException | None = None
     session = None
-    old_term = signal.getsignal(signal.SIGTERM)
+    old_handlers = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
 
     def _term(*_a):
         raise Terminated()
 
     signal.signal(signal.SIGTERM, _term)
+    signal.signal(signal.SIGHUP, _term)
     t_wall0 = time.perf_counter()
     try:
         view = LiveView() if cfg.view else None  # before anything starts: a headless OpenCV refuses
@@ -127,7 +140,7 @@ def run(cfg: RunConfig, say=print) -> dict:
             source = OpenCVCamera(cfg.camera, cfg.fps)
             tracker_cfg = TrackerConfig(diameter_px=cfg.bot_diameter_um / cal.um_per_px)
         report["firmware"] = link.wait_ready(3.0)
-        link.set_limits(duty_limit=0.95, watchdog_ms=cfg.watchdog_ms)
+        link.set_limits(duty_limit=0.95, watchdog_ms=cfg.watchdog_ms, f_max_hz=F_LIMIT_HZ)
         link.off()
 
         unplugged = {"done": cfg.twin_unplug_at_s < 0}
@@ -168,12 +181,21 @@ def run(cfg: RunConfig, say=print) -> dict:
     except Exception as exc:  # every failure still ends with the coils off, below
         error = exc
     finally:
-        signal.signal(signal.SIGTERM, old_term)
-        report["coils_off"] = _coils_off(link, world, cfg)
-        if source is not None:
-            source.close()
-        if world is not None:
-            world.close()
+        # A second Ctrl-C (or a SIGTERM) must not cut short turning the coils off.
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
+        try:
+            report["coils_off"] = _coils_off(link, world, cfg)
+        except Exception as exc:  # noqa: BLE001 - report it, and still close the rest
+            report["coils_off"] = {"by": None, "teardown_error": f"{type(exc).__name__}: {exc}"}
+        for part in (source, world):
+            try:
+                if part is not None:
+                    part.close()
+            except Exception:  # noqa: BLE001
+                pass
+        for sig, handler in old_handlers.items():
+            signal.signal(sig, handler)
     report["wall_s"] = time.perf_counter() - t_wall0
     if session is not None:
         report["latency"] = session.latency_summary(1e3 / cfg.fps)
@@ -198,7 +220,7 @@ def run(cfg: RunConfig, say=print) -> dict:
         report["error"] = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
     runlog.atomic_write_text(out / "report.json", json.dumps(report, indent=2, default=_json_default) + "\n")
     if isinstance(error, (KeyboardInterrupt, Terminated)):
-        raise KeyboardInterrupt()
+        raise Interrupted(report["coils_off"])
     if error is not None:
         raise RunError(_one_line(error, report)) from error
     return report
@@ -211,37 +233,46 @@ def _coils_off(link, world, cfg: RunConfig) -> dict:
         try:
             link.off()
             res["by"] = "host"
-        except LinkError as exc:
-            res["host_error"] = str(exc)
+        except Exception as exc:  # noqa: BLE001 - whatever broke, the watchdog is the fallback
+            res["host_error"] = f"{type(exc).__name__}: {exc}"
         finally:
             link.off_on_close = False
             link.close()
     if world is not None:
-        # Run the world on until the watchdog must have acted, then look at the coils.
-        if res["by"] == "host":
-            world.advance_to(world.t_s + 0.01)
-        else:
-            last = world.last_rx_s if world.last_rx_s is not None else world.t_s
-            world.advance_to(max(world.t_s, last + cfg.watchdog_ms / 1e3 + WATCHDOG_GRACE_S))
+        try:
+            if res["by"] == "host":
+                world.advance_to(world.t_s + 0.01)
+            else:  # run the world on until the watchdog must have acted
+                last = world.last_rx_s if world.last_rx_s is not None else world.t_s
+                world.advance_to(max(world.t_s, last + cfg.watchdog_ms / 1e3 + WATCHDOG_GRACE_S))
+        except Exception as exc:  # noqa: BLE001
+            res["twin_error"] = f"{type(exc).__name__}: {exc}"
         res["coils_on_at_end"] = world.coils_on
-        if res["by"] is None:
-            res["by"] = "watchdog" if not world.coils_on else None
-            if world.coils_off_at_s is not None and world.last_rx_s is not None:
-                res["off_after_last_byte_s"] = world.coils_off_at_s - world.last_rx_s
-        res["last_byte_s"] = world.last_rx_s
-        res["off_at_s"] = world.coils_off_at_s
+        res["last_byte_s"], res["off_at_s"] = world.last_rx_s, world.coils_off_at_s
+        if res["by"] is None and not world.coils_on:
+            off, last = world.coils_off_at_s, world.last_rx_s
+            if world.last_on_s is None or (off is not None and last is not None and off <= last):
+                res["by"] = "already off"  # off before the line went quiet (e.g. idle)
+            elif off is not None and last is not None:
+                res["by"] = "watchdog"
+                res["off_after_last_byte_s"] = off - last
     return res
 
 
 def _one_line(error: BaseException, report: dict) -> str:
     msg = str(error) or type(error).__name__
     off = report.get("coils_off", {})
-    if off.get("by") == "watchdog" and "off_after_last_byte_s" in off:
-        msg += f"; coils turned off by the firmware watchdog {1e3 * off['off_after_last_byte_s']:.0f} ms after the last byte it received"
+    if off.get("coils_on_at_end"):
+        msg += "; WARNING: the coils are still on"
+    elif off.get("by") == "watchdog":
+        msg += (f"; coils turned off by the firmware watchdog {1e3 * off['off_after_last_byte_s']:.0f} ms after "
+                "the last byte it received")
     elif off.get("by") == "host":
         msg += "; coils turned off"
-    elif off.get("host_error"):
-        msg += "; could not reach the firmware to turn the coils off: its watchdog does"
+    elif off.get("by") == "already off":
+        msg += "; the coils were off"
+    else:
+        msg += "; could not reach the firmware to turn the coils off: its command watchdog does"
     return msg
 
 

@@ -14,9 +14,10 @@ what the coils actually do, sample by sample, from the duties the firmware outpu
    rig's step-out frequency is ``rig.f_stepout_hz``.
 3. **Dipole**: an overdamped magnetic sphere, ``Ω = 2π f_so (m̂ × b)`` (magnetic torque
    over rotational drag, ``b`` in unit fields), ``dm̂/dt = Ω × m̂``.  This is the dynamics
-   whose average ``ubot.sim.physics.rolling_velocity`` approximates: below step-out
-   they agree to 0.01 µm/s; above it the free 3-D dipole leaves the field's plane and
-   keeps more speed than the planar Adler formula there (tests/python/test_twin_plant.py).
+   whose average ``ubot.sim.physics.rolling_velocity`` approximates.  Below step-out
+   they agree to 1e-12 µm/s on an ideal field (~0.03 µm/s on the firmware's quantised
+   duties).  Above it the free 3-D dipole leaves the field's plane and keeps more speed
+   than the planar Adler formula (tests/python/test_twin_plant.py).
 4. **Rolling**: no slip on the floor, ``v = slip·r·(Ω × ẑ)``, seen through the inverted
    microscope's mirror and the camera rotation, plus drift and Brownian motion
    (Stokes–Einstein, per frame).
