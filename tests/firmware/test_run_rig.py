@@ -32,7 +32,9 @@ def test_rig_loop_on_a_pty_and_a_video(emu, video, tmp_path):
     path, n = video
     out = tmp_path / "rig"
     r = subprocess.run([sys.executable, "-m", "ubot.cli", "run", "follow", "--port", emu.port, "--camera", str(path),
-                        "--objective", "4", "--path", "line", "--path-size-um", "400", "--quiet", "--out", str(out)],
+                        "--objective", "4", "--path", "line", "--path-size-um", "400", "--quiet", "--out", str(out),
+                        # the emulated chip runs slower than real time, and a loaded machine starves it
+                        "--link-timeout-s", "3"],
                        capture_output=True, text=True, env=_env(), timeout=300)
     # the recording ends before the path does: the camera "stops", the run ends with the coils off
     assert r.returncode == 1
