@@ -14,6 +14,7 @@ coils off.
 """
 from __future__ import annotations
 
+import gc
 import json
 import signal
 import time
@@ -166,6 +167,10 @@ def run(cfg: RunConfig, say=print) -> dict:
                               on_frame=on_frame, view=view)
             if view is not None:
                 view.cal = cal
+            # Everything set up so far lives for the whole run: keep it out of the
+            # collector's full passes, which otherwise show as latency spikes.
+            gc.collect()
+            gc.freeze()
             session.grab()
             try:
                 if cfg.mode == "experiment":
@@ -196,6 +201,7 @@ def run(cfg: RunConfig, say=print) -> dict:
                 pass
         for sig, handler in old_handlers.items():
             signal.signal(sig, handler)
+        gc.unfreeze()
     report["wall_s"] = time.perf_counter() - t_wall0
     if session is not None:
         report["latency"] = session.latency_summary(1e3 / cfg.fps)
