@@ -88,8 +88,8 @@ def run(**kwargs) -> dict:
         raise ValueError(f"unknown reference {cfg.reference!r}: choose one of {', '.join(REFERENCES)}")
     if cfg.trials < 1 or cfg.run_steps < 2 or cfg.learn_steps < 10 or cfg.idle_steps < 2:
         raise ValueError("demo: trials >= 1, run_steps >= 2, learn_steps >= 10 and idle_steps >= 2 are needed")
-    if cfg.twin and (cfg.free_f or cfg.kappa):
-        raise ValueError("demo --twin runs the paper's fixed-f protocol: it takes neither --free-f nor --kappa")
+    if cfg.twin and cfg.kappa:
+        raise ValueError("demo --twin does not take --kappa (the loop solves eq. 14 without the uncertainty term)")
     if cfg.twin and cfg.twin_trials < 1:
         raise ValueError("demo: twin_trials >= 1 is needed")
     out = Path(cfg.out_dir)
@@ -210,7 +210,7 @@ def _run_twin(cfg: DemoConfig, out: Path, sim_table: dict) -> dict:
     run_cfg = resolve(overrides={
         "mode": "experiment", "twin": True, "out_dir": str(twin_out), "seed": cfg.seed, "trials": cfg.twin_trials,
         "idle_steps": cfg.idle_steps, "learn_steps": cfg.learn_steps, "sweeps": cfg.sweeps,
-        "run_steps": cfg.run_steps, "f_hz": cfg.f_hz, "reference": cfg.reference,
+        "run_steps": cfg.run_steps, "f_hz": cfg.f_hz, "reference": cfg.reference, "free_f": cfg.free_f,
         "rig_seed": -1 if cfg.rig_seed is None else cfg.rig_seed, "progress": cfg.progress,
     })
     t0 = time.perf_counter()

@@ -211,3 +211,20 @@ def test_a_cut_line_while_idle_reports_the_coils_were_off(fw_build, tmp_path):
     assert r.returncode == 1 and "no answer from the firmware" in r.stderr and "the coils were off" in r.stderr
     off = json.loads((out / "report.json").read_text())["coils_off"]
     assert off["by"] == "already off" and off["coils_on_at_end"] is False
+
+
+def test_free_f_experiment_steers_with_frequency_too(fw_build, tmp_path):
+    out = tmp_path / "free-f"
+    r = _ubot("run", "experiment", "--twin", "--free-f", "--idle-steps", "30", "--learn-steps", "400",
+              "--run-steps", "45", "--quiet", "--out", out)
+    assert r.returncode == 0, r.stderr
+    log = runlog.read(out / "run_log.csv")
+    learn = log.phase_mask("learn") & (log.f > 0)
+    np.testing.assert_allclose(np.unique(log.f[learn]), [5.0, 7.5, 10.0, 12.5])
+    for method in ("baseline", "corrected"):
+        f = log.f[log.phase_mask(method) & (log.f > 0)]
+        assert np.all((f >= 5.0) & (f <= 12.5)) and np.ptp(f) > 0.05, method
+    model = json.loads((out / "model.json").read_text())
+    assert "f_scaled" in model["features"]["names"]
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["table"]["median_vx_error_um_s"]["improvement_pct"] > 20

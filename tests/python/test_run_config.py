@@ -86,3 +86,10 @@ def test_csv_reference(tmp_path):
     f.write_text("t_s,x,y\n0,0,0\n")
     with pytest.raises(ValueError, match="missing column"):
         references.from_csv(f)
+
+
+def test_every_setting_has_help():
+    from dataclasses import fields
+
+    missing = [f.name for f in fields(config.RunConfig) if f.name not in ("mode", "out_dir") and f.name not in config.HELP]
+    assert not missing

@@ -6,13 +6,20 @@ import argparse
 import sys
 from dataclasses import fields
 
-from .config import MODES, ConfigError, RunConfig, resolve
+from .config import HELP, MODES, ConfigError, RunConfig, resolve
 
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 
 
 def _flag(name: str) -> str:
     return "--" + name.replace("_", "-")
+
+
+def _metavar(name: str) -> str:
+    for suffix, unit in (("_per_s", "1/S"), ("_um", "UM"), ("_hz", "HZ"), ("_ms", "MS"), ("_s", "S"), ("_rad", "RAD")):
+        if name.endswith(suffix):
+            return unit
+    return name.split("_")[-1].upper()
 
 
 def add_commands(sub) -> None:
@@ -25,15 +32,16 @@ def add_commands(sub) -> None:
     r.add_argument("mode", choices=MODES, help="experiment: the paper's protocol; follow: trace --path")
     r.add_argument("--config", help="settings file (.toml or .json)")
     for f in fields(RunConfig):
-        if f.name == "mode":
+        if f.name in ("mode", "out_dir"):
             continue
         default = getattr(RunConfig, f.name)
+        text = f"{HELP.get(f.name, '')} (default: {default!r})".replace("%", "%%")
         if isinstance(default, bool):
-            r.add_argument(_flag(f.name), dest=f.name, action=argparse.BooleanOptionalAction, default=argparse.SUPPRESS)
+            r.add_argument(_flag(f.name), dest=f.name, action=argparse.BooleanOptionalAction,
+                           default=argparse.SUPPRESS, help=text)
         else:
             r.add_argument(_flag(f.name), dest=f.name, type=type(default), default=argparse.SUPPRESS,
-                           metavar=f.name.split("_")[-1].upper() if f.name.endswith(("_s", "_hz", "_um", "_ms")) else None,
-                           help=f"default: {default!r}")
+                           metavar=_metavar(f.name), help=text)
     r.add_argument("--out", dest="out_dir", default=argparse.SUPPRESS, help="output folder (default: runs/MODE-DATE-TIME)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)

@@ -55,6 +55,7 @@ class RunConfig:
     run_steps: int = 300
     trials: int = 1
     reference: str = "circle"
+    free_f: bool = False  # the paper's future work: learn at 0.5-1.25 f_hz, then solve for (α, f)
     return_tolerance_um: float = 2.0
     return_timeout_s: float = 10.0
     # -- follow mode
@@ -72,6 +73,44 @@ class RunConfig:
 
 
 _FIELDS = {f.name: f for f in fields(RunConfig)}
+
+HELP = {
+    "seed": "noise seed (the twin's rig and camera; the GP optimiser)",
+    "progress": "progress bar on the terminal",
+    "view": "live window: frame, tracked bot, trajectory, reference (OpenCV with GUI)",
+    "port": "the firmware's serial port, e.g. /dev/ttyACM0 (rig)",
+    "baud": "serial baud rate (the firmware's build setting)",
+    "camera": "OpenCV camera index (e.g. 0) or video file / stream URL (rig)",
+    "um_per_px": "image scale, µm per px (0: from --objective)",
+    "objective": "objective magnification; scale 0.28985 px/µm per ×",
+    "bot_diameter_um": "bot diameter, µm (the tracker's expected size)",
+    "fps": "loop frame rate, Hz (the twin's camera; a video file's if it has none)",
+    "amplitude": "field amplitude, fraction of full duty (≤ 0.95)",
+    "gamma_rad": "field attitude γ, rad (π/2: rolling field)",
+    "f_hz": "field rotation frequency, Hz",
+    "watchdog_ms": "the firmware's command watchdog, ms (coils off without commands)",
+    "link_timeout_s": "a command unanswered this long (frame clock, s) ends the run",
+    "lost_frames_max": "frames in a row without the bot before the run stops",
+    "idle_steps": "experiment: frames with the field off (drift D̂)",
+    "learn_steps": "experiment: frames of the learning sweep",
+    "sweeps": "experiment: α sweeps over [−π, π) in the learning frames",
+    "run_steps": "experiment: frames of each baseline / corrected run",
+    "trials": "experiment: baseline and corrected runs each",
+    "reference": "experiment: reference trajectory (circle, scurve, line)",
+    "free_f": "experiment: learn at 0.5, 0.75, 1, 1.25 × f_hz and steer with f too (eq. 7 / core's (α, f) solve)",
+    "return_tolerance_um": "experiment: back at the start within this, µm",
+    "return_timeout_s": "experiment: give up returning to the start after this, s",
+    "path": "follow: line, circle, figure8, square, or a CSV with t_s,x_um,y_um",
+    "path_size_um": "follow: size of a built-in path, µm",
+    "model": "follow: model JSON (ubot train); none: eq. 7 with the nominal a0",
+    "method": "follow: corrected (eq. 14) or baseline (eq. 7)",
+    "feedback_gain_per_s": "follow: position feedback gain K, 1/s (0: open loop)",
+    "vary_f": "follow, closed loop: f sets the speed too (0.25-1.5 × f_hz)",
+    "twin": "digital twin: emulated firmware, simulated rig, synthetic microscope",
+    "rig": "twin: mismatched or nominal rig",
+    "rig_seed": "twin: a random off-model rig from this seed (-1: --rig)",
+    "twin_unplug_at_s": "twin: cut the serial line at this frame time, s (fault injection)",
+}
 
 
 def _coerce(key: str, value, where: str):

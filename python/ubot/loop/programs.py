@@ -27,6 +27,7 @@ RETURN_GAIN_PER_S = 3.0
 RETURN_F_MIN_HZ = 1.0
 
 
+FREE_F_LEARN = (0.5, 0.75, 1.0, 1.25)  # × f_hz: learning frequencies of a free-f experiment (as ubot demo --free-f)
 VARY_F_RANGE = (0.25, 1.5)  # f within these multiples of f_hz when the loop sets the speed too
 SPEED_GRID = 4096
 
@@ -41,9 +42,12 @@ class Steering:
     """
 
     def __init__(self, model: learn.MismatchModel, f_hz: float, method: str, vary_f: bool = False):
-        self.model, self.f_hz, self.method, self.vary_f = model, float(f_hz), method, vary_f
-        self.f_range = (VARY_F_RANGE[0] * self.f_hz, VARY_F_RANGE[1] * self.f_hz)
+        self.model, self.f_hz, self.method = model, float(f_hz), method
         self.free_f = model.f_is_input
+        self.vary_f = vary_f or self.free_f  # a model with f as input is steered with f
+        self.f_range = (VARY_F_RANGE[0] * self.f_hz, VARY_F_RANGE[1] * self.f_hz)
+        if self.free_f:
+            self.f_range = tuple(float(f) for f in model.f_train_hz)  # where the model has data
         if method == "corrected":
             if self.free_f:
                 lo, hi = model.f_train_hz
@@ -100,9 +104,13 @@ def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print) -> 
     """The paper's protocol on the loop; returns ``{"model": path, "trials": [...]}``."""
     for _ in range(cfg.idle_steps):
         s.act("idle", 0.0, 0.0)
-    sched = experiment.learn_schedule(cfg.learn_steps, cfg.f_hz, cfg.sweeps, cfg.gamma_rad)
-    for a in sched["alpha"]:
-        s.act("learn", float(a), cfg.f_hz)
+    if cfg.free_f:
+        sched = experiment.learn_schedule_multi_f(cfg.learn_steps, cfg.f_hz * np.asarray(FREE_F_LEARN),
+                                                  gamma_rad=cfg.gamma_rad)
+    else:
+        sched = experiment.learn_schedule(cfg.learn_steps, cfg.f_hz, cfg.sweeps, cfg.gamma_rad)
+    for a, f in zip(sched["alpha"], sched["f"]):
+        s.act("learn", float(a), float(f))
     s.act("learn", 0.0, 0.0)  # coils off while the model trains
 
     learned = runlog.read(log_path)  # every row is on disk already
