@@ -189,7 +189,11 @@ def run(**kwargs) -> dict:
         from .loop.run import RunError
 
         try:
-            metrics["twin"] = _run_twin(cfg, out, table)
+            metrics["twin"], twin_results = _run_twin(cfg, out, table)
+            if cfg.figures:
+                from . import report
+
+                metrics["figures"] = report.write_twin_report(out, cfg, metrics, twin_results)
         except RunError as exc:
             metrics["twin"] = {"error": str(exc)}
         runlog.atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
@@ -218,9 +222,12 @@ def _run_twin(cfg: DemoConfig, out: Path, sim_table: dict) -> dict:
     if "table" not in rep:
         raise RunError(f"{rep['log']}: the twin run has no complete baseline and corrected trials")
     diff = {k: rep["table"][k]["improvement_pct"] - sim_table[k]["improvement_pct"] for k in sim_table}
+    from .loop import metrics as loop_metrics
+
+    results = loop_metrics.trial_metrics(runlog.read(rep["log"]))
     return {"table": rep["table"], "improvement_difference_pp": diff, "latency": rep.get("latency"),
             "coils_off": rep.get("coils_off"), "log": rep["log"], "wall_s": time.perf_counter() - t0,
-            "trials": cfg.twin_trials}
+            "trials": cfg.twin_trials}, results
 
 
 def format_twin(metrics: dict) -> str:

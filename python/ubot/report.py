@@ -74,6 +74,26 @@ def write_demo_report(out: Path, cfg, metrics, model, p_des, v_des, results, log
     return figs
 
 
+def write_twin_report(out: Path, cfg, metrics, twin_results: dict) -> dict:
+    """The twin's trajectories (true positions, each run against its own desired path)
+    and its section of report.html."""
+    fig, ax = plt.subplots(figsize=(6, 6))
+    for method, color in (("baseline", C_BASE), ("corrected", C_CORR)):
+        for i, r in enumerate(twin_results[method]):
+            p, d = r["positions_um"] - r["desired_um"][0], r["desired_um"] - r["desired_um"][0]
+            ax.plot(p[:, 0], p[:, 1], color=color, lw=1.0, label=method if i == 0 else None)
+    ax.plot(d[:, 0], d[:, 1], "--", color=C_DES, lw=2, label="desired")
+    ax.set_xlabel("x (µm, from the run's start)")
+    ax.set_ylabel("y (µm)")
+    ax.set_aspect("equal")
+    ax.legend()
+    ax.set_title(f"Digital twin, {len(twin_results['baseline'])} trials")
+    figs = dict(metrics.get("figures") or {})
+    figs["twin_trajectories"] = _save(fig, out / "twin_trajectories.png")
+    _write_html(out / "report.html", cfg, {**metrics, "figures": figs}, figs)
+    return figs
+
+
 def _save(fig, path: Path) -> str:
     fig.tight_layout()
     tmp = path.with_name("." + path.name + ".tmp.png")
@@ -81,6 +101,18 @@ def _save(fig, path: Path) -> str:
     plt.close(fig)
     tmp.replace(path)
     return path.name
+
+
+def _twin_html(metrics, figs) -> str:
+    if "twin" not in metrics or "table" not in metrics["twin"] or "twin_trajectories" not in figs:
+        return ""
+    from .demo import format_twin
+
+    return (f"<h2>Digital twin: the same experiment through the whole chain</h2>"
+            f"<p>The firmware binary in simavr drives a simulated rig (duties → coil currents → B(t) → dipole → "
+            f"rolling), filmed by the synthetic microscope, tracked, steered by the C++ core "
+            f"(<code>{html.escape(metrics['twin']['log'])}</code>).</p>"
+            f"<pre>{html.escape(format_twin(metrics))}</pre><img src=\"{figs['twin_trajectories']}\">")
 
 
 def _write_html(path: Path, cfg, metrics, figs) -> None:
@@ -115,6 +147,7 @@ td,th{{border:1px solid #aaa;padding:4px 10px}}img{{max-width:100%}}</style></he
 <h2>GP prediction of the velocity error</h2><img src="{figs['gp_error']}">
 <h2>Cumulative drift</h2><img src="{figs['drift']}">
 <pre>{html.escape(format_table(metrics))}</pre>
+{_twin_html(metrics, figs)}
 </body></html>
 """
     atomic_write_text(path, body)

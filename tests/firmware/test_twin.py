@@ -228,3 +228,19 @@ def test_free_f_experiment_steers_with_frequency_too(fw_build, tmp_path):
     assert "f_scaled" in model["features"]["names"]
     rep = json.loads((out / "report.json").read_text())
     assert rep["table"]["median_vx_error_um_s"]["improvement_pct"] > 20
+
+
+def test_demo_twin_reports_both_side_by_side(fw_build, tmp_path):
+    out = tmp_path / "demo"
+    r = _ubot("demo", "--twin", "--trials", "2", "--twin-trials", "1", "--idle-steps", "30", "--learn-steps", "240",
+              "--run-steps", "45", "--quiet", "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert "Digital twin (firmware in simavr, 1 trials per controller)" in r.stdout
+    assert "Improvement, twin minus simulation" in r.stdout
+    m = json.loads((out / "metrics.json").read_text())
+    tw = m["twin"]
+    for key, row in tw["table"].items():
+        assert tw["improvement_difference_pp"][key] == pytest.approx(row["improvement_pct"] - m["table"][key]["improvement_pct"])
+    assert tw["coils_off"]["by"] == "host" and (out / "twin" / "run_log.csv").exists()
+    assert (out / "twin_trajectories.png").stat().st_size > 10_000
+    assert "Digital twin: the same experiment" in (out / "report.html").read_text()
