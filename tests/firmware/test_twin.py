@@ -14,18 +14,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import ubot
 from ubot import runlog
 
-REPO = Path(__file__).resolve().parents[2]
 SMALL = ["--twin", "--idle-steps", "30", "--learn-steps", "240", "--sweeps", "1", "--run-steps", "45", "--quiet"]
 
 
 def _env():
-    env = dict(os.environ)
-    if str(REPO / "python" / "ubot") in ubot.__path__:  # conftest: the installed copy is stale
-        env["PYTHONPATH"] = str(REPO / "python")
-    return env
+    # The CLI runs as installed (`make test` installs the working tree first); a
+    # PYTHONPATH given to pytest passes on to it.
+    return dict(os.environ)
 
 
 def _ubot(*args, timeout=900, **kw):
