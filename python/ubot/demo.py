@@ -98,7 +98,7 @@ def run(**kwargs) -> dict:
     t_start = time.perf_counter()
     from tqdm import tqdm
 
-    bar = tqdm(total=3 + 2 * cfg.trials, desc="ubot demo", disable=not cfg.progress, unit="step")
+    bar = tqdm(total=3 + 2 * cfg.trials, desc="ubot demo", disable=None if cfg.progress else True, unit="step")
 
     rig = RigParams.sample(np.random.default_rng(cfg.rig_seed)) if cfg.rig_seed is not None else RigParams.mismatched()
     env = RollingUbotEnv(model_mismatch=True, rig=rig)

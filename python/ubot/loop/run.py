@@ -150,7 +150,7 @@ def run(cfg: RunConfig, say=print) -> dict:
             from tqdm import tqdm
 
             total = (cfg.idle_steps + cfg.learn_steps + 2 * cfg.trials * cfg.run_steps) if cfg.mode == "experiment" else None
-            bar = tqdm(total=total, desc=f"ubot run {cfg.mode}", unit="frame", leave=False)
+            bar = tqdm(total=total, desc=f"ubot run {cfg.mode}", unit="frame", leave=False, disable=None)  # terminals only
 
         def on_frame(frame):
             if bar is not None:
