@@ -98,7 +98,7 @@ void command_apply_settings(void)
   (void)synth_set_gains(settings.gain_q15, settings.polarity);
 }
 
-/* SET_LIMITS and SET_CALIBRATION: validate a whole new settings block, apply it,
+/* SET_LIMITS, SET_CALIBRATION and LOAD_DEFAULTS: validate a whole new settings block, apply it,
  * optionally persist it, and answer with the CONFIG body. */
 static void commit_settings(uint8_t type, uint8_t seq, const settings_t *s, uint8_t persist)
 {
@@ -195,19 +195,9 @@ void command_handle(uint8_t type, uint8_t seq, const uint8_t *p, uint8_t n)
       return;
     }
     case UBOT_MSG_LOAD_DEFAULTS: {
-      uint8_t persist = p[0];
-      if (persist > 1) {
-        reject(type, seq, UBOT_ERR_RANGE);
-        return;
-      }
-      settings_defaults(&settings);
-      command_apply_settings();
-      synth_service(0);
-      if (persist && !settings_save()) {
-        reject(type, seq, UBOT_ERR_EEPROM);
-        return;
-      }
-      ack(type, seq, 3);
+      settings_t s;
+      settings_defaults(&s);
+      commit_settings(type, seq, &s, p[0]);
       return;
     }
     case UBOT_MSG_CLEAR_ERRORS:
