@@ -64,21 +64,40 @@ def reference_headings(kind: str, n_steps: int) -> np.ndarray:
     raise ValueError(f"unknown reference {kind!r}: choose one of {', '.join(REFERENCES)}")
 
 
-def _trial_metrics(log: runlog.RunLog, p_des: np.ndarray, v_des: np.ndarray, dt_s: float) -> dict:
-    p = np.column_stack([log.extra["x_true"], log.extra["y_true"]]) if "x_true" in log.extra else log.positions_um
-    v = np.diff(p, axis=0) / dt_s
-    err = np.abs(v - v_des)
+TABLE_KEYS = ("final_position_error_um", "median_vx_error_um_s", "median_vy_error_um_s")
+
+
+def trial_errors(p_um: np.ndarray, p_des_um: np.ndarray, v_des_um_s: np.ndarray, dt_s) -> dict:
+    """Table-I metrics of one run: positions (n+1, 2) against desired ones, desired
+    velocities (n, 2), frame intervals ``dt_s`` (a number or (n,) s)."""
+    v = np.diff(p_um, axis=0) / np.reshape(dt_s, (-1, 1))
+    err = np.abs(v - v_des_um_s)
     return {
-        "final_position_error_um": float(np.linalg.norm(p[-1] - p_des[-1])),
+        "final_position_error_um": float(np.linalg.norm(p_um[-1] - p_des_um[-1])),
         "median_vx_error_um_s": float(np.median(err[:, 0])),
         "median_vy_error_um_s": float(np.median(err[:, 1])),
-        "positions_um": p,
-        "velocity_error_um_s": v - v_des,
+        "positions_um": p_um,
+        "velocity_error_um_s": v - v_des_um_s,
     }
+
+
+def _trial_metrics(log: runlog.RunLog, p_des: np.ndarray, v_des: np.ndarray, dt_s: float) -> dict:
+    p = np.column_stack([log.extra["x_true"], log.extra["y_true"]]) if "x_true" in log.extra else log.positions_um
+    return trial_errors(p, p_des, v_des, dt_s)
 
 
 def improvement_pct(base: float, corr: float) -> float:
     return float(100.0 * (base - corr) / base) if base > 0 else 0.0
+
+
+def summary_table(results: dict) -> dict:
+    """Mean over trials, baseline vs corrected, and the improvement (%) (NaN without trials)."""
+    table = {}
+    for key in TABLE_KEYS:
+        b, c = (float(np.mean([r[key] for r in results[m]])) if results[m] else float("nan")
+                for m in ("baseline", "corrected"))
+        table[key] = {"baseline": b, "corrected": c, "improvement_pct": improvement_pct(b, c)}
+    return table
 
 
 def run(**kwargs) -> dict:
@@ -160,11 +179,7 @@ def run(**kwargs) -> dict:
             bar.update()
     bar.close()
 
-    table = {}
-    for key in ("final_position_error_um", "median_vx_error_um_s", "median_vy_error_um_s"):
-        b = float(np.mean([r[key] for r in results["baseline"]]))
-        c = float(np.mean([r[key] for r in results["corrected"]]))
-        table[key] = {"baseline": b, "corrected": c, "improvement_pct": improvement_pct(b, c)}
+    table = summary_table(results)
     timings["total_s"] = time.perf_counter() - t_start
     metrics = {
         "config": asdict(cfg),

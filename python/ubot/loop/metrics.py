@@ -1,4 +1,4 @@
-"""Table-I metrics of a run log (the same definitions as ``ubot demo``).
+"""Table-I metrics of a run log (``ubot demo``'s ``trial_errors`` and ``summary_table``).
 
 Per trial: final position error (µm) against the desired trajectory (the desired
 velocities integrated from the trial's own start) and the medians over frames of
@@ -10,9 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import runlog
-from ..demo import improvement_pct
-
-KEYS = ("final_position_error_um", "median_vx_error_um_s", "median_vy_error_um_s")
+from ..demo import trial_errors
 
 
 def _positions(log: runlog.RunLog) -> np.ndarray:
@@ -39,26 +37,8 @@ def trial_metrics(log: runlog.RunLog, methods=("baseline", "corrected")) -> dict
             dt = np.diff(log.t[rows])
             v_des = np.column_stack([log.extra["vx_des"][idx], log.extra["vy_des"][idx]])
             p_des = p[0] + np.vstack([np.zeros(2), np.cumsum(v_des * dt[:, None], axis=0)])
-            err = np.abs(np.diff(p, axis=0) / dt[:, None] - v_des)
-            out[m].append({
-                "trial": int(i),
-                "final_position_error_um": float(np.linalg.norm(p[-1] - p_des[-1])),
-                "median_vx_error_um_s": float(np.median(err[:, 0])),
-                "median_vy_error_um_s": float(np.median(err[:, 1])),
-                "positions_um": p,
-                "desired_um": p_des,
-            })
+            out[m].append({"trial": int(i), **trial_errors(p, p_des, v_des, dt), "desired_um": p_des})
     return out
-
-
-def table(results: dict) -> dict:
-    """Mean over trials, baseline vs corrected, and the improvement (%), as ``ubot demo``."""
-    tab = {}
-    for key in KEYS:
-        b = float(np.mean([r[key] for r in results["baseline"]])) if results["baseline"] else float("nan")
-        c = float(np.mean([r[key] for r in results["corrected"]])) if results["corrected"] else float("nan")
-        tab[key] = {"baseline": b, "corrected": c, "improvement_pct": improvement_pct(b, c)}
-    return tab
 
 
 def follow_metrics(log: runlog.RunLog) -> dict:

@@ -27,6 +27,7 @@ from .. import runlog
 from ..link import Link, LinkError
 from ..sim import RigParams
 from ..track import Calibration, Tracker, TrackerConfig
+from ..demo import summary_table
 from . import metrics, programs
 from .commander import Commander
 from .config import F_LIMIT_HZ, RunConfig, to_json
@@ -215,7 +216,7 @@ def run(cfg: RunConfig, say=print) -> dict:
             if cfg.mode == "experiment":
                 res = metrics.trial_metrics(log)
                 if res["baseline"] and res["corrected"]:
-                    report["table"] = metrics.table(res)
+                    report["table"] = summary_table(res)
                 report["trials"] = {m: [{k: v for k, v in r.items() if not isinstance(v, np.ndarray)} for r in rs]
                                     for m, rs in res.items()}
             else:
