@@ -7,10 +7,20 @@ camera's stale buffered frames are not taken for new ones.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import cv2
+import numpy as np
 
-from ..twin.world import Frame, TwinWorld
+
+@dataclass
+class Frame:
+    """One camera frame: capture time (s, the twin's or the rig's clock), image, and in
+    the twin the true position (µm) the frame was rendered from."""
+
+    t_s: float
+    image: np.ndarray
+    truth_um: tuple | None = None
 
 
 class SourceError(RuntimeError):
@@ -21,7 +31,7 @@ class TwinCamera:
     """The twin's camera: each ``next()`` advances the world one frame period
     (the firmware and the rig run in emulated time) and renders the bot."""
 
-    def __init__(self, world: TwinWorld, fps: float):
+    def __init__(self, world, fps: float):  # world: ubot.twin.world.TwinWorld
         self.world = world
         self.period_s = 1.0 / fps
         self.name = "twin microscope"
@@ -31,7 +41,8 @@ class TwinCamera:
         self._t_next = max(self._t_next, self.world.t_s)
         self.world.advance_to(self._t_next)
         self._t_next += self.period_s
-        return self.world.capture()
+        image, truth = self.world.capture()
+        return Frame(self.world.t_s, image, truth)
 
     def resync(self) -> None:
         pass

@@ -12,8 +12,6 @@ world while they wait (1 ms of emulated time per step).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..firmware_cli import Emulator, EmulatorError
@@ -23,16 +21,6 @@ from ..track import Calibration
 from .plant import CoilPlant
 
 PUMP_STEP_S = 1e-3
-
-
-@dataclass
-class Frame:
-    """One camera frame: capture time (s, the twin's or the rig's clock), image, and in
-    the twin the true position (µm) the frame was rendered from."""
-
-    t_s: float
-    image: np.ndarray
-    truth_um: tuple | None = None
 
 
 class TwinWorld:
@@ -95,10 +83,10 @@ class TwinWorld:
     def coils_on(self) -> bool:
         return self.last_on_s is not None and self.coils_off_at_s is None
 
-    def capture(self) -> Frame:
-        """A frame of the bot where it is now."""
+    def capture(self) -> tuple:
+        """A frame of the bot where it is now, and its true position (µm)."""
         p = tuple(self.plant.position_um)
-        return Frame(self.t_s, self.microscope.render_um([p]), p)
+        return self.microscope.render_um([p]), p
 
     # -- for ubot.link.Link: its timeouts in emulated time, its waits advance the world
     def link_clock(self) -> float:
