@@ -118,6 +118,16 @@ class Link:
         self._seq = (self._seq + 1) & 0xFF
         return self._seq
 
+    def _replies(self, data: bytes):
+        """(seq, reply) of each complete frame in ``data`` (and what came before it);
+        undecodable frames are counted and skipped."""
+        for enc in self._reader.feed(data):
+            try:
+                mtype, rseq, payload = P.decode_frame(enc)
+                yield rseq, P.parse_reply(mtype, payload)
+            except P.ProtocolError:
+                self.stats["bad_frames"] += 1
+
     def _read_reply(self, seq: int, deadline: float):
         """Return (kind, reply): kind 'ok' (matching seq), 'damaged' (transport NAK) or None on timeout."""
         while True:
@@ -129,13 +139,7 @@ class Link:
                 self.pump()
                 continue
             data = self._ser.read(n if n > 0 else 1)
-            for enc in self._reader.feed(data):
-                try:
-                    mtype, rseq, payload = P.decode_frame(enc)
-                    reply = P.parse_reply(mtype, payload)
-                except P.ProtocolError:
-                    self.stats["bad_frames"] += 1
-                    continue
+            for rseq, reply in self._replies(data):
                 if rseq == seq:
                     if not reply.ok and reply.error in TRANSPORT_ERRORS:
                         return "damaged", reply
@@ -203,19 +207,12 @@ class Link:
         """Replies that have arrived, as (seq, reply), without waiting."""
         if self._ser is None:
             raise LinkError("link is closed")
-        out = []
         try:
             n = self._ser.in_waiting
             data = self._ser.read(n) if n > 0 else b""
         except PORT_ERRORS as exc:
             raise LinkError("port error: %s" % exc) from exc
-        for enc in self._reader.feed(data):
-            try:
-                mtype, rseq, payload = P.decode_frame(enc)
-                out.append((rseq, P.parse_reply(mtype, payload)))
-            except P.ProtocolError:
-                self.stats["bad_frames"] += 1
-        return out
+        return list(self._replies(data))
 
     def wait_ready(self, timeout_s: float = 3.0) -> Dict[str, Any]:
         """Ping until the device answers: opening a Mega's USB port resets it and its
