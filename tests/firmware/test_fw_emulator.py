@@ -37,6 +37,17 @@ def wait_amplitude(link, timeout_s=30.0):
     raise AssertionError("amplitude did not settle")
 
 
+def wait_coils_off(emu, timeout_s=90.0):
+    """The first `coils` reading with every bridge disabled (wall time only bounds a stuck emulator)."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        c = emu.coils()
+        if not any(k["en_r"] or k["en_l"] for k in c["coils"]):
+            return c
+        time.sleep(0.01)
+    raise AssertionError("coils still on")
+
+
 def test_ping_version_and_boot_off(link, emu):
     v = link.ping()
     assert v["protocol_version"] == P.PROTOCOL_VERSION
@@ -97,14 +108,7 @@ def test_command_watchdog_turns_coils_off(link, emu):
     link.set_field(0.3, 0.2, 2.0, 0.5)
     c0 = emu.cycle()
     assert any(k["en_r"] for k in emu.coils()["coils"])
-    t_end = time.monotonic() + 90.0   # generous: wall time only bounds a stuck emulator
-    while time.monotonic() < t_end:
-        c = emu.coils()
-        if not any(k["en_r"] or k["en_l"] for k in c["coils"]):
-            break
-        time.sleep(0.01)
-    else:
-        raise AssertionError("coils still on")
+    c = wait_coils_off(emu)
     off_s = (c["cycle"] - c0) / emu.freq_hz
     assert 0.40 <= off_s <= 0.65, off_s
     assert all(k["drive"] == 0 for k in c["coils"])
@@ -232,14 +236,7 @@ def test_hung_main_loop_is_reset_by_avr_watchdog_into_coils_off(link, emu):
     link.set_field(0.3, 0.2, 5.0, 0.5)
     assert emu.command("hang")["ok"]        # main loop spins; the ISR keeps running
     c0 = emu.cycle()
-    t_end = time.monotonic() + 90.0
-    while time.monotonic() < t_end:
-        c = emu.coils()
-        if not any(k["en_r"] or k["en_l"] for k in c["coils"]):
-            break
-        time.sleep(0.01)
-    else:
-        raise AssertionError("coils still on")
+    c = wait_coils_off(emu)
     off_s = (c["cycle"] - c0) / emu.freq_hz
     assert off_s < 0.40, off_s               # AVR watchdog (250 ms), long before the 5 s command watchdog
     assert emu.stats()["resets"] >= 1
