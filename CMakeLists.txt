@@ -1,5 +1,12 @@
 cmake_minimum_required(VERSION 3.18)
-project(ubot LANGUAGES CXX VERSION 0.1.0)
+# One version, pyproject.toml's: scikit-build-core passes it in; a plain CMake build reads it.
+if(DEFINED SKBUILD_PROJECT_VERSION)
+  set(UBOT_VERSION_FROM_PYPROJECT ${SKBUILD_PROJECT_VERSION})
+else()
+  file(STRINGS ${CMAKE_CURRENT_SOURCE_DIR}/pyproject.toml UBOT_VERSION_LINE REGEX "^version *= *\"[^\"]+\"" LIMIT_COUNT 1)
+  string(REGEX REPLACE "^version *= *\"([^\"]+)\".*" "\\1" UBOT_VERSION_FROM_PYPROJECT "${UBOT_VERSION_LINE}")
+endif()
+project(ubot LANGUAGES CXX VERSION ${UBOT_VERSION_FROM_PYPROJECT})
 
 # One tree builds the standalone C++ core, its Python bindings (when scikit-build-core
 # drives the build) and the C++ tests (ctest). The firmware has its own toolchain and

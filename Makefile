@@ -1,4 +1,4 @@
-# ubot: two commands for users, `make demo` and `make test`. Both first install what is
+# ubot: `make demo`, `make test` (and `make test-fast`, `make demo-twin`). All first install what is
 # missing: Debian packages (apt-get, as root or through sudo), a .venv at the repo root,
 # and the ubot package with its compiled C++ core.
 
@@ -16,7 +16,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 PY_SOURCES := $(shell find python cpp_core -type f \( -name '*.py' -o -name '*.pyi' -o -name '*.cpp' -o -name '*.hpp' -o -name 'CMakeLists.txt' \) 2>/dev/null)
 
 # demo-twin: the same experiment through the whole chain (firmware in simavr, ~10 min)
-.PHONY: all setup deps demo demo-twin test test-python test-cpp test-cpp-asan bench clean
+.PHONY: all setup deps demo demo-twin test test-fast test-python test-cpp test-cpp-asan bench clean
 all: setup
 
 deps: .stamp-apt
@@ -50,8 +50,14 @@ demo-twin: setup firmware-build
 
 test: setup test-python test-cpp test-cpp-asan firmware-test
 
+# For development (under 3 minutes here): the Python tests not marked slow, no firmware
+# build, no sanitised C++ build. `make test` stays the full gate.
+test-fast: setup
+	$(PY) -m pytest -q -m "not slow" tests/python tests/vision
+
 # Every Python suite but the two that other targets run (the core parity suite runs from
 # ctest, the firmware suite from firmware-test, which first builds the firmware).
+# `pytest tests` runs them all at once.
 test-python: setup
 	$(PY) -m pytest -q tests --ignore=tests/firmware --ignore=tests/python/test_core_parity.py
 
@@ -72,6 +78,7 @@ include firmware/firmware.mk
 
 bench: setup firmware-build
 	$(PY) bench/bench_solve.py
+	$(PY) bench/bench_batch.py
 	$(PY) bench/vision/bench_tracking.py
 	$(MAKE) firmware-bench
 

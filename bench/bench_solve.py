@@ -13,18 +13,17 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "python"))
-from conftest import simulate_learning  # noqa: E402
 
-from ubot import _core, control, learn  # noqa: E402
+from ubot import _core, control, learn
+from ubot.experiment.schedules import simulate_learning
+from ubot.learn.estimator import MismatchGP
+from ubot.sim import RollingUbotEnv
 
 
 def python_reference_solver(model, gp_x, gp_y, f_hz):
@@ -53,11 +52,12 @@ def main(argv=None):
     rng = np.random.default_rng(0)
     rows = []
     for n in args.sizes:
-        env, log = simulate_learning(n_learn=n, seed=1)
+        env = RollingUbotEnv(model_mismatch=True)
+        log = simulate_learning(env, learn_steps=n, seed=1)
         est_kw = dict(max_points=None, hyperparameter_points=min(n, 600))
         data = learn.prepare_training(log)
         fmap = learn.FeatureMap()
-        est = learn.MismatchGP(**est_kw).fit(fmap(data.alpha_rad), data.v_error_um_s)
+        est = MismatchGP(**est_kw).fit(fmap(data.alpha_rad), data.v_error_um_s)
         model = learn.MismatchModel(data.a0_hat_um, data.drift_hat_um_s, math.pi / 2, (10.0, 10.0), fmap, est.axes_)
         with tempfile.TemporaryDirectory() as d:
             path = os.path.join(d, "m.json")

@@ -8,16 +8,14 @@ Prints the worst relative excess per path. Minutes of numpy; not part of `make t
     .venv/bin/python bench/check_solver_global.py [--n 100000] [--grid 100000]
 """
 import argparse
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "python"))
-from conftest import simulate_learning  # noqa: E402
 
-from ubot import _core, control, learn  # noqa: E402
+from ubot import _core, control, learn
+from ubot.experiment.schedules import simulate_learning
+from ubot.sim import RollingUbotEnv
 
 
 def main(argv=None):
@@ -25,7 +23,7 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=100_000)
     ap.add_argument("--grid", type=int, default=100_000)
     args = ap.parse_args(argv)
-    _, log = simulate_learning()
+    log = simulate_learning(RollingUbotEnv(model_mismatch=True))
     model = learn.fit_from_log(log)
     cm = control.core_model(model)
     rng = np.random.default_rng(11)

@@ -3,9 +3,12 @@ find_package(nlohmann_json 3.9 REQUIRED)
 
 # The standalone library: no pybind11 inside (bindings/ wraps it).
 add_library(ubot_core STATIC
+  src/axis_at_fixed_f.cpp
+  src/fourier_series.cpp
+  src/free_frequency_solver.cpp
   src/gp_model.cpp
-  src/mismatch_model.cpp
   src/heading_solver.cpp
+  src/mismatch_model.cpp
 )
 target_include_directories(ubot_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(ubot_core PUBLIC Eigen3::Eigen PRIVATE nlohmann_json::nlohmann_json)
@@ -41,8 +44,9 @@ endif()
 if(UBOT_BUILD_PYTHON)
   find_package(Python COMPONENTS Interpreter Development.Module REQUIRED)
   find_package(pybind11 CONFIG REQUIRED)
-  pybind11_add_module(_core bindings/module.cpp bindings/bind_gp.cpp bindings/bind_model.cpp bindings/bind_solver.cpp)
+  pybind11_add_module(_core bindings/module.cpp bindings/bind_io.cpp bindings/bind_model.cpp bindings/bind_solver.cpp)
   target_link_libraries(_core PRIVATE ubot_core)
+  target_compile_definitions(_core PRIVATE UBOT_VERSION="${PROJECT_VERSION}")
   install(TARGETS _core LIBRARY DESTINATION ubot)
 endif()
 

@@ -22,22 +22,8 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-# Measure the working tree's link/emulator helpers even if an older ubot is installed
-# (only then: whoever imports this module keeps the installed package otherwise).
-_SRC = REPO / "python" / "ubot"
-try:
-    import ubot
-
-    def _current(pkg_dir) -> bool:
-        return all((Path(pkg_dir) / n).is_file() and (Path(pkg_dir) / n).read_bytes() == (_SRC / n).read_bytes()
-                   for n in ("link.py", "protocol.py", "firmware_cli.py"))
-
-    if _SRC.is_dir() and str(_SRC) not in ubot.__path__ and not any(_current(d) for d in ubot.__path__):
-        ubot.__path__.insert(0, str(_SRC))
-except ImportError:
-    sys.path.insert(0, str(REPO / "python"))
-from ubot.firmware_cli import Emulator, find_build_dir  # noqa: E402
-from ubot.link import Link  # noqa: E402
+from ubot.firmware.emulator import Emulator, find_build_dir
+from ubot.firmware.link import Link
 
 F_CPU = 16_000_000
 RATE_HZ = 10_000

@@ -15,7 +15,7 @@ import time
 import cv2
 import numpy as np
 
-from ubot import render, track
+from ubot.vision import detect, render, tracker
 
 
 def _one_core():
@@ -41,10 +41,10 @@ def speed(n_frames: int, n_bots: int, diameter_px: float) -> dict:
     cfg = render.RenderConfig(diameter_px=diameter_px)
     traj = render.random_walk_trajectory(n_frames + 1, n_bots, cfg, seed=1)
     frames = list(render.Microscope(cfg, seed=2).frames(traj))
-    detect_fps = _best_fps(lambda f: track.detect(f, diameter_px, "dark"), frames[1:])
+    detect_fps = _best_fps(lambda f: detect.detect(f, diameter_px, "dark"), frames[1:])
 
     def run_tracker():
-        tr = track.Tracker(track.TrackerConfig(n_bots=n_bots, diameter_px=diameter_px))
+        tr = tracker.Tracker(detect.TrackerConfig(n_bots=n_bots, diameter_px=diameter_px))
         tr.update(frames[0])  # start-up detection, not timed
         return tr
 
@@ -64,7 +64,7 @@ def speed(n_frames: int, n_bots: int, diameter_px: float) -> dict:
 def accuracy(read_noise: float, blur: float, n_frames: int, diameter_px: float) -> dict:
     cfg = render.RenderConfig(read_noise=read_noise, blur_sigma_px=blur, diameter_px=diameter_px)
     traj = render.random_walk_trajectory(n_frames, 2, cfg, seed=7)
-    tr = track.Tracker(track.TrackerConfig(n_bots=2, diameter_px=diameter_px))
+    tr = tracker.Tracker(detect.TrackerConfig(n_bots=2, diameter_px=diameter_px))
     est = np.array([tr.update(f) for f in render.Microscope(cfg, seed=3).frames(traj)])
     truth = traj[:, np.argsort(traj[0, :, 0])]
     err = np.linalg.norm(est - truth, axis=2)

@@ -115,13 +115,4 @@ Eigen::VectorXd GpAxis::latent_variance_batch(const Eigen::MatrixXd& features) c
   return out;
 }
 
-Eigen::VectorXd gp_mean(const GpAxis& gp, const Eigen::MatrixXd& features) {
-  GpAxis copy = gp;
-  if (features.cols() != gp.inputs.cols()) {
-    throw std::invalid_argument("gp_mean: feature dimensions do not match the model");
-  }
-  copy.prepare(false);
-  return copy.mean_batch(features);
-}
-
 }  // namespace ubot

@@ -14,15 +14,9 @@ TEST(GpMean, SingleSupportPointIsScaledRbf) {
   gp.y_std = 2.0;
   Eigen::MatrixXd q(2, 2);
   q << 0.0, 0.0, 0.5, 0.0;
-  const Eigen::VectorXd m = ubot::gp_mean(gp, q);
+  gp.prepare(false);
+  const Eigen::VectorXd m = gp.mean_batch(q);
   EXPECT_NEAR(m(0), 1.0 + 2.0 * 3.0 * 2.0, 1e-12);
   EXPECT_NEAR(m(1), 1.0 + 2.0 * 3.0 * 2.0 * std::exp(-0.5), 1e-12);
 }
 
-TEST(GpMean, RejectsWrongFeatureWidth) {
-  ubot::GpAxis gp;
-  gp.inputs = Eigen::MatrixXd::Zero(3, 2);
-  gp.dual_weights = Eigen::VectorXd::Zero(3);
-  gp.length_scale = Eigen::VectorXd::Ones(2);
-  EXPECT_THROW(ubot::gp_mean(gp, Eigen::MatrixXd::Zero(1, 3)), std::invalid_argument);
-}

@@ -8,8 +8,7 @@ __version__: str
 
 class ModelError(ValueError): ...
 
-def gp_mean(inputs: np.ndarray, dual_weights: np.ndarray, length_scale: np.ndarray, constant: float,
-            y_mean: float, y_std: float, features: np.ndarray) -> np.ndarray: ...
+def format_csv_rows(rows: np.ndarray) -> str: ...
 
 class Model:
     a0_hat_um: float

@@ -4,38 +4,14 @@ Emulator tests skip (with a reason) when build/firmware/ubot_emu or the
 firmware ELF is missing; `make firmware-build` builds both.
 """
 import os
-import sys
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 
-# Test the working tree: the firmware modules (link, protocol, firmware_cli)
-# are taken from python/ubot even when an older copy is installed.
-# Only when the installed copy is missing or differs (stale `pip install .`).
-_SRC = REPO / "python" / "ubot"
-_MINE = ("link.py", "protocol.py", "firmware_cli.py")
-
-
-def _installed_is_current(pkg_dir):
-    for name in _MINE:
-        a, b = Path(pkg_dir) / name, _SRC / name
-        if not a.is_file() or a.read_bytes() != b.read_bytes():
-            return False
-    return True
-
-
-try:
-    import ubot
-
-    if _SRC.is_dir() and not any(_installed_is_current(d) for d in ubot.__path__):
-        ubot.__path__.insert(0, str(_SRC))
-except ImportError:  # nothing installed: use the source tree
-    sys.path.insert(0, str(REPO / "python"))
-
-from ubot.firmware_cli import Emulator, find_build_dir  # noqa: E402
-from ubot.link import Link  # noqa: E402
+from ubot.firmware.emulator import Emulator, find_build_dir  # noqa: E402
+from ubot.firmware.link import Link  # noqa: E402
 
 
 def _build_dir():

@@ -1,24 +1,14 @@
-"""`ubot firmware ...` argparse wiring (via ubot.firmware_cli.main)."""
+"""`ubot firmware ...`: argparse wiring and the commands, through the installed ``ubot``."""
 import json
 import subprocess
 import sys
-from pathlib import Path
 
-from ubot import firmware_cli
-
-SRC = Path(__file__).resolve().parents[2] / "python" / "ubot"
-# Same import rule as conftest.py (working tree first), for the CLI subprocesses.
-LAUNCH = (
-    "import sys\n"
-    "try:\n    import ubot; ubot.__path__.insert(0, %r)\n"
-    "except ImportError:\n    sys.path.insert(0, %r)\n"
-    "from ubot.firmware_cli import main\n"
-    "sys.exit(main(sys.argv[1:]))\n" % (str(SRC), str(SRC.parent))
-)
+from ubot.cli import firmware as firmware_cli
+from ubot.cli.common import OneLineParser
 
 
 def cli(*args):
-    return [sys.executable, "-c", LAUNCH, *args]
+    return [sys.executable, "-m", "ubot.cli", *args]
 
 
 def run(*args, timeout=30):
@@ -46,9 +36,7 @@ def test_bad_input_is_one_line_error():
 
 
 def test_add_commands_registers_firmware():
-    import argparse
-
-    p = argparse.ArgumentParser(prog="ubot")
+    p = OneLineParser(prog="ubot")
     sub = p.add_subparsers(dest="command")
     firmware_cli.add_commands(sub)
     args = p.parse_args(["firmware", "emulate", "--speed", "0.5"])

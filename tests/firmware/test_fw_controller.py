@@ -17,7 +17,8 @@ def test_controller_drives_the_emulated_firmware_and_turns_it_off(emu, tmp_path)
     exe = _controller()
     if exe is None:
         pytest.skip("ubot-controller not installed (pip install . builds it)")
-    from ubot import experiment, learn
+    from ubot import learn
+    from ubot.experiment import schedules as experiment
     from ubot.sim import RollingUbotEnv
 
     env = RollingUbotEnv()

@@ -10,8 +10,8 @@ import time
 import numpy as np
 import pytest
 
-from ubot import protocol as P
-from ubot.link import Link, NakError
+from ubot.firmware import protocol as P
+from ubot.firmware.link import Link, NakError
 
 RATE_HZ = 10000          # UBOT_SYNTH_RATE_HZ
 PERIOD = 1024            # PWM counts

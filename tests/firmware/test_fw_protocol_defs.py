@@ -2,7 +2,7 @@
 import re
 from pathlib import Path
 
-from ubot import protocol as P
+from ubot.firmware import protocol as P
 
 HEADER = Path(__file__).resolve().parents[2] / "firmware" / "src" / "protocol_defs.h"
 

@@ -4,7 +4,7 @@ import struct
 
 import pytest
 
-from ubot import protocol as P
+from ubot.firmware import protocol as P
 
 
 def test_crc_check_value():

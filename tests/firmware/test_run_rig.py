@@ -11,9 +11,9 @@ import sys
 import numpy as np
 import pytest
 
-from ubot import runlog
-from ubot.render import RenderConfig, render_video
-from ubot.track import Calibration
+from ubot.io import runlog
+from ubot.vision.render import RenderConfig, render_video
+from ubot.vision.calibration import Calibration
 
 from test_twin import _env  # noqa: E402  (same directory)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ubot import runlog
+from ubot.io import runlog
 
 SMALL = ["--twin", "--idle-steps", "30", "--learn-steps", "240", "--sweeps", "1", "--run-steps", "45", "--quiet"]
 
@@ -158,7 +158,7 @@ def test_follow_a_square_closed_loop_beats_open_loop(experiment, tmp_path):
 
 
 def test_emulator_lockstep_holds_time_still_between_runs(fw_build):
-    from ubot.firmware_cli import Emulator
+    from ubot.firmware.emulator import Emulator
 
     with Emulator.start(elf=fw_build / "avr" / "ubot_fw.elf", emulator=fw_build / "ubot_emu", speed=0) as emu:
         emu.stream(4)

@@ -30,6 +30,7 @@ def test_every_command_has_help(cmd):
     assert "usage: ubot " + cmd in r.stdout
 
 
+@pytest.mark.slow
 def test_simulate_train_solve_predict(tmp_path):
     log = tmp_path / "learn.csv"
     ubot("simulate", "-o", log, "--learn-steps", 600, "--seed", 1)
@@ -111,6 +112,7 @@ def test_free_f_solve_needs_several_learning_frequencies(tmp_path, model_file):
     assert_one_line_error(r, "more than one frequency")
 
 
+@pytest.mark.slow
 def test_free_f_batch_writes_alpha_and_f(tmp_path):
     log = tmp_path / "multi.csv"
     ubot("simulate", "-o", log, "--learn-steps", 800, "--f-values", 6, 9, 12)

@@ -26,11 +26,11 @@ def test_corrected_solve_equals_dense_grid(trained, backend, path):
 def test_solve_across_the_wrap_at_plus_minus_pi(trained):
     model = trained[2]
     speed = model.a0_hat_um * 10.0
+    v_grid = model.predict_velocity(np.linspace(-np.pi, np.pi, 100001), 10.0)
     for th in (np.pi - 1e-3, -np.pi + 1e-3, np.pi):
         v = speed * np.array([np.cos(th), np.sin(th)])
         a = control.HeadingSolver(model, 10.0).solve(v)[0]
-        grid = np.linspace(-np.pi, np.pi, 100001)
-        j_grid = ((model.predict_velocity(grid, 10.0) - v) ** 2).sum(1).min()
+        j_grid = ((v_grid - v) ** 2).sum(1).min()
         assert control.cost(model, a, v, 10.0)[0] <= j_grid * (1 + 1e-9) + 1e-12
         assert -np.pi <= a < np.pi
 

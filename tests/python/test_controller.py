@@ -1,6 +1,5 @@
 """The ``ubot-controller`` binary (C++): solves, prints/sends, logs, stops the coils."""
 import json
-import os
 import shutil
 import signal
 import subprocess

@@ -10,9 +10,29 @@ def test_core_is_built_and_imported():
 
 
 def test_core_gp_mean_equals_python_reference(trained):
-    core = pytest.importorskip("ubot._core")
+    from ubot.control.headings import core_model
+
     model = trained[2]
-    feats = model.features(np.random.default_rng(0).uniform(-np.pi, np.pi, 1000))
-    for ax in model.axes:
-        m_cpp = core.gp_mean(ax.inputs, ax.dual_weights, ax.length_scale, ax.constant, ax.y_mean, ax.y_std, feats)
-        np.testing.assert_allclose(m_cpp, ax.predict(feats), atol=1e-9, rtol=0)
+    alpha = np.random.default_rng(0).uniform(-np.pi, np.pi, 1000)
+    f = np.full_like(alpha, model.f_fixed_hz)
+    m_cpp, _ = core_model(model).predict(alpha, f)
+    np.testing.assert_allclose(m_cpp, model.predict_error(alpha, f), atol=1e-9, rtol=0)
+
+
+def test_core_version_is_the_package_version():
+    import tomllib
+    from pathlib import Path
+
+    core = pytest.importorskip("ubot._core")
+    pyproject = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())
+    assert ubot.__version__ == core.__version__ == pyproject["project"]["version"]
+
+
+def test_csv_rows_are_exact_and_match_repr():
+    core = pytest.importorskip("ubot._core")
+    rng = np.random.default_rng(3)
+    m = np.concatenate([rng.normal(0, 30, (500, 3)), [[0.0, -2.0, 1e-300], [1e300, 0.1, 5e-324]]])
+    text = core.format_csv_rows(m)
+    back = np.array([[float(c) for c in line.split(",")] for line in text.splitlines()])
+    assert np.array_equal(back, m)  # every value round-trips exactly
+    assert text.splitlines()[-2] == "0.0,-2.0,1e-300"

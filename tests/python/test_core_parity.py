@@ -1,6 +1,6 @@
 """Parity of the C++ core with scikit-learn and with brute force (run from ctest too).
 
-Models of N = 100 … 5000 support points, fixed-f and free-f, are fitted by scikit-learn's
+Models of N = 100 and 1800 support points (the size of the paper's sweep), fixed-f and free-f, are fitted by scikit-learn's
 GaussianProcessRegressor with fixed hyperparameters (the O(N³) optimiser would dominate
 the run; parity is about the posterior, not the fit), exported, and read by the core.
 """
@@ -37,7 +37,7 @@ def _fitted_model(n, use_f, seed=0):
 
 
 @pytest.mark.parametrize("use_f", [False, True], ids=["fixed-f", "free-f"])
-@pytest.mark.parametrize("n", [100, 1800, 5000])
+@pytest.mark.parametrize("n", [100, pytest.param(1800, marks=pytest.mark.slow)])
 def test_mean_and_std_match_scikit_learn(n, use_f, tmp_path):
     model, gprs, fmap = _fitted_model(n, use_f)
     path = tmp_path / "m.json"
@@ -102,8 +102,8 @@ def test_nan_input_gives_error_status_not_nan_heading(trained):
         control.HeadingSolver(trained[2], 10.0, backend="core").solve([[np.inf, 0.0]])
 
 
-def test_free_frequency_solve_reaches_speeds_fixed_f_cannot():
-    from conftest import simulate_learning
+@pytest.mark.slow
+def test_free_frequency_solve_reaches_speeds_fixed_f_cannot(simulate_learning):
     from ubot.sim import nominal_velocity, true_velocity
 
     env, log = simulate_learning(n_learn=1600, f_values=(4.0, 7.0, 10.0, 13.0))

@@ -15,6 +15,7 @@ def demo_run(tmp_path_factory):
     return out, metrics
 
 
+@pytest.mark.slow
 def test_report_folder_holds_everything(demo_run):
     out, metrics = demo_run
     for name in ("trajectories.png", "gp_error.png", "drift.png", "metrics.json", "report.html", "model.json", "learn_log.csv"):
@@ -25,6 +26,7 @@ def test_report_folder_holds_everything(demo_run):
     assert json.loads((out / "metrics.json").read_text())["table"] == metrics["table"]
 
 
+@pytest.mark.slow
 def test_corrected_beats_baseline(demo_run):
     table = demo_run[1]["table"]
     assert table["final_position_error_um"]["corrected"] < table["final_position_error_um"]["baseline"]
@@ -34,6 +36,7 @@ def test_corrected_beats_baseline(demo_run):
     assert corr < base
 
 
+@pytest.mark.slow
 def test_cli_demo_prints_the_table(tmp_path):
     r = subprocess.run([sys.executable, "-m", "ubot.cli", "demo", "--out", str(tmp_path), "--trials", "2",
                         "--learn-steps", "300", "--quiet"], capture_output=True, text=True, timeout=600)

@@ -4,8 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from conftest import simulate_learning
-from ubot import learn, runlog
+from ubot.learn.estimator import MismatchGP
+from ubot import learn
+from ubot.io import runlog
 from ubot.sim import true_velocity
 
 ALPHA = np.linspace(-np.pi, np.pi, 361)
@@ -16,7 +17,7 @@ def _rms_model_error(model, env, f_hz=10.0):
     return float(np.sqrt(((model.predict_velocity(ALPHA, f_hz) - truth) ** 2).sum(1).mean()))
 
 
-def test_learned_mismatch_approaches_true_mismatch_as_data_grows(trained):
+def test_learned_mismatch_approaches_true_mismatch_as_data_grows(trained, simulate_learning):
     env, _log, model_1800 = trained
     errors = {}
     for n in (90, 300):
@@ -44,7 +45,7 @@ def test_model_is_continuous_across_plus_minus_pi(trained):
 
 def test_exported_prediction_equals_scikit_learn(trained):
     env, log, _ = trained
-    est = learn.MismatchGP(hyperparameter_points=None, max_points=None)
+    est = MismatchGP(hyperparameter_points=None, max_points=None)
     data = learn.prepare_training(log)
     fmap = learn.FeatureMap()
     X = fmap(data.alpha_rad[:400])
@@ -70,7 +71,7 @@ def test_save_load_reproduces_predictions_exactly(trained, tmp_path):
     assert d["features"]["names"] == ["cos_alpha", "sin_alpha"]
 
 
-def test_frequency_becomes_an_input_with_several_learning_frequencies():
+def test_frequency_becomes_an_input_with_several_learning_frequencies(simulate_learning):
     env, log = simulate_learning(n_learn=1600, f_values=(4.0, 7.0, 10.0, 13.0))
     model = learn.fit_from_log(log)
     assert model.f_is_input and model.f_train_hz == (4.0, 13.0)

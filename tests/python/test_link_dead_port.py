@@ -4,7 +4,7 @@ import pty
 
 import pytest
 
-from ubot.link import Link, LinkError
+from ubot.firmware.link import Link, LinkError
 
 
 def test_requests_on_a_vanished_port_raise_link_error():

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from ubot import control
-from ubot.loop.programs import Steering, nominal_model
+from ubot.control.steering import Steering, nominal_model
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,9 @@ import sys
 import numpy as np
 import pytest
 
-from ubot.loop import config, references
+from ubot.control import references
+from ubot.control.references import ReferenceInputError
+from ubot.loop import config
 from ubot.loop.config import ConfigError, resolve
 
 
@@ -81,7 +83,7 @@ def test_csv_reference(tmp_path):
     np.testing.assert_allclose(ref.position(1.0), [10, 0])
     np.testing.assert_allclose(ref.velocity(3.0), [0, 20])
     f.write_text("t_s,x_um,y_um\n0,0,0\n2,1,1\n2,2,2\n")
-    with pytest.raises(ConfigError, match=r"path.csv: row 4: t_s does not increase"):
+    with pytest.raises(ReferenceInputError, match=r"path.csv: row 4: t_s does not increase"):
         references.from_csv(f)
     f.write_text("t_s,x,y\n0,0,0\n")
     with pytest.raises(ValueError, match="missing column"):

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from ubot import runlog
+from ubot.io import runlog
 
 
 def _write(tmp_path, text, name="log.csv"):

@@ -7,11 +7,11 @@ import time
 
 import pytest
 
-from ubot import runlog
+from ubot.io import runlog
 
 WRITER = r"""
 import math, sys, time
-from ubot import runlog
+from ubot.io import runlog
 with runlog.RunLogAppender(sys.argv[1], extra=("vx_des",)) as log:
     k = 0
     while True:

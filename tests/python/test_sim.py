@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from ubot import experiment
+from ubot.experiment import schedules as experiment
 from ubot.sim import ENV_ID, RigParams, RollingUbotEnv, field_eq1, nominal_velocity, rolling_velocity, true_velocity
 from ubot.sim.physics import field_basis
 

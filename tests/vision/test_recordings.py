@@ -3,7 +3,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from ubot import learn, recordings, runlog, vision_cli
+from ubot import cli, learn
+from ubot.io import runlog
+from ubot.vision import recordings
 
 
 def _workbook(path, n=120, new_style=False, objective=10.0, nan_rows=(), stuck_rows=(), times_as_stamp=False,
@@ -79,7 +81,7 @@ def test_scale_given_or_from_um2pixel(tmp_path):
 def test_cli_imports_every_robot(tmp_path, capsys):
     wb = tmp_path / "w.xlsx"
     _workbook(wb)
-    vision_cli.main(["import-xlsx", str(wb), "--all", "-o", str(tmp_path / "run_{robot}.csv")])
+    cli.main(["import-xlsx", str(wb), "--all", "-o", str(tmp_path / "run_{robot}.csv")])
     out = capsys.readouterr().out
     assert "pixel scale 2.8985 px/um" in out and "inferred" in out
     a, b = runlog.read(tmp_path / "run_1.csv"), runlog.read(tmp_path / "run_2.csv")
@@ -120,11 +122,9 @@ def test_bad_workbooks_one_line_error(tmp_path, capsys, kind, expect):
             for k, v in sheets.items():
                 v.to_excel(xw, sheet_name=k, index=False)
     out = tmp_path / "log.csv"
-    with pytest.raises(SystemExit) as e:
-        vision_cli.main(["import-xlsx", str(wb), "--robot", robot, "-o", str(out)])
-    assert e.value.code == 2
+    assert cli.main(["import-xlsx", str(wb), "--robot", robot, "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("ubot: error: ")
+    assert len(err) == 1 and err[0].startswith("ubot import-xlsx: error: ")
     assert expect in err[0] and "w.xlsx" in err[0]
     assert not out.exists()
 

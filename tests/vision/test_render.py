@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from ubot import render, track
+from ubot.vision import calibration, detect, render, sources
 
 
 SMALL = render.RenderConfig(width=320, height=240, diameter_px=40.0, n_debris=10, n_particles=2)
@@ -44,15 +44,15 @@ def test_video_round_trip_lossless(tmp_path):
     path = tmp_path / "v.avi"
     gt = render.render_video(path, traj, fps=24, cfg=SMALL, seed=2)
     assert gt.shape == (12, 2, 2)
-    frames, fps, _ = track.open_source(str(path))
-    got = [track.to_gray(f) for f in frames]
-    assert len(got) == 12 and fps == pytest.approx(24.0)
+    src = sources.open_source(str(path))
+    got = [detect.to_gray(f) for f in src]
+    assert len(got) == 12 and src.fps == pytest.approx(24.0)
     scope = render.Microscope(SMALL, seed=2)
     assert np.array_equal(got[0], scope.render(traj[0]))  # FFV1 is lossless
 
 
 def test_calibration_round_trip():
-    cal = track.Calibration(um_per_px=0.345, origin_px=(10.0, 700.0))
+    cal = calibration.Calibration(um_per_px=0.345, origin_px=(10.0, 700.0))
     px = np.array([[10.0, 700.0], [110.0, 600.0]])
     um = cal.to_um(px)
     assert np.allclose(um[0], 0.0)
@@ -61,27 +61,27 @@ def test_calibration_round_trip():
 
 
 def test_render_cli_writes_video_and_truth(tmp_path):
-    from ubot import vision_cli
+    from ubot import cli
 
     video, truth = tmp_path / "r.avi", tmp_path / "truth.csv"
-    vision_cli.main(["render", str(video), "--frames", "6", "--bots", "2", "--width", "320", "--height", "240",
-                     "--diameter-px", "30", "--truth", str(truth), "--seed", "4"])
+    assert cli.main(["render", str(video), "--frames", "6", "--bots", "2", "--width", "320", "--height", "240",
+                     "--diameter-px", "30", "--truth", str(truth), "--seed", "4"]) == 0
     rows = truth.read_text().splitlines()
     assert rows[0] == "frame,t,bot,x_px,y_px" and len(rows) == 1 + 6 * 2
-    frames, fps, _ = track.open_source(str(video))
-    assert len(list(frames)) == 6 and fps == pytest.approx(24.0)
+    src = sources.open_source(str(video))
+    assert src.fps == pytest.approx(24.0) and len(list(src)) == 6
     assert video.stat().st_size < 1_000_000
 
 
 def test_render_from_runlog(tmp_path):
-    from ubot import runlog, vision_cli
+    from ubot.io import runlog
 
     n = 8
     log = runlog.from_columns(t=np.arange(n) * 0.05, x=np.linspace(0, 20, n), y=np.zeros(n), alpha=np.zeros(n),
                               f=np.zeros(n), gamma=np.zeros(n), phase="run")
     runlog.write(tmp_path / "run.csv", log)
-    gt = vision_cli.run_render(tmp_path / "v.avi", log=tmp_path / "run.csv", width=320, height=240,
-                               diameter_px=30.0, um_per_px=0.5, quiet=True)
+    gt = render.render_to_file(tmp_path / "v.avi", log=tmp_path / "run.csv", width=320, height=240,
+                               diameter_px=30.0, um_per_px=0.5)
     assert gt.shape == (n, 1, 2)
     assert np.allclose(np.diff(gt[:, 0, 0]), 40.0 / (n - 1))  # 20 µm at 0.5 µm/px
     assert np.allclose(gt[:, 0, 0].mean(), 160.0) and np.allclose(gt[:, 0, 1], 120.0)  # centred

@@ -1,8 +1,10 @@
 """report-fit: held-out comparison of the learned and the parametric model."""
 import numpy as np
-import pytest
 
-from ubot import runlog, vision_cli
+from ubot import cli
+from ubot.io import runlog
+from ubot.learn import heldout
+from ubot.vision import recordings
 
 # Speed settings for tests only (fewer points for the GP's hyperparameter search and
 # conditioning); the CLI uses ubot.learn's defaults.
@@ -27,42 +29,40 @@ def _synthetic_log(path, seed=0, n=1500, dt=0.04):
 
 def test_split_masks():
     t = np.arange(0, 12, 0.5)
-    m = vision_cli.heldout_split(t, 2)
+    m = heldout.heldout_split(t, 2)
     # 2 s blocks [0,2), [2,4), ...: fold 2 holds out blocks 2 and 5.
     assert np.array_equal(t[m], [4.0, 4.5, 5.0, 5.5, 10.0, 10.5, 11.0, 11.5])
-    folds = [vision_cli.heldout_split(t, k) for k in range(3)]
+    folds = [heldout.heldout_split(t, k) for k in range(3)]
     assert np.array_equal(sum(f.astype(int) for f in folds), np.ones(len(t)))  # each row held out once
 
 
 def test_learned_beats_parametric_on_synthetic_mismatch(tmp_path, capsys):
     path = tmp_path / "log.csv"
     _synthetic_log(path)
-    (rep,) = vision_cli.run_report_fit(path, **FAST)
+    (rep,) = heldout.report_fit(recordings.load_logs(path), **FAST)
     assert rep["n"] > 300
     assert rep["learned"] < 0.5 * rep["parametric"]
-    out = capsys.readouterr().out
+    out = heldout.format_report([rep])
     assert "pooled commanded rows" in out and "median |v_pred - v_meas|" in out
 
 
 def test_report_fit_bad_input_one_line(tmp_path, capsys):
     bad = tmp_path / "bad.csv"
     bad.write_text("t,x,y\n0,1,2\n")
-    with pytest.raises(SystemExit) as e:
-        vision_cli.main(["report-fit", str(bad)])
-    assert e.value.code == 2
+    assert cli.main(["report-fit", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bad.csv" in err[0] and "missing column" in err[0]
 
 
 def test_real_f12_learned_below_parametric(real_path):
-    (rep,) = vision_cli.run_report_fit(real_path("sphere20um_f12_1bot.xlsx"), quiet=True, **FAST)
+    (rep,) = heldout.report_fit(recordings.load_logs(real_path("sphere20um_f12_1bot.xlsx")), **FAST)
     assert rep["n"] > 700
     assert rep["learned"] < rep["parametric"]
 
 
 def test_real_sweep_every_robot_learned_below_parametric(sweep_results):
     for r in sweep_results:
-        out = vision_cli.fit_heldout(r.log, fold=2, **FAST)
+        out = heldout.fit_heldout(r.log, fold=2, **FAST)
         el, ep = np.median(out["learn"]["err_learned"]), np.median(out["learn"]["err_parametric"])
         assert out["learn"]["n"] > 1000
         assert el < ep, f"robot {r.robot}: learned {el:.2f} >= parametric {ep:.2f} um/s"

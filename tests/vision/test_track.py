@@ -3,14 +3,16 @@ import cv2
 import numpy as np
 import pytest
 
-from ubot import render, runlog, track, vision_cli
+from ubot import cli
+from ubot.io import runlog
+from ubot.vision import calibration, detect, render, sources, tracker, tracklog
 
 D = 64.0
 MID = render.RenderConfig(width=800, height=600, diameter_px=D)
 
 
 def _track(frames, **kw):
-    tr = track.Tracker(track.TrackerConfig(**kw))
+    tr = tracker.Tracker(detect.TrackerConfig(**kw))
     return np.array([tr.update(f) for f in frames]), tr
 
 
@@ -52,7 +54,7 @@ def test_lost_state_instead_of_jump_to_debris():
     cfg = render.RenderConfig(width=640, height=480, diameter_px=D, n_particles=0)
     rng = np.random.default_rng(0)
     particle = np.array([[330.0, 300.0]])  # a smaller particle next to where the bot vanishes
-    tr = track.Tracker(track.TrackerConfig(n_bots=1, diameter_px=D))
+    tr = tracker.Tracker(detect.TrackerConfig(n_bots=1, diameter_px=D))
     out = []
     for k in range(40):
         pos = np.array([[250.0 + 2 * k, 240.0]])
@@ -71,7 +73,7 @@ def test_full_frame_detection_finds_every_bot():
     cfg = render.RenderConfig()
     pos = np.array([[200.0, 300.0], [1500.0, 1200.0], [900.0, 700.0]])
     img = render.Microscope(cfg, seed=9).render(pos)
-    blobs = track.detect(img, D, "dark")
+    blobs = detect.detect(img, D, "dark")
     got = np.array([[b.x, b.y] for b in blobs[:3]])
     for p in pos:
         assert np.min(np.linalg.norm(got - p, axis=1)) < 0.3
@@ -84,16 +86,16 @@ def test_video_to_runlog(tmp_path):
     render.render_video(video, traj, fps=20.0, cfg=cfg, seed=1)
     out = tmp_path / "log.csv"
     s = 22.0 / D  # µm/px
-    res, written = vision_cli.run_track(str(video), str(out), um_per_px=s, quiet=True)
+    res, written = tracklog.track_to_logs(str(video), str(out), um_per_px=s)
     log = runlog.read(out)
     assert len(log) == 30 and np.allclose(np.diff(log.t), 0.05)
     assert set(log.phase) == {"run"} and np.all(log.alpha == 0) and np.all(log.f == 0)
-    truth_um = track.Calibration(s).to_um(traj[:, 0])
+    truth_um = calibration.Calibration(s).to_um(traj[:, 0])
     assert np.median(np.linalg.norm(log.positions_um - truth_um, axis=1)) < 0.1  # µm
     # y up: a bot moving down the image moves to smaller y in the log.
     assert np.allclose(log.y, -s * res.xy_px[:, 0, 1])
     # A wrong scale (expected diameter 44 px for 64 px bots) still finds the bot.
-    res2, _ = vision_cli.run_track(str(video), str(tmp_path / "log2.csv"), um_per_px=0.5, quiet=True)
+    res2, _ = tracklog.track_to_logs(str(video), str(tmp_path / "log2.csv"), um_per_px=0.5)
     assert res2.diameter_px == pytest.approx(D, rel=0.1) and res2.found_fraction()[0] == 1.0
 
 
@@ -106,10 +108,10 @@ def test_image_folder_commands_and_all_bots(tmp_path):
         cv2.imwrite(str(folder / f"f{k:04d}.png"), img)
     cmds = tmp_path / "cmd.csv"
     cmds.write_text("t,alpha,f,gamma,phase\n0.0,0,0,1.5708,idle\n0.25,1.0,10,1.5708,learn\n")
-    with pytest.raises(track.TrackError, match="frame rate"):
-        vision_cli.run_track(str(folder), str(tmp_path / "x.csv"), quiet=True)
-    _, written = vision_cli.run_track(str(folder), str(tmp_path / "log.csv"), fps=10, bots=2, all_robots=True,
-                                      objective=10, commands=str(cmds), quiet=True)
+    with pytest.raises(detect.TrackError, match="frame rate"):
+        tracklog.track_to_logs(str(folder), str(tmp_path / "x.csv"))
+    _, written = tracklog.track_to_logs(str(folder), str(tmp_path / "log.csv"), fps=10, bots=2, all_robots=True,
+                                          objective=10, commands=str(cmds))
     assert [p.name for p in written] == ["log_robot1.csv", "log_robot2.csv"]
     log = runlog.read(written[0])
     assert list(log.phase[:3]) == ["idle", "idle", "idle"] and log.phase[3] == "learn"
@@ -121,11 +123,9 @@ def test_unreadable_video_one_line_error(tmp_path, capsys, kind):
     path = tmp_path / "broken.avi"
     if kind == "not_video":
         path.write_bytes(b"this is not a video\n" * 10)
-    with pytest.raises(SystemExit) as e:
-        vision_cli.main(["track", str(path), "-o", str(tmp_path / "log.csv")])
-    assert e.value.code == 2
+    assert cli.main(["track", str(path), "-o", str(tmp_path / "log.csv")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("ubot: error: ") and "broken.avi" in err[0]
+    assert len(err) == 1 and err[0].startswith("ubot track: error: ") and "broken.avi" in err[0]
     assert not (tmp_path / "log.csv").exists()
 
 
@@ -138,18 +138,18 @@ def test_particle_touching_the_bot_does_not_pull_it():
         p = bot + 0.65 * D * np.array([np.cos(angle), np.sin(angle)])
         img = render.render_frame([bot], np.random.default_rng(k), cfg, particles_px=[p],
                                   particle_diameters_px=[0.4 * D])
-        (b,) = [b for b in track.region_blobs(img, bot, D, D, "dark", track.TrackerConfig())]
+        (b,) = [b for b in detect.region_blobs(img, bot, D, D, "dark", detect.TrackerConfig())]
         errs.append(np.hypot(b.x - bot[0], b.y - bot[1]))
     assert max(errs) < 0.5
 
 
 def test_source_errors(tmp_path):
     (tmp_path / "empty").mkdir()
-    with pytest.raises(track.TrackError, match="folder has no images"):
-        track.open_source(str(tmp_path / "empty"))
-    with pytest.raises(track.TrackError, match="camera 97: cannot be opened"):
-        track.open_source("97")
+    with pytest.raises(detect.TrackError, match="folder has no images"):
+        sources.open_source(str(tmp_path / "empty"))
+    with pytest.raises(detect.TrackError, match="camera 97: cannot be opened"):
+        sources.open_source("97")
     bad = tmp_path / "cmd.csv"
     bad.write_text("t,alpha,f\n0,0,0\n")
-    with pytest.raises(track.TrackError, match="missing column"):
-        track.read_commands(bad)
+    with pytest.raises(detect.TrackError, match="missing column"):
+        tracklog.read_commands(bad)

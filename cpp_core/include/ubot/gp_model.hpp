@@ -62,7 +62,4 @@ class GpAxis {
   void kernel_column(const Eigen::Ref<const Eigen::VectorXd>& phi, Eigen::ArrayXd& k) const;
 };
 
-// Posterior mean at each row of `features` for an unprepared axis (first binding, kept).
-Eigen::VectorXd gp_mean(const GpAxis& gp, const Eigen::MatrixXd& features);
-
 }  // namespace ubot

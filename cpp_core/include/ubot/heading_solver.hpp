@@ -10,50 +10,15 @@
 #pragma once
 
 #include <Eigen/Dense>
-#include <string>
 #include <vector>
 
+#include "ubot/axis_at_fixed_f.hpp"
+#include "ubot/fourier_series.hpp"
+#include "ubot/free_frequency_solver.hpp"
 #include "ubot/mismatch_model.hpp"
+#include "ubot/solver_common.hpp"
 
 namespace ubot {
-
-enum class SolveStatus { kOk = 0, kNonFiniteInput = 1, kOutOfRange = 2 };
-const char* solve_status_name(SolveStatus s);
-
-struct SolveResult {
-  SolveStatus status = SolveStatus::kOk;
-  double alpha_rad = 0.0;
-  double f_hz = 0.0;
-  double cost = 0.0;                               // J at the solution, µm²/s²
-  Eigen::Vector2d v_pred = Eigen::Vector2d::Zero();  // learned-model velocity there, µm/s
-  int polished = 0;                                // brackets polished
-};
-
-// A trigonometric series g(a) = c0 + sum_k (a_k cos ka + b_k sin ka).
-struct FourierSeries {
-  double c0 = 0.0;
-  Eigen::VectorXd a, b;  // k = 1..K
-  // Value and derivatives along a.
-  void eval(double alpha, double& g, double& g1, double& g2) const;
-  void eval(double cos_alpha, double sin_alpha, double& g, double& g1, double& g2) const;
-  double value(double alpha) const;
-};
-
-// One GP axis with f fixed, in the form exp(-A(a)) * sum_i w_i exp(cos a u_i + sin a w_i - z_i):
-// the exact posterior mean and its first two alpha derivatives in one pass over N.
-class AxisAtFixedF {
- public:
-  AxisAtFixedF() = default;
-  AxisAtFixedF(const GpAxis& gp, const FeatureMap& fm, double f_hz);
-  void eval(double alpha, double& m, double& m1, double& m2) const;
-  double value(double alpha) const;
-  Eigen::Index size() const { return u_.size(); }  // support points after merging duplicates
-
- private:
-  Eigen::ArrayXd u_, w_, u2_, w2_, uw_, lz_;  // lz_ = log(|weight|) - z, with the weight's sign in sgn_
-  Eigen::ArrayXd sgn_;
-  double p0_ = 0, p1_ = 0, y_mean_ = 0;  // A(a) = (cos^2 a / l0^2 + sin^2 a / l1^2) / 2
-};
 
 class HeadingSolver {
  public:
@@ -91,27 +56,5 @@ class HeadingSolver {
   double polish(Path path, double lo, double hi, double x0, double vdx, double vdy, double& x_best,
                 Eigen::Vector2d& v_at) const;
 };
-
-// (alpha, f) jointly: the paper's future work. The model must have f as an input.
-class FreeFrequencySolver {
- public:
-  FreeFrequencySolver(const MismatchModel& model, double f_min_hz, double f_max_hz, int grid_alpha = 0,
-                      int grid_f = 0);
-  SolveResult solve(double vdx, double vdy) const;
-  double cost(double alpha, double f, double vdx, double vdy) const;
-  double f_min_hz() const { return f_min_; }
-  double f_max_hz() const { return f_max_; }
-
- private:
-  const MismatchModel* model_;
-  double f_min_, f_max_;
-  int ga_, gf_;
-  Eigen::ArrayXd px_, py_;  // (ga x gf) velocity table, row-major by f then alpha
-  double polish(double a0, double f0, double vdx, double vdy, double& a_out, double& f_out,
-                Eigen::Vector2d& v_out) const;
-};
-
-// Grid size for a model's alpha length scale (rad): >= 10 points per length scale.
-int default_grid_size(const MismatchModel& model);
 
 }  // namespace ubot

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from collections import OrderedDict
 
-from .. import protocol as P
-from ..link import TRANSPORT_ERRORS, Link, LinkError
+from ..firmware import protocol as P
+from ..firmware.link import TRANSPORT_ERRORS, Link, LinkError
 
 
 class LinkLost(LinkError):

@@ -12,10 +12,11 @@ import math
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
+from ..control.references import HEADING_REFERENCES, PATH_SHAPES
+from ..experiment.schedules import ExperimentSettings
+from ..sim.physics import RIG_KINDS
+
 MODES = ("experiment", "follow")
-SHAPES = ("line", "circle", "figure8", "square")
-EXPERIMENT_REFERENCES = ("circle", "scurve", "line")
-RIGS = ("mismatched", "nominal")
 F_LIMIT_HZ = 50.0  # the frequency limit ubot run sets in the firmware (SET_LIMITS f_max)
 METHODS = ("corrected", "baseline")
 
@@ -25,12 +26,12 @@ class ConfigError(ValueError):
 
 
 @dataclass
-class RunConfig:
-    """Every setting of ``ubot run`` (units in names; see docs/run.md)."""
+class RunConfig(ExperimentSettings):
+    """Every setting of ``ubot run`` (units in names; see docs/run.md); the experiment
+    mode's protocol is ``ExperimentSettings``' (one trial by default)."""
 
     mode: str = "experiment"
     out_dir: str = ""  # default: runs/<mode>-<date>-<time>
-    seed: int = 0
     progress: bool = True
     view: bool = False  # live window (needs an OpenCV build with GUI support)
     # -- rig: serial port and camera
@@ -44,18 +45,10 @@ class RunConfig:
     # -- field and firmware
     amplitude: float = 0.8  # fraction of full duty
     gamma_rad: float = math.pi / 2
-    f_hz: float = 10.0
     watchdog_ms: int = 500
     link_timeout_s: float = 0.25  # a command unanswered this long (frame clock) is a lost link
     lost_frames_max: int = 15  # consecutive frames without the bot before the run stops
-    # -- experiment mode (the paper's protocol)
-    idle_steps: int = 100
-    learn_steps: int = 1800
-    sweeps: int = 3
-    run_steps: int = 300
-    trials: int = 1
-    reference: str = "circle"
-    free_f: bool = False  # the paper's future work: learn at 0.5-1.25 f_hz, then solve for (α, f)
+    # -- experiment mode: returning to the start between trials
     return_tolerance_um: float = 2.0
     return_timeout_s: float = 10.0
     # -- follow mode
@@ -175,12 +168,12 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
 
     if cfg.mode not in MODES:
         bad("mode", f"must be one of {', '.join(MODES)}")
-    if cfg.rig not in RIGS:
-        bad("rig", f"must be one of {', '.join(RIGS)}")
+    if cfg.rig not in RIG_KINDS:
+        bad("rig", f"must be one of {', '.join(RIG_KINDS)}")
     if cfg.method not in METHODS:
         bad("method", f"must be one of {', '.join(METHODS)}")
-    if cfg.mode == "experiment" and cfg.reference not in EXPERIMENT_REFERENCES:
-        bad("reference", f"must be one of {', '.join(EXPERIMENT_REFERENCES)}")
+    if cfg.mode == "experiment" and cfg.reference not in HEADING_REFERENCES:
+        bad("reference", f"must be one of {', '.join(HEADING_REFERENCES)}")
     positive = ("fps", "f_hz", "objective", "bot_diameter_um", "link_timeout_s", "return_tolerance_um",
                 "path_size_um")
     for key in positive:
@@ -207,8 +200,8 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
             bad("port", "is needed without --twin (the firmware's serial port)")
         if not cfg.camera:
             bad("camera", "is needed without --twin (an OpenCV camera index or video source)")
-    if cfg.mode == "follow" and cfg.path not in SHAPES and not Path(cfg.path).is_file():
-        bad("path", f"must be one of {', '.join(SHAPES)} or an existing CSV file")
+    if cfg.mode == "follow" and cfg.path not in PATH_SHAPES and not Path(cfg.path).is_file():
+        bad("path", f"must be one of {', '.join(PATH_SHAPES)} or an existing CSV file")
     if cfg.mode == "follow" and cfg.model and not Path(cfg.model).is_file():
         bad("model", "is not a file")
 

@@ -16,10 +16,13 @@ import math
 
 import numpy as np
 
-from .. import control, experiment, learn, runlog
-from ..demo import reference_headings
-from ..sim import RigParams, nominal_velocity
-from . import references
+from ..control import references
+from ..control.references import reference_headings
+from ..control.steering import Steering, nominal_model
+from ..io import runlog
+from ..learn.model import MismatchModel
+from ..learn.train import fit_from_log
+from ..sim.physics import RigParams, nominal_velocity
 from .config import RunConfig
 from .session import Session
 
@@ -27,64 +30,7 @@ RETURN_GAIN_PER_S = 3.0
 RETURN_F_MIN_HZ = 1.0
 
 
-FREE_F_LEARN = (0.5, 0.75, 1.0, 1.25)  # × f_hz: learning frequencies of a free-f experiment (as ubot demo --free-f)
-VARY_F_RANGE = (0.25, 1.5)  # f within these multiples of f_hz when the loop sets the speed too
-SPEED_GRID = 4096
-
-
-class Steering:
-    """Command (α, f) for a desired velocity: eq. 7 (``baseline``) or eq. 14 (``corrected``).
-
-    f is ``f_hz`` (the paper), unless ``vary_f``: then f sets the speed too, which a
-    closed loop needs to catch up or wait.  A model with f as input is solved for (α, f)
-    by the C++ core; a fixed-f model is scaled by eq. 2, ``v(α, f) = (f/f0)·(v(α, f0) − D̂)
-    + D̂``, and minimised over a fine heading grid with the best f for each heading.
-    """
-
-    def __init__(self, model: learn.MismatchModel, f_hz: float, method: str, vary_f: bool = False):
-        self.model, self.f_hz, self.method = model, float(f_hz), method
-        self.free_f = model.f_is_input
-        self.vary_f = vary_f or self.free_f  # a model with f as input is steered with f
-        self.f_range = (VARY_F_RANGE[0] * self.f_hz, VARY_F_RANGE[1] * self.f_hz)
-        if self.free_f:
-            self.f_range = tuple(float(f) for f in model.f_train_hz)  # where the model has data
-        if method == "corrected":
-            if self.free_f:
-                lo, hi = model.f_train_hz
-                self._free = control.FreeFrequencySolver(model, lo, hi)
-            elif vary_f:
-                self._alpha = -np.pi + 2 * np.pi * np.arange(SPEED_GRID) / SPEED_GRID
-                self._roll = model.predict_velocity(self._alpha, self.f_hz) - model.drift_hat_um_s
-                self._roll2 = (self._roll**2).sum(1)
-            else:
-                self._solver = control.HeadingSolver(model, self.f_hz)
-
-    def __call__(self, v_des_um_s) -> tuple[float, float]:
-        v = np.asarray(v_des_um_s, float).reshape(1, 2)
-        if self.method == "baseline":
-            f = self.f_hz
-            if self.vary_f:
-                f = float(np.clip(control.baseline_frequency(self.model, v)[0], *self.f_range))
-            return float(control.baseline_heading(self.model, v)[0]), f
-        if self.free_f:
-            a, f = self._free.solve(v)
-            return float(a[0]), float(f[0])
-        if self.vary_f:
-            w = v[0] - self.model.drift_hat_um_s
-            s = np.clip((self._roll @ w) / self._roll2, self.f_range[0] / self.f_hz, self.f_range[1] / self.f_hz)
-            i = int(np.argmin(((s[:, None] * self._roll - w) ** 2).sum(1)))
-            return float(self._alpha[i]), float(s[i] * self.f_hz)
-        return float(self._solver.solve(v)[0]), self.f_hz
-
-
-def nominal_model(f_hz: float) -> learn.MismatchModel:
-    """Eq. 2 with the nominal a0 and no drift: what to steer with before any learning."""
-    return learn.MismatchModel(a0_hat_um=RigParams.nominal().a0_um, drift_hat_um_s=np.zeros(2),
-                               gamma_rad=math.pi / 2, f_train_hz=(f_hz, f_hz), features=learn.FeatureMap(),
-                               axes=None, training={})
-
-
-def return_to(s: Session, home_um, model: learn.MismatchModel, cfg: RunConfig, phase: str = "return") -> bool:
+def return_to(s: Session, home_um, model: MismatchModel, cfg: RunConfig, phase: str = "return") -> bool:
     """Drive the bot back to ``home_um`` (eq. 7 with D̂, slowing down near it). True if it got there."""
     t0 = s.frame.t_s
     while True:
@@ -104,18 +50,14 @@ def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print) -> 
     """The paper's protocol on the loop; returns ``{"model": path, "trials": [...]}``."""
     for _ in range(cfg.idle_steps):
         s.act("idle", 0.0, 0.0)
-    if cfg.free_f:
-        sched = experiment.learn_schedule_multi_f(cfg.learn_steps, cfg.f_hz * np.asarray(FREE_F_LEARN),
-                                                  gamma_rad=cfg.gamma_rad)
-    else:
-        sched = experiment.learn_schedule(cfg.learn_steps, cfg.f_hz, cfg.sweeps, cfg.gamma_rad)
+    sched = cfg.learn_part(cfg.gamma_rad)
     for a, f in zip(sched["alpha"], sched["f"]):
         s.act("learn", float(a), float(f))
     s.act("learn", 0.0, 0.0)  # coils off while the model trains
 
     learned = runlog.read(log_path)  # every row is on disk already
     say(f"training on {int(learned.phase_mask('learn').sum())} learn rows of {log_path} ...")
-    model = learn.fit_from_log(learned, random_state=cfg.seed)
+    model = fit_from_log(learned, random_state=cfg.seed)
     model_path = out_dir / "model.json"
     model.save(model_path)
     say(f"model: {model_path} (a0_hat {model.a0_hat_um:.3f} um, drift_hat {np.round(model.drift_hat_um_s, 3).tolist()} um/s)")
@@ -139,7 +81,7 @@ def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print) -> 
 
 def run_follow(s: Session, cfg: RunConfig) -> dict:
     """Follow ``cfg.path`` from the bot's position; returns the reference used."""
-    model = learn.MismatchModel.load(cfg.model) if cfg.model else nominal_model(cfg.f_hz)
+    model = MismatchModel.load(cfg.model) if cfg.model else nominal_model(cfg.f_hz)
     method = cfg.method if cfg.model else "baseline"
     steer = Steering(model, cfg.f_hz, method, vary_f=cfg.vary_f and cfg.feedback_gain_per_s > 0)
     speed = model.a0_hat_um * cfg.f_hz

@@ -23,12 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import runlog
-from ..link import Link, LinkError
-from ..sim import RigParams
-from ..track import Calibration, Tracker, TrackerConfig
-from ..demo import summary_table
-from . import metrics, programs
+from ..experiment import metrics
+from ..firmware.link import Link
+from ..io import runlog
+from ..io.files import atomic_write_text
+from ..sim.physics import make_rig
+from ..vision.calibration import Calibration
+from ..vision.detect import TrackerConfig
+from ..vision.sources import VideoSource
+from ..vision.tracker import Tracker
+from . import programs
 from .commander import Commander
 from .config import F_LIMIT_HZ, RunConfig, to_json
 from .session import EXTRA_COLUMNS, TRUTH_COLUMNS, Session
@@ -55,12 +59,6 @@ class Interrupted(KeyboardInterrupt):
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
-def _rig(cfg: RunConfig) -> RigParams:
-    if cfg.rig_seed >= 0:
-        return RigParams.sample(np.random.default_rng(cfg.rig_seed))
-    return RigParams.mismatched() if cfg.rig == "mismatched" else RigParams.nominal()
-
-
 def _out_dir(cfg: RunConfig) -> Path:
     out = Path(cfg.out_dir or f"runs/{cfg.mode}-{datetime.now():%Y%m%d-%H%M%S}")
     if (out / "run_log.csv").exists():
@@ -69,46 +67,129 @@ def _out_dir(cfg: RunConfig) -> Path:
     return out
 
 
-class LiveView:
-    """The frame with the tracked bot, its trajectory and the reference (OpenCV window)."""
+class _Rig:
+    """What a run drives: the link, the frame source, the tracker's settings, in the twin
+    the world, and the loop's session once it runs.  ``open`` fills them in (a failure
+    part way leaves what it opened, for the teardown); ``close`` releases them after the
+    coils are off."""
 
     def __init__(self):
-        import cv2
+        self.world = self.link = self.source = self.session = None
 
-        self.cv2, self.cal = cv2, None
+    def open(self, cfg: RunConfig, report: dict) -> None:
+        if cfg.twin:
+            from ..twin.camera import TwinCamera
+            from ..twin.world import TwinWorld
+            from ..vision.render import RenderConfig
+
+            rig = make_rig(cfg.rig, cfg.rig_seed if cfg.rig_seed >= 0 else None)
+            scale = Calibration.from_objective(cfg.objective)
+            d_px = 2 * rig.radius_um / scale.um_per_px
+            rcfg = RenderConfig(diameter_px=d_px)
+            self.cal = Calibration(um_per_px=scale.um_per_px, origin_px=(rcfg.width / 2, rcfg.height / 2))
+            self.world = TwinWorld(rig, seed=cfg.seed, unit_drive=cfg.amplitude, render_cfg=rcfg, calibration=self.cal)
+            self.link = Link(self.world.port, timeout_s=0.5, clock=self.world.link_clock, pump=self.world.link_pump)
+            self.source = TwinCamera(self.world, cfg.fps)
+            self.tracker_cfg = TrackerConfig(diameter_px=d_px, polarity="dark")
+            report["rig"] = {k: v for k, v in rig.__dict__.items()}
+        else:
+            self.cal = (Calibration(um_per_px=cfg.um_per_px) if cfg.um_per_px > 0
+                        else Calibration.from_objective(cfg.objective))
+            self.link = Link(cfg.port, baud=cfg.baud, timeout_s=0.5)
+            self.source = VideoSource(cfg.camera, paced=True, fps_default=cfg.fps)
+            self.source.name = f"camera {cfg.camera}"
+            self.tracker_cfg = TrackerConfig(diameter_px=cfg.bot_diameter_um / self.cal.um_per_px)
+
+    def close(self) -> None:
+        for part in (self.source, self.world):
+            try:
+                if part is not None:
+                    part.close()
+            except Exception:  # noqa: BLE001
+                pass
+
+
+def _progress_bar(cfg: RunConfig):
+    if not cfg.progress:
+        return None
+    from tqdm import tqdm
+
+    total = (cfg.idle_steps + cfg.learn_steps + 2 * cfg.trials * cfg.run_steps) if cfg.mode == "experiment" else None
+    return tqdm(total=total, desc=f"ubot run {cfg.mode}", unit="frame", leave=False, disable=None)  # terminals only
+
+
+def _drive(cfg: RunConfig, rig: _Rig, view, out: Path, log_path: Path, report: dict, say) -> None:
+    """Firmware limits, then the program on the loop, one logged row per frame."""
+    report["firmware"] = rig.link.wait_ready(3.0)
+    rig.link.set_limits(duty_limit=0.95, watchdog_ms=cfg.watchdog_ms, f_max_hz=F_LIMIT_HZ)
+    rig.link.off()
+    unplugged = {"done": cfg.twin_unplug_at_s < 0}
+    bar = _progress_bar(cfg)
+
+    def on_frame(frame):
+        if bar is not None:
+            bar.update()
+        if not unplugged["done"] and frame.t_s >= cfg.twin_unplug_at_s:
+            rig.world.unplug()
+            unplugged["done"] = True
+            report["twin_unplugged_at_s"] = frame.t_s
+
+    commander = Commander(rig.link, cfg.link_timeout_s, cfg.amplitude)
+    columns = EXTRA_COLUMNS + (TRUTH_COLUMNS if cfg.twin else ())
+    with runlog.RunLogAppender(log_path, extra=columns) as log:
+        session = rig.session = Session(rig.source, Tracker(rig.tracker_cfg), rig.cal, commander, log,
+                                        cfg.gamma_rad, cfg.lost_frames_max, on_frame=on_frame, view=view)
+        if view is not None:
+            view.cal = rig.cal
+        # Everything set up so far lives for the whole run: keep it out of the
+        # collector's full passes, which otherwise show as latency spikes.
+        gc.collect()
+        gc.freeze()
+        session.grab()
         try:
-            cv2.namedWindow("ubot run", cv2.WINDOW_NORMAL)
-        except cv2.error as exc:
-            raise RunError("--view needs OpenCV with GUI support (pip install opencv-python); "
-                           "this build is headless") from exc
-        self.track, self.ref = [], []
+            if cfg.mode == "experiment":
+                report["experiment"] = programs.run_experiment(session, cfg, out, log_path, say=say)
+                report["experiment"].pop("v_des_um_s", None)
+            else:
+                report["follow"] = programs.run_follow(session, cfg)
+        finally:
+            if bar is not None:
+                bar.close()
 
-    def show(self, frame, p_um, row) -> None:
-        cv2 = self.cv2
-        img = cv2.cvtColor(frame.image, cv2.COLOR_GRAY2BGR) if frame.image.ndim == 2 else frame.image.copy()
-        self.track.append(self.cal.to_px(p_um)[0])
-        if row.get("x_ref") or row.get("y_ref"):
-            self.ref.append(self.cal.to_px([row["x_ref"], row["y_ref"]])[0])
-        for pts, colour in ((self.ref, (0, 200, 0)), (self.track[-3000:], (0, 0, 255))):
-            if len(pts) > 1:
-                cv2.polylines(img, [np.int32(pts)], False, colour, 2)
-        x, y = np.int32(self.track[-1])
-        cv2.circle(img, (int(x), int(y)), 20, (255, 0, 0), 2)
-        cv2.putText(img, f"{row['phase']} t={row['t']:.2f}s", (20, 40), cv2.FONT_HERSHEY_SIMPLEX, 1.2, (255, 255, 0), 2)
-        cv2.imshow("ubot run", img)
-        cv2.waitKey(1)
+
+def _results(cfg: RunConfig, log_path: Path, session, link, report: dict) -> None:
+    """Latency, link statistics and the run's metrics, read back from the log on disk."""
+    if session is not None:
+        report["latency"] = session.latency_summary(1e3 / cfg.fps)
+        report["lost_frames"] = session.lost_frames
+        report["link"] = {"acked": session.commander.acked, "damaged": session.commander.damaged,
+                          **link.stats} if link is not None else {}
+    if not log_path.exists():
+        return
+    try:
+        log = runlog.read(log_path)
+    except runlog.RunLogError as exc:
+        report["log_error"] = str(exc)
+        return
+    report["rows"] = len(log)
+    if cfg.mode == "experiment":
+        res = metrics.trial_metrics(log)
+        if res["baseline"] and res["corrected"]:
+            report["table"] = metrics.summary_table(res)
+        report["trials"] = {m: [{k: v for k, v in r.items() if not isinstance(v, np.ndarray)} for r in rs]
+                            for m, rs in res.items()}
+    else:
+        report["follow_metrics"] = metrics.follow_metrics(log)
 
 
 def run(cfg: RunConfig, say=print) -> dict:
     """Run ``cfg``; returns the report (also in ``report.json``). Raises ``RunError`` with
     the report saved when the run failed part way."""
     out = _out_dir(cfg)
-    runlog.atomic_write_text(out / "config.json", to_json(cfg))
+    atomic_write_text(out / "config.json", to_json(cfg))
     log_path = out / "run_log.csv"
-    world = link = source = None
     report: dict = {"config": json.loads(to_json(cfg)), "out_dir": str(out), "log": str(log_path)}
-    error: BaseException | None = None
-    session = None
+    rig, error = _Rig(), None
     old_handlers = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
 
     def _term(*_a):
@@ -118,70 +199,9 @@ def run(cfg: RunConfig, say=print) -> dict:
     signal.signal(signal.SIGHUP, _term)
     t_wall0 = time.perf_counter()
     try:
-        view = LiveView() if cfg.view else None  # before anything starts: a headless OpenCV refuses
-        if cfg.twin:
-            from ..render import RenderConfig
-            from ..twin.world import TwinWorld
-            from .sources import TwinCamera
-
-            rig = _rig(cfg)
-            cal = Calibration.from_objective(cfg.objective)
-            d_px = 2 * rig.radius_um / cal.um_per_px
-            rcfg = RenderConfig(diameter_px=d_px)
-            cal = Calibration(um_per_px=cal.um_per_px, origin_px=(rcfg.width / 2, rcfg.height / 2))
-            world = TwinWorld(rig, seed=cfg.seed, unit_drive=cfg.amplitude, render_cfg=rcfg, calibration=cal)
-            link = Link(world.port, timeout_s=0.5, clock=world.link_clock, pump=world.link_pump)
-            source = TwinCamera(world, cfg.fps)
-            tracker_cfg = TrackerConfig(diameter_px=d_px, polarity="dark")
-            report["rig"] = {k: v for k, v in rig.__dict__.items()}
-        else:
-            from .sources import OpenCVCamera
-
-            cal = Calibration(um_per_px=cfg.um_per_px) if cfg.um_per_px > 0 else Calibration.from_objective(cfg.objective)
-            link = Link(cfg.port, baud=cfg.baud, timeout_s=0.5)
-            source = OpenCVCamera(cfg.camera, cfg.fps)
-            tracker_cfg = TrackerConfig(diameter_px=cfg.bot_diameter_um / cal.um_per_px)
-        report["firmware"] = link.wait_ready(3.0)
-        link.set_limits(duty_limit=0.95, watchdog_ms=cfg.watchdog_ms, f_max_hz=F_LIMIT_HZ)
-        link.off()
-
-        unplugged = {"done": cfg.twin_unplug_at_s < 0}
-        bar = None
-        if cfg.progress:
-            from tqdm import tqdm
-
-            total = (cfg.idle_steps + cfg.learn_steps + 2 * cfg.trials * cfg.run_steps) if cfg.mode == "experiment" else None
-            bar = tqdm(total=total, desc=f"ubot run {cfg.mode}", unit="frame", leave=False, disable=None)  # terminals only
-
-        def on_frame(frame):
-            if bar is not None:
-                bar.update()
-            if not unplugged["done"] and frame.t_s >= cfg.twin_unplug_at_s:
-                world.unplug()
-                unplugged["done"] = True
-                report["twin_unplugged_at_s"] = frame.t_s
-
-        commander = Commander(link, cfg.link_timeout_s, cfg.amplitude)
-        columns = EXTRA_COLUMNS + (TRUTH_COLUMNS if cfg.twin else ())
-        with runlog.RunLogAppender(log_path, extra=columns) as log:
-            session = Session(source, Tracker(tracker_cfg), cal, commander, log, cfg.gamma_rad, cfg.lost_frames_max,
-                              on_frame=on_frame, view=view)
-            if view is not None:
-                view.cal = cal
-            # Everything set up so far lives for the whole run: keep it out of the
-            # collector's full passes, which otherwise show as latency spikes.
-            gc.collect()
-            gc.freeze()
-            session.grab()
-            try:
-                if cfg.mode == "experiment":
-                    report["experiment"] = programs.run_experiment(session, cfg, out, log_path, say=say)
-                    report["experiment"].pop("v_des_um_s", None)
-                else:
-                    report["follow"] = programs.run_follow(session, cfg)
-            finally:
-                if bar is not None:
-                    bar.close()
+        view = _open_view() if cfg.view else None  # before anything starts: a headless OpenCV refuses
+        rig.open(cfg, report)
+        _drive(cfg, rig, view, out, log_path, report, say)
     except (KeyboardInterrupt, Terminated) as exc:
         error = exc
     except Exception as exc:  # every failure still ends with the coils off, below
@@ -191,46 +211,51 @@ def run(cfg: RunConfig, say=print) -> dict:
         for sig in STOP_SIGNALS:
             signal.signal(sig, signal.SIG_IGN)
         try:
-            report["coils_off"] = _coils_off(link, world, cfg)
+            report["coils_off"] = _coils_off(rig.link, rig.world, cfg)
         except Exception as exc:  # noqa: BLE001 - report it, and still close the rest
             report["coils_off"] = {"by": None, "teardown_error": f"{type(exc).__name__}: {exc}"}
-        for part in (source, world):
-            try:
-                if part is not None:
-                    part.close()
-            except Exception:  # noqa: BLE001
-                pass
+        rig.close()
         for sig, handler in old_handlers.items():
             signal.signal(sig, handler)
         gc.unfreeze()
     report["wall_s"] = time.perf_counter() - t_wall0
-    if session is not None:
-        report["latency"] = session.latency_summary(1e3 / cfg.fps)
-        report["lost_frames"] = session.lost_frames
-        report["link"] = {"acked": session.commander.acked, "damaged": session.commander.damaged,
-                          **link.stats} if link is not None else {}
-    if log_path.exists():
-        try:
-            log = runlog.read(log_path)
-            report["rows"] = len(log)
-            if cfg.mode == "experiment":
-                res = metrics.trial_metrics(log)
-                if res["baseline"] and res["corrected"]:
-                    report["table"] = summary_table(res)
-                report["trials"] = {m: [{k: v for k, v in r.items() if not isinstance(v, np.ndarray)} for r in rs]
-                                    for m, rs in res.items()}
-            else:
-                report["follow_metrics"] = metrics.follow_metrics(log)
-        except runlog.RunLogError as exc:
-            report["log_error"] = str(exc)
+    _results(cfg, log_path, rig.session, rig.link, report)
     if error is not None:
         report["error"] = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
-    runlog.atomic_write_text(out / "report.json", json.dumps(report, indent=2, default=_json_default) + "\n")
+    atomic_write_text(out / "report.json", json.dumps(report, indent=2, default=_json_default) + "\n")
     if isinstance(error, (KeyboardInterrupt, Terminated)):
         raise Interrupted(report["coils_off"])
     if error is not None:
         raise RunError(_one_line(error, report)) from error
     return report
+
+
+def _open_view():
+    from .view import LiveView, ViewUnavailable
+
+    try:
+        return LiveView()
+    except ViewUnavailable as exc:
+        raise RunError(str(exc)) from exc
+
+
+def format_summary(report: dict) -> str:
+    """What ``ubot run`` prints at the end: the log, the table or path error, the latency."""
+    lines = [f"log: {report['log']} ({report.get('rows', 0)} rows)"]
+    if "table" in report:
+        lines.append(metrics.format_table(report))
+    if report.get("follow_metrics"):
+        m = report["follow_metrics"]
+        lines.append(f"path error: rms {m['rms_error_um']:.2f} um, max {m['max_error_um']:.2f} um, "
+                     f"final {m['final_error_um']:.2f} um")
+    lat = report.get("latency", {})
+    if lat.get("frames"):
+        lines.append(f"latency capture->sent: p50 {lat['p50_ms']:.2f} ms, p99 {lat['p99_ms']:.2f} ms, "
+                     f"max {lat['max_ms']:.2f} ms ({lat['frames']} frames; budget {lat['frame_budget_ms']:.1f} ms, "
+                     f"p99 = {100 * lat['p99_share_of_budget']:.0f} %)")
+    lines.append(f"report: {report['out_dir']}/report.json")
+    return "\n".join(lines)
+
 
 
 def _coils_off(link, world, cfg: RunConfig) -> dict:

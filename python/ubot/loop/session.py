@@ -14,8 +14,9 @@ import time
 
 import numpy as np
 
-from .. import runlog
-from ..track import Calibration, Tracker
+from ..io import runlog
+from ..vision.calibration import Calibration
+from ..vision.tracker import Tracker
 from .commander import Commander
 
 

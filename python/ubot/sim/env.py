@@ -7,7 +7,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .physics import RigParams, nominal_velocity, true_velocity
+from .physics import RigParams, make_rig, nominal_velocity, true_velocity
 
 
 class RollingUbotEnv(gym.Env):
@@ -48,12 +48,7 @@ class RollingUbotEnv(gym.Env):
         initial_position_um=(0.0, 0.0),
     ):
         if rig is None:
-            if not model_mismatch:
-                rig = RigParams.nominal()
-            elif rig_seed is not None:
-                rig = RigParams.sample(np.random.default_rng(rig_seed))
-            else:
-                rig = RigParams.mismatched()
+            rig = make_rig("mismatched" if model_mismatch else "nominal", rig_seed if model_mismatch else None)
         self.rig = rig
         self.model_mismatch = model_mismatch
         self.nominal_rig = RigParams.nominal()

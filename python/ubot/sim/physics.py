@@ -23,7 +23,7 @@ ellipse it is the first-order condition of the overdamped dipole at the minor ax
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -135,7 +135,22 @@ class RigParams:
         return d_m2_s * 1e12
 
 
-def _camera_from_slide(rig: RigParams) -> np.ndarray:
+RIG_KINDS = ("mismatched", "nominal")
+
+
+def make_rig(kind: str = "mismatched", seed: int | None = None, scale: float = 1.0) -> RigParams:
+    """The rig of a simulation or twin: ``RigParams.sample`` from ``seed`` (at ``scale``)
+    when a seed is given, else the named fixed rig (``mismatched`` or ``nominal``)."""
+    if seed is not None:
+        return RigParams.sample(np.random.default_rng(seed), scale)
+    if kind == "mismatched":
+        return RigParams.mismatched()
+    if kind == "nominal":
+        return RigParams.nominal()
+    raise ValueError(f"unknown rig {kind!r}: choose one of {', '.join(RIG_KINDS)}")
+
+
+def camera_from_slide(rig: RigParams) -> np.ndarray:
     """2×2 map of slide-plane vectors to the camera frame: mirror, then camera rotation."""
     c, s = math.cos(rig.camera_rotation_rad), math.sin(rig.camera_rotation_rad)
     mirror = np.array([[0.0, 1.0], [1.0, 0.0]])
@@ -174,7 +189,7 @@ def rolling_velocity(alpha_rad, gamma_rad, f_hz, rig: RigParams, amplitude: floa
     v_slide = np.stack([n_hat[..., 1], -n_hat[..., 0]], axis=-1)
     speed = 2 * np.pi * rig.radius_um * rig.slip * f_rot
     v = (speed * (nnorm > 0))[..., None] * v_slide
-    return v @ _camera_from_slide(rig).T
+    return v @ camera_from_slide(rig).T
 
 
 def nominal_velocity(alpha_rad, f_hz, a0_um: float, drift_um_s=(0.0, 0.0)) -> np.ndarray:

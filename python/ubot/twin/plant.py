@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from ..sim.physics import RigParams, _camera_from_slide, rotation_matrix
+from ..sim.physics import RigParams, camera_from_slide, rotation_matrix
 
 COILS = 6
 
@@ -52,7 +52,7 @@ class CoilPlant:
         # coil frame → slide frame, with the pair gains and the field unit folded in
         m = rotation_matrix(rig.coil_tilt_axis, rig.coil_tilt_rad) @ np.diag(np.asarray(rig.coil_gain, float))
         self._field_from_axis = (m / self.unit_drive).tolist()
-        self._cam = _camera_from_slide(rig).tolist()
+        self._cam = camera_from_slide(rig).tolist()
         self._w_so = 2 * math.pi * rig.f_stepout_hz
         self._roll = rig.radius_um * rig.slip  # µm per rad of rolling
         self.current = [0.0] * COILS

@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..firmware_cli import Emulator, EmulatorError
-from ..render import Microscope, RenderConfig
+from ..firmware.emulator import Emulator, EmulatorError
 from ..sim.physics import RigParams
-from ..track import Calibration
+from ..vision.calibration import Calibration
+from ..vision.render import Microscope, RenderConfig
 from .plant import CoilPlant
 
 PUMP_STEP_S = 1e-3

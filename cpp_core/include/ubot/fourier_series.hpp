@@ -1,0 +1,26 @@
+// A truncated Fourier series of a periodic function of the heading, and its fit by sampling.
+#pragma once
+
+#include <Eigen/Dense>
+
+namespace ubot {
+
+// A trigonometric series g(a) = c0 + sum_k (a_k cos ka + b_k sin ka).
+struct FourierSeries {
+  double c0 = 0.0;
+  Eigen::VectorXd a, b;  // k = 1..K
+  // Value and derivatives along a.
+  void eval(double alpha, double& g, double& g1, double& g2) const;
+  void eval(double cos_alpha, double sin_alpha, double& g, double& g1, double& g2) const;
+  double value(double alpha) const;
+};
+
+// Fit a truncated Fourier series to a periodic function on [-pi, pi) by sampling, doubling
+// the samples until the error at the midpoints between samples is below `tol` (or 4096
+// samples); `max_err` is that midpoint error.
+template <class F>
+FourierSeries fit_fourier(F&& g, double tol, double& max_err);
+
+}  // namespace ubot
+
+#include "ubot/fourier_series_fit.hpp"

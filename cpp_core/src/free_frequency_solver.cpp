@@ -1,0 +1,141 @@
+#include "ubot/free_frequency_solver.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <tuple>
+
+#include "solver_util.hpp"
+
+namespace ubot {
+
+using namespace detail;  // NOLINT: the solvers' small helpers (solver_util.hpp)
+
+FreeFrequencySolver::FreeFrequencySolver(const MismatchModel& model, double f_min, double f_max, int grid_alpha,
+                                         int grid_f)
+    : model_(&model), f_min_(f_min), f_max_(f_max) {
+  if (!model.f_is_input()) {
+    throw std::invalid_argument("free-f solve needs a model trained on learning rows at more than one frequency");
+  }
+  if (!(std::isfinite(f_min) && std::isfinite(f_max) && f_min >= 0 && f_max > f_min)) {
+    throw std::invalid_argument("free-f solve: need finite 0 <= f_min < f_max (Hz)");
+  }
+  ga_ = grid_alpha > 0 ? grid_alpha : std::min(default_grid_size(model), 1024);
+  double lf = std::min(model.axes[0].length_scale(2), model.axes[1].length_scale(2)) * model.features.f_scale_hz;
+  gf_ = grid_f > 0 ? grid_f : std::min(std::max(static_cast<int>(std::ceil(8.0 * (f_max - f_min) / lf)) + 1, 9), 257);
+  px_.resize(ga_ * gf_);
+  py_.resize(ga_ * gf_);
+  for (int j = 0; j < gf_; ++j) {
+    const double f = f_min_ + (f_max_ - f_min_) * j / (gf_ - 1);
+    for (int i = 0; i < ga_; ++i) {
+      const Eigen::Vector2d v = model.velocity(-kPi + kTwoPi * i / ga_, f);
+      px_(j * ga_ + i) = v(0);
+      py_(j * ga_ + i) = v(1);
+    }
+  }
+}
+
+double FreeFrequencySolver::cost(double alpha, double f, double vdx, double vdy) const {
+  return (model_->velocity(alpha, f) - Eigen::Vector2d(vdx, vdy)).squaredNorm();
+}
+
+double FreeFrequencySolver::polish(double a, double f, double vdx, double vdy, double& a_out, double& f_out,
+                                   Eigen::Vector2d& v_out) const {
+  // Projected Newton with backtracking on J(a, f) = |v(a, f) - v_d|^2, f kept in its box.
+  const Eigen::Vector2d vd(vdx, vdy);
+  VelocityDerivs d = model_->velocity_derivs(a, f);
+  double j = (d.v - vd).squaredNorm();
+  for (int it = 0; it < 80; ++it) {
+    const Eigen::Vector2d r = d.v - vd;
+    Eigen::Vector2d g(2 * r.dot(d.dv_da), 2 * r.dot(d.dv_df));
+    Eigen::Matrix2d h;
+    h(0, 0) = 2 * (d.dv_da.squaredNorm() + r.dot(d.d2v_da2));
+    h(1, 1) = 2 * (d.dv_df.squaredNorm() + r.dot(d.d2v_df2));
+    h(0, 1) = h(1, 0) = 2 * (d.dv_da.dot(d.dv_df) + r.dot(d.d2v_dadf));
+    // f at a bound with the gradient pushing out of the box: only alpha is free.
+    const bool at_lo = f <= f_min_ && g(1) > 0, at_hi = f >= f_max_ && g(1) < 0;
+    Eigen::Vector2d step;
+    if (at_lo || at_hi) {
+      step = Eigen::Vector2d(h(0, 0) > 0 ? -g(0) / h(0, 0) : -g(0) * 1e-3, 0.0);
+    } else {
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(h);
+      const Eigen::Vector2d ev = es.eigenvalues().cwiseMax(1e-9 * std::max(1.0, es.eigenvalues().cwiseAbs().maxCoeff()));
+      step = -(es.eigenvectors() * ev.cwiseInverse().asDiagonal() * es.eigenvectors().transpose()) * g;
+    }
+    double t = 1.0;
+    bool moved = false;
+    for (int ls = 0; ls < 40; ++ls) {
+      const double an = a + t * step(0);
+      const double fn = std::min(std::max(f + t * step(1), f_min_), f_max_);
+      const double jn = cost(an, fn, vdx, vdy);
+      if (jn <= j) {
+        const double da = an - a, df = fn - f;
+        a = an;
+        f = fn;
+        j = jn;
+        moved = true;
+        if (std::abs(da) < 1e-11 && std::abs(df) < 1e-9) it = 1000;
+        break;
+      }
+      t *= 0.5;
+    }
+    if (!moved) break;
+    d = model_->velocity_derivs(a, f);
+    j = (d.v - vd).squaredNorm();
+  }
+  a_out = a;
+  f_out = f;
+  v_out = d.v;
+  return j;
+}
+
+SolveResult FreeFrequencySolver::solve(double vdx, double vdy) const {
+  SolveResult out;
+  if (!std::isfinite(vdx) || !std::isfinite(vdy)) {
+    out.status = SolveStatus::kNonFiniteInput;
+    out.cost = std::numeric_limits<double>::quiet_NaN();
+    return out;
+  }
+  const Eigen::ArrayXd jg = (px_ - vdx).square() + (py_ - vdy).square();
+  std::vector<std::pair<double, int>> cands;
+  for (int j = 0; j < gf_; ++j) {
+    for (int i = 0; i < ga_; ++i) {
+      const double v = jg(j * ga_ + i);
+      bool is_min = true;
+      for (int dj = -1; dj <= 1 && is_min; ++dj) {
+        const int jj = j + dj;
+        if (jj < 0 || jj >= gf_) continue;
+        for (int di = -1; di <= 1; ++di) {
+          if (!dj && !di) continue;
+          if (jg(jj * ga_ + (i + di + ga_) % ga_) < v) {
+            is_min = false;
+            break;
+          }
+        }
+      }
+      if (is_min) cands.emplace_back(v, j * ga_ + i);
+    }
+  }
+  std::sort(cands.begin(), cands.end());
+  double best = std::numeric_limits<double>::infinity();
+  for (size_t c = 0; c < cands.size() && c < 4; ++c) {
+    const int idx = cands[c].second;
+    const double a0 = -kPi + kTwoPi * (idx % ga_) / ga_;
+    const double f0 = f_min_ + (f_max_ - f_min_) * (idx / ga_) / (gf_ - 1);
+    double a, f;
+    Eigen::Vector2d v;
+    const double j = polish(a0, f0, vdx, vdy, a, f, v);
+    ++out.polished;
+    if (j < best) {
+      best = j;
+      out.alpha_rad = wrap(a);
+      out.f_hz = f;
+      out.v_pred = v;
+    }
+  }
+  out.cost = best;
+  return out;
+}
+
+}  // namespace ubot

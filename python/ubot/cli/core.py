@@ -1,0 +1,230 @@
+"""Commands of the learning side: ``demo``, ``simulate``, ``train``, ``solve``, ``predict``."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .common import UsageError, say
+
+
+# ------------------------------------------------------------------ commands
+
+def cmd_demo(args) -> int:
+    from .. import demo
+    from ..experiment.metrics import format_table, format_twin
+    from .common import CommandFailed
+
+    metrics = demo.run(
+        out_dir=args.out, seed=args.seed, trials=args.trials, idle_steps=args.idle_steps,
+        learn_steps=args.learn_steps, run_steps=args.run_steps, f_hz=args.f, reference=args.reference,
+        rig_seed=args.rig_seed, kappa=args.kappa, free_f=args.free_f, progress=not args.quiet,
+        twin=args.twin, twin_trials=args.twin_trials,
+    )
+    say(format_table(metrics))
+    if args.twin:
+        if "error" in metrics["twin"]:
+            raise CommandFailed(f"twin: {metrics['twin']['error']}")
+        say(format_twin(metrics))
+    say(f"report: {Path(args.out) / 'report.html'}  (training {metrics['timings']['train_s']:.1f} s, "
+        f"total {metrics['timings']['total_s']:.1f} s)")
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    from ..experiment import schedules
+    from ..io import runlog
+    from ..sim import RollingUbotEnv
+
+    env = RollingUbotEnv(model_mismatch=not args.no_mismatch, rig_seed=args.rig_seed)
+    if args.commands:
+        sched = schedules.schedule_from_csv(args.commands, args.phase)
+    else:
+        parts = []
+        if args.idle_steps:
+            parts.append(schedules.idle_schedule(args.idle_steps))
+        if args.learn_steps:
+            if args.f_values:
+                parts.append(schedules.learn_schedule_multi_f(args.learn_steps, args.f_values))
+            else:
+                parts.append(schedules.learn_schedule(args.learn_steps, args.f, args.sweeps))
+        if not parts:
+            raise UsageError("nothing to run (give --idle-steps, --learn-steps or --commands)")
+        sched = schedules.concat(*parts)
+    log = schedules.rollout(env, sched, seed=args.seed, source=args.output)
+    runlog.write(args.output, log)
+    say(f"wrote {args.output}: {len(log)} rows, {log.t[-1]:.2f} s")
+    return 0
+
+
+def cmd_train(args) -> int:
+    from ..io import runlog
+    from ..learn.train import fit_from_log
+
+    log = runlog.read(args.log)
+    model = fit_from_log(log, span=args.span, n_restarts_optimizer=args.restarts, random_state=args.seed)
+    model.save(args.output)
+    ls = ", ".join("[" + " ".join(f"{v:.3g}" for v in ax.length_scale) + "]" for ax in model.axes)
+    f_desc = (f"f input over [{model.f_train_hz[0]:g}, {model.f_train_hz[1]:g}] Hz" if model.f_is_input
+              else f"f = {model.f_fixed_hz:g} Hz")
+    say(f"wrote {args.output}: a0_hat = {model.a0_hat_um:.4g} µm, D_hat = ({model.drift_hat_um_s[0]:.3g}, "
+        f"{model.drift_hat_um_s[1]:.3g}) µm/s, {model.axes[0].inputs.shape[0]} GP points, {f_desc}, length scales {ls}")
+    return 0
+
+
+def _free_f_solver(model, args):
+    from ..control.headings import FreeFrequencySolver
+
+    if args.method != "corrected":
+        raise UsageError("--free-f solves the corrected problem only (the baseline's f is |v_d − D̂| / â0)")
+    if args.kappa:
+        raise UsageError("--kappa is not supported with --free-f")
+    if not model.f_is_input:
+        raise UsageError(f"{args.model}: --free-f needs a model trained on learning rows at more than one frequency "
+                         f"(this one learned at f = {model.f_fixed_hz:g} Hz only)")
+    f_min = model.f_train_hz[0] if args.f_min is None else args.f_min
+    f_max = model.f_train_hz[1] if args.f_max is None else args.f_max
+    return FreeFrequencySolver(model, f_min, f_max)
+
+
+def _check_f(f, where):
+    bad = np.flatnonzero(~(f > 0))
+    if bad.size:
+        raise UsageError(f"{where}: row {bad[0] + 2}: f must be a positive frequency (Hz), got {f[bad[0]]:g}")
+
+
+def cmd_solve(args) -> int:
+    from ..control.headings import solve_batch
+    from ..io.table import read_table, write_table
+    from ..learn.model import MismatchModel
+
+    model = MismatchModel.load(args.model)
+    if (args.vd is None) == (args.batch is None):
+        raise UsageError("give exactly one of --vd VX VY or --batch IN.csv")
+    if args.batch is not None:
+        if not args.output:
+            raise UsageError("--batch needs -o OUT.csv")
+        tab = read_table(args.batch, required=("vx_des", "vy_des"))
+        vd = np.column_stack([tab["vx_des"], tab["vy_des"]])
+        if args.free_f:
+            tab["alpha"], tab["f"] = _free_f_solver(model, args).solve(vd)
+            write_table(args.output, tab)
+            say(f"wrote {args.output}: {len(vd)} headings and frequencies (corrected, free f)")
+            return 0
+        f = tab["f"] if "f" in tab else np.full(len(vd), args.f if args.f is not None else model.f_fixed_hz)
+        _check_f(f, args.batch)
+        tab["alpha"] = solve_batch(model, vd, f, args.method, args.kappa, args.backend, args.path)
+        write_table(args.output, tab)
+        say(f"wrote {args.output}: {len(vd)} headings ({args.method})")
+        return 0
+    vd = np.asarray([args.vd], dtype=float)
+    if not np.all(np.isfinite(vd)):
+        raise UsageError("--vd must be finite numbers (µm/s)")
+    if args.free_f:
+        alpha, f = _free_f_solver(model, args).solve(vd)
+    else:
+        f = np.asarray([args.f if args.f is not None else model.f_fixed_hz])
+        _check_f(f, "--f")
+        alpha = solve_batch(model, vd, f, args.method, args.kappa, args.backend, args.path)
+    v, sd = model.predict_velocity(alpha, f, return_std=True)
+    say(json.dumps({
+        "alpha_rad": float(alpha[0]), "f_hz": float(f[0]), "method": args.method,
+        "v_pred_um_s": [float(v[0, 0]), float(v[0, 1])], "sigma_um_s": [float(sd[0, 0]), float(sd[0, 1])],
+        "v_des_um_s": [float(vd[0, 0]), float(vd[0, 1])],
+    }))
+    return 0
+
+
+def cmd_predict(args) -> int:
+    from ..io.table import read_table, write_table
+    from ..learn.model import MismatchModel
+
+    model = MismatchModel.load(args.model)
+    required = ("alpha", "f") if model.f_is_input else ("alpha",)
+    tab = read_table(args.batch, required=required)
+    f = tab["f"] if "f" in tab else np.full(len(tab["alpha"]), model.f_fixed_hz)
+    v, sd = model.predict_velocity(tab["alpha"], f, return_std=True)
+    tab.update(vx_pred=v[:, 0], vy_pred=v[:, 1], vx_sigma=sd[:, 0], vy_sigma=sd[:, 1])
+    write_table(args.output, tab)
+    say(f"wrote {args.output}: {len(f)} predictions")
+    return 0
+
+
+# ------------------------------------------------------------------ parser
+
+def add_commands(sub) -> None:
+    from ..control.references import HEADING_REFERENCES
+
+    d = sub.add_parser("demo", help="the paper's in-silico experiment, with a report folder",
+                       description="Idle + learning sweep on a mismatched simulated rig, GP training, then baseline "
+                                   "and corrected runs over many trials; writes figures, metrics.json and report.html.")
+    d.add_argument("--out", default="reports/demo", help="report folder (default: %(default)s)")
+    d.add_argument("--seed", type=int, default=0, help="noise seed (default: %(default)s)")
+    d.add_argument("--trials", type=int, default=100, help="trials per controller (default: %(default)s)")
+    d.add_argument("--idle-steps", type=int, default=100, help="idle frames (default: %(default)s)")
+    d.add_argument("--learn-steps", type=int, default=1800, help="learning frames (default: %(default)s)")
+    d.add_argument("--run-steps", type=int, default=300, help="frames of the reference run (default: %(default)s)")
+    d.add_argument("--f", type=float, default=10.0, help="rolling frequency, Hz (default: %(default)s)")
+    d.add_argument("--reference", default="circle", choices=HEADING_REFERENCES, help="reference trajectory")
+    d.add_argument("--rig-seed", type=int, default=None, help="draw a random mismatched rig from this seed")
+    d.add_argument("--kappa", type=float, default=0.0, help="uncertainty penalty κ on σ² in eq. 14 (default 0)")
+    d.add_argument("--free-f", action="store_true",
+                   help="future work of the paper: learn at 0.5, 0.75, 1, 1.25 × f and solve for (α, f) (C++ core)")
+    d.add_argument("--twin", action="store_true",
+                   help="also run the experiment through the whole chain: the firmware in simavr drives a simulated "
+                        "rig filmed by a synthetic microscope, tracked, controlled by the C++ core (ubot run --twin)")
+    d.add_argument("--twin-trials", type=int, default=3, help="trials per controller in the twin (default: %(default)s)")
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.set_defaults(func=cmd_demo)
+
+    s = sub.add_parser("simulate", help="run the simulator and write a run log",
+                       description="Play the paper's idle + learning protocol (or a command CSV with columns "
+                                   "alpha,f[,gamma,vx_des,vy_des]) on the simulated rig; writes a run log.")
+    s.add_argument("-o", "--output", required=True, help="run log CSV to write")
+    s.add_argument("--commands", help="command CSV, one row per frame (alpha rad, f Hz[, gamma rad])")
+    s.add_argument("--phase", default="run", help="phase word for --commands rows (default: %(default)s)")
+    s.add_argument("--idle-steps", type=int, default=100, help="idle frames (default: %(default)s)")
+    s.add_argument("--learn-steps", type=int, default=1800, help="learning frames (default: %(default)s)")
+    s.add_argument("--sweeps", type=int, default=3, help="α sweeps over the learning frames (default: %(default)s)")
+    s.add_argument("--f", type=float, default=10.0, help="learning frequency, Hz (default: %(default)s)")
+    s.add_argument("--f-values", type=float, nargs="+", help="learn at each of these frequencies in turn (Hz)")
+    s.add_argument("--seed", type=int, default=0, help="noise seed")
+    s.add_argument("--rig-seed", type=int, default=None, help="random mismatched rig from this seed")
+    s.add_argument("--no-mismatch", action="store_true", help="the exact nominal model, no noise")
+    s.set_defaults(func=cmd_simulate)
+
+    t = sub.add_parser("train", help="train the mismatch model on a run log",
+                       description="D̂ from the idle rows, â0 and one GP per axis from the learn rows; writes the JSON model file.")
+    t.add_argument("log", help="run log CSV")
+    t.add_argument("-o", "--output", required=True, help="model JSON to write")
+    t.add_argument("--span", type=int, default=1, help="velocity difference span, odd (default: %(default)s)")
+    t.add_argument("--restarts", type=int, default=0, help="GP optimiser restarts (default: %(default)s)")
+    t.add_argument("--seed", type=int, default=0, help="random state of the GP optimiser")
+    t.set_defaults(func=cmd_train)
+
+    so = sub.add_parser("solve", help="headings for desired velocities",
+                        description="Baseline (eq. 7) or corrected (eq. 14, global minimum) heading for a desired velocity.")
+    so.add_argument("model", help="model JSON")
+    so.add_argument("--vd", type=float, nargs=2, metavar=("VX", "VY"), help="desired velocity, µm/s")
+    so.add_argument("--batch", help="CSV with vx_des,vy_des[,f]")
+    so.add_argument("-o", "--output", help="output CSV for --batch (input columns + alpha)")
+    so.add_argument("--f", type=float, help="rolling frequency, Hz (default: the model's)")
+    so.add_argument("--method", default="corrected", choices=["baseline", "corrected"])
+    so.add_argument("--kappa", type=float, default=0.0, help="uncertainty penalty κ (default 0)")
+    so.add_argument("--free-f", action="store_true", help="solve for (α, f) jointly (model with f as input); writes alpha and f")
+    so.add_argument("--f-min", type=float, help="lowest f for --free-f, Hz (default: the model's learning range)")
+    so.add_argument("--f-max", type=float, help="highest f for --free-f, Hz (default: the model's learning range)")
+    so.add_argument("--backend", default="auto", choices=["auto", "core", "python"],
+                    help="C++ core (auto: when built) or the pure-Python reference")
+    so.add_argument("--path", default="auto", choices=["auto", "exact", "fast"],
+                    help="C++ core: the exact GP sums, their Fourier series (fast), or auto: the series when its "
+                         "error, measured when the solver is built, is below 1e-9 µm/s (default)")
+    so.set_defaults(func=cmd_solve)
+
+    pr = sub.add_parser("predict", help="predicted velocities for commands",
+                        description="Learned-model velocity (µm/s) and its latent σ for each row of alpha[,f].")
+    pr.add_argument("model", help="model JSON")
+    pr.add_argument("--batch", required=True, help="CSV with alpha[,f]")
+    pr.add_argument("-o", "--output", required=True, help="output CSV (input + vx_pred,vy_pred,vx_sigma,vy_sigma)")
+    pr.set_defaults(func=cmd_predict)

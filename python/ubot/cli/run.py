@@ -1,0 +1,70 @@
+"""``ubot run MODE [--config FILE] [--twin] [flags]``: every setting of ``RunConfig`` is
+also a flag (``--learn-steps 600``, ``--twin``/``--no-twin``); flags beat the file."""
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import fields
+
+from ..loop.config import HELP, MODES, RunConfig
+from .common import EXIT_INTERRUPTED, CommandFailed
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def _metavar(name: str) -> str:
+    for suffix, unit in (("_per_s", "1/S"), ("_um", "UM"), ("_hz", "HZ"), ("_ms", "MS"), ("_s", "S"), ("_rad", "RAD")):
+        if name.endswith(suffix):
+            return unit
+    return name.split("_")[-1].upper()
+
+
+def add_commands(sub) -> None:
+    r = sub.add_parser(
+        "run", help="the control loop on the rig or its digital twin (experiment or path following)",
+        description="Frame source -> tracker -> controller (C++ core) -> link -> firmware, one row per frame in "
+                    "run_log.csv. On the rig give --port and --camera; --twin runs the emulated firmware on a "
+                    "simulated rig filmed by a synthetic microscope. Settings: --config FILE (TOML or JSON) and "
+                    "flags; the resolved ones are written to config.json beside the log (docs/run.md).")
+    r.add_argument("mode", choices=MODES, help="experiment: the paper's protocol; follow: trace --path")
+    r.add_argument("--config", help="settings file (.toml or .json)")
+    for f in fields(RunConfig):
+        if f.name in ("mode", "out_dir"):
+            continue
+        default = getattr(RunConfig, f.name)
+        text = f"{HELP.get(f.name, '')} (default: {default!r})".replace("%", "%%")
+        if isinstance(default, bool):
+            r.add_argument(_flag(f.name), dest=f.name, action=argparse.BooleanOptionalAction,
+                           default=argparse.SUPPRESS, help=text)
+        else:
+            r.add_argument(_flag(f.name), dest=f.name, type=type(default), default=argparse.SUPPRESS,
+                           metavar=_metavar(f.name), help=text)
+    r.add_argument("--out", dest="out_dir", default=argparse.SUPPRESS, help="output folder (default: runs/MODE-DATE-TIME)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_run)
+
+
+def cmd_run(args) -> int:
+    from ..loop.config import resolve
+    from ..loop.run import Interrupted, RunError, format_summary, run
+
+    overrides = {k: v for k, v in vars(args).items() if k not in ("func", "command", "config", "quiet")}
+    if args.quiet:
+        overrides["progress"] = False
+    cfg = resolve(args.config, overrides)  # a ConfigError is a usage error: one line, exit 2
+    try:
+        report = run(cfg, say=lambda m: print(m, file=sys.stderr))
+    except Interrupted as exc:
+        how = exc.coils_off.get("by")
+        print("ubot run: interrupted; " + ("coils off" if how else "could not turn the coils off: the firmware's "
+                                           "command watchdog does"), file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except RunError as exc:
+        raise CommandFailed(str(exc)) from None
+    print(format_summary(report))
+    return 0
+
+
+__all__ = ["add_commands", "cmd_run"]

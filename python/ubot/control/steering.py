@@ -1,0 +1,70 @@
+"""Steering: a desired velocity → a field command (α, f), per frame.
+
+``Steering`` is what the loop and the demos call once per frame: eq. 7 (``baseline``) or
+eq. 14 (``corrected``), with f fixed (the paper) or setting the speed too (``vary_f``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..learn.features import FeatureMap
+from ..learn.model import MismatchModel
+from ..sim.physics import RigParams
+from .headings import FreeFrequencySolver, HeadingSolver, baseline_frequency, baseline_heading
+
+VARY_F_RANGE = (0.25, 1.5)  # f within these multiples of f_hz when the loop sets the speed too
+SPEED_GRID = 4096
+
+
+class Steering:
+    """Command (α, f) for a desired velocity: eq. 7 (``baseline``) or eq. 14 (``corrected``).
+
+    f is ``f_hz`` (the paper), unless ``vary_f``: then f sets the speed too, which a
+    closed loop needs to catch up or wait.  A model with f as input is solved for (α, f)
+    by the C++ core; a fixed-f model is scaled by eq. 2, ``v(α, f) = (f/f0)·(v(α, f0) − D̂)
+    + D̂``, and minimised over a fine heading grid with the best f for each heading.
+    """
+
+    def __init__(self, model: MismatchModel, f_hz: float, method: str, vary_f: bool = False):
+        self.model, self.f_hz, self.method = model, float(f_hz), method
+        self.free_f = model.f_is_input
+        self.vary_f = vary_f or self.free_f  # a model with f as input is steered with f
+        self.f_range = (VARY_F_RANGE[0] * self.f_hz, VARY_F_RANGE[1] * self.f_hz)
+        if self.free_f:
+            self.f_range = tuple(float(f) for f in model.f_train_hz)  # where the model has data
+        if method == "corrected":
+            if self.free_f:
+                lo, hi = model.f_train_hz
+                self._free = FreeFrequencySolver(model, lo, hi)
+            elif vary_f:
+                self._alpha = -np.pi + 2 * np.pi * np.arange(SPEED_GRID) / SPEED_GRID
+                self._roll = model.predict_velocity(self._alpha, self.f_hz) - model.drift_hat_um_s
+                self._roll2 = (self._roll**2).sum(1)
+            else:
+                self._solver = HeadingSolver(model, self.f_hz)
+
+    def __call__(self, v_des_um_s) -> tuple[float, float]:
+        v = np.asarray(v_des_um_s, float).reshape(1, 2)
+        if self.method == "baseline":
+            f = self.f_hz
+            if self.vary_f:
+                f = float(np.clip(baseline_frequency(self.model, v)[0], *self.f_range))
+            return float(baseline_heading(self.model, v)[0]), f
+        if self.free_f:
+            a, f = self._free.solve(v)
+            return float(a[0]), float(f[0])
+        if self.vary_f:
+            w = v[0] - self.model.drift_hat_um_s
+            s = np.clip((self._roll @ w) / self._roll2, self.f_range[0] / self.f_hz, self.f_range[1] / self.f_hz)
+            i = int(np.argmin(((s[:, None] * self._roll - w) ** 2).sum(1)))
+            return float(self._alpha[i]), float(s[i] * self.f_hz)
+        return float(self._solver.solve(v)[0]), self.f_hz
+
+
+def nominal_model(f_hz: float) -> MismatchModel:
+    """Eq. 2 with the nominal a0 and no drift: what to steer with before any learning."""
+    return MismatchModel(a0_hat_um=RigParams.nominal().a0_um, drift_hat_um_s=np.zeros(2),
+                         gamma_rad=math.pi / 2, f_train_hz=(f_hz, f_hz), features=FeatureMap(),
+                         axes=None, training={})

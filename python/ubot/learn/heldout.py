@@ -1,0 +1,121 @@
+"""Held-out error of a learned model against the paper's parametric model (``ubot report-fit``).
+
+Blocks of ``HELD_OUT_BLOCK_S`` seconds are held out in turn (fold k holds out blocks k,
+k+3, …); the model is fitted on the other blocks' idle and learn rows and both models
+are scored on the held-out rows: the median of ``|v_pred − v_meas|`` (vector norm, µm/s)
+on commanded rows (``learn``, f > 0) and on field-off rows (``idle``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..io import runlog
+from .train import estimate_velocity, fit_from_log
+
+HELD_OUT_BLOCK_S = 2.0
+FOLDS = (0, 1, 2)
+
+
+def heldout_split(t: np.ndarray, fold: int, block_s: float = HELD_OUT_BLOCK_S, every: int = 3) -> np.ndarray:
+    """Held-out mask: 2 s blocks (from the first row) whose index ≡ ``fold`` (mod ``every``)."""
+    b = np.floor((t - t[0]) / block_s).astype(int)
+    return (b % every) == fold
+
+
+def fit_heldout(log: runlog.RunLog, fold: int = 2, span: int = 1, block_s: float = HELD_OUT_BLOCK_S,
+                **fit_kw) -> dict:
+    """Fit on the other blocks' idle+learn rows; errors of both models on the held-out rows.
+
+    Rows whose velocity interval ``[t_k, t_k+1]`` crosses a block edge belong to neither
+    set (so no training velocity uses a held-out position).  The velocity of held-out rows
+    comes from ``estimate_velocity(log, span)`` on the whole log, the same estimator
+    training uses.  Errors are the norm ``|v_pred − v_meas|`` in µm/s, split into
+    commanded rows (``learn``, f > 0) and field-off rows (``idle``).
+    """
+    held = heldout_split(log.t, fold, block_s)
+    h = (span - 1) // 2
+    n = len(log)
+    # A row's velocity uses rows k-h … k+1+h: all must lie on the same side.
+    idx = np.arange(n)
+    lo, hi = np.clip(idx - h, 0, n - 1), np.clip(idx + 1 + h, 0, n - 1)
+    pure_held = held & held[lo] & held[hi]
+    pure_train = ~held & ~held[lo] & ~held[hi]
+    phase = log.phase.copy()
+    phase[~pure_train] = "heldout"
+    train = runlog.RunLog(t=log.t, x=log.x, y=log.y, alpha=log.alpha, f=log.f, gamma=log.gamma,
+                          phase=phase, extra={}, source=log.source)
+    model = fit_from_log(train, span=span, **fit_kw)
+    v = estimate_velocity(log, span=span)
+    ok = pure_held & np.isfinite(v).all(1)
+    out = {"fold": fold, "model": model}
+    for name, mask in (("learn", ok & (log.phase == "learn") & (log.f > 0)), ("idle", ok & (log.phase == "idle"))):
+        a, f = log.alpha[mask], log.f[mask]
+        if mask.any():
+            el = np.linalg.norm(model.predict_velocity(a, f) - v[mask], axis=1)
+            ep = np.linalg.norm(model.predict_parametric(a, f) - v[mask], axis=1)
+        else:
+            el = ep = np.zeros(0)
+        out[name] = {"n": int(mask.sum()), "err_learned": el, "err_parametric": ep}
+    return out
+
+
+def _med(x) -> float:
+    return float(np.median(x)) if len(x) else math.nan
+
+
+def report_fit(logs, folds=FOLDS, span: int = 1, **fit_kw) -> list:
+    """Held-out comparison for each ``(name, log)``; the folds' errors are pooled.
+
+    Returns one dict per log: ``learned``, ``parametric`` (pooled median errors on
+    commanded rows, µm/s), ``idle_learned``, ``idle_parametric``, ``n``, ``n_idle`` and
+    per-fold details.
+    """
+    reports = []
+    for name, log in logs:
+        per = [fit_heldout(log, fold=k, span=span, **fit_kw) for k in folds]
+        pooled = {(part, m): np.concatenate([p[part][m] for p in per])
+                  for part in ("learn", "idle") for m in ("err_learned", "err_parametric")}
+        reports.append({
+            "name": name,
+            "rows": len(log),
+            "n": int(sum(p["learn"]["n"] for p in per)),
+            "n_idle": int(sum(p["idle"]["n"] for p in per)),
+            "learned": _med(pooled[("learn", "err_learned")]),
+            "parametric": _med(pooled[("learn", "err_parametric")]),
+            "idle_learned": _med(pooled[("idle", "err_learned")]),
+            "idle_parametric": _med(pooled[("idle", "err_parametric")]),
+            "folds": [
+                {
+                    "fold": p["fold"],
+                    "n": p["learn"]["n"],
+                    "learned": _med(p["learn"]["err_learned"]),
+                    "parametric": _med(p["learn"]["err_parametric"]),
+                    "a0_hat_um": p["model"].a0_hat_um,
+                    "drift_hat_um_s": [float(d) for d in p["model"].drift_hat_um_s],
+                    "f_is_input": p["model"].f_is_input,
+                }
+                for p in per
+            ],
+        })
+    return reports
+
+
+def format_report(reports: list, span: int = 1) -> str:
+    """The text ``ubot report-fit`` prints."""
+    lines = [f"held out: every third {HELD_OUT_BLOCK_S:g} s block (fold k holds out blocks k, k+3, ...); "
+             f"velocity: learn.estimate_velocity(span={span}) on every row; "
+             f"error: median |v_pred - v_meas| (vector norm, um/s)"]
+    for rep in reports:
+        lines += ["", f"{rep['name']}: {rep['rows']} rows",
+                  "  fold  held-out commanded rows  learned  parametric   a0_hat um  f input"]
+        for fr in rep["folds"]:
+            lines.append(f"  {fr['fold']:>4}  {fr['n']:>23}  {fr['learned']:7.2f}  {fr['parametric']:10.2f}"
+                         f"   {fr['a0_hat_um']:9.3f}  {'yes' if fr['f_is_input'] else 'no'}")
+        better = "learned better" if rep["learned"] < rep["parametric"] else "parametric better"
+        lines.append(f"  pooled commanded rows (f > 0, n={rep['n']}): learned {rep['learned']:.2f} um/s, "
+                     f"parametric {rep['parametric']:.2f} um/s ({better})")
+        lines.append(f"  pooled field-off rows (idle, n={rep['n_idle']}): learned {rep['idle_learned']:.2f} um/s, "
+                     f"parametric {rep['idle_parametric']:.2f} um/s")
+    return "\n".join(lines)

@@ -1,0 +1,169 @@
+"""The learned model of one rig and bot, and its versioned JSON file (docs/model_format.md).
+
+``MismatchModel.save``/``load`` write and read all that the C++ core needs to reproduce
+the predictions exactly.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..io.files import atomic_write_text, strip_bom
+from .errors import ModelFileError
+from .features import FeatureMap
+from .gp import GpAxisParams, _array, _get, _number
+
+SCHEMA = "ubot.mismatch-model"
+SCHEMA_VERSION = 1
+
+
+@dataclass
+class MismatchModel:
+    """Learned model of one rig and bot: ``v(α, f) = â0·f·[cos α, sin α] + D̂ + μ(α, f)``.
+
+    ``a0_hat_um`` µm per turn, ``drift_hat_um_s`` µm/s, ``gamma_rad`` the attitude the
+    learning ran at, ``f_train_hz`` (min, max) of the learn rows' f (equal when fixed).
+    """
+
+    a0_hat_um: float
+    drift_hat_um_s: np.ndarray
+    gamma_rad: float
+    f_train_hz: tuple
+    features: FeatureMap
+    axes: list  # [GpAxisParams x, GpAxisParams y]
+    training: dict = field(default_factory=dict)
+    _core_model: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def f_is_input(self) -> bool:
+        return self.features.use_f
+
+    @property
+    def f_fixed_hz(self) -> float:
+        """The frequency to use when the model does not take f (the learn rows' f)."""
+        return float(self.f_train_hz[0]) if not self.f_is_input else float(np.mean(self.f_train_hz))
+
+    def _f(self, alpha, f_hz):
+        if f_hz is None:
+            f_hz = self.f_fixed_hz
+        return np.broadcast_to(np.asarray(f_hz, dtype=float), np.shape(np.atleast_1d(alpha)))
+
+    def predict_error(self, alpha_rad, f_hz=None, return_std=False, include_noise=False):
+        """GP velocity error μ (N, 2) µm/s at the commands (and its std if asked).
+
+        Where f = 0 the field is off and the bot only drifts: μ = 0 there (the GP was
+        learned from f > 0 rows only), with zero latent std.
+        """
+        f = self._f(alpha_rad, f_hz)
+        feats = self.features(alpha_rad, f)
+        on = (f > 0)[:, None]
+        outs = [ax.predict(feats, return_std=return_std, include_noise=include_noise) for ax in self.axes]
+        if not return_std:
+            return np.where(on, np.column_stack(outs), 0.0)
+        mean = np.where(on, np.column_stack([o[0] for o in outs]), 0.0)
+        sd = np.column_stack([o[1] for o in outs])
+        if include_noise:
+            noise = np.array([ax.y_std * np.sqrt(ax.noise_level) for ax in self.axes])
+            sd = np.where(on, sd, noise)
+        else:
+            sd = np.where(on, sd, 0.0)
+        return mean, sd
+
+    def predict_parametric(self, alpha_rad, f_hz=None) -> np.ndarray:
+        """The paper's parametric model only: ``â0·f·[cos α, sin α] + D̂`` (N, 2) µm/s."""
+        alpha = np.atleast_1d(np.asarray(alpha_rad, dtype=float))
+        f = self._f(alpha, f_hz)
+        return self.a0_hat_um * f[:, None] * np.column_stack([np.cos(alpha), np.sin(alpha)]) + self.drift_hat_um_s
+
+    def predict_velocity(self, alpha_rad, f_hz=None, return_std=False):
+        """The full learned model (N, 2) µm/s (eq. 13), with the latent std if asked."""
+        par = self.predict_parametric(alpha_rad, f_hz)
+        if return_std:
+            mu, sd = self.predict_error(alpha_rad, f_hz, return_std=True)
+            return par + mu, sd
+        return par + self.predict_error(alpha_rad, f_hz)
+
+    # ---------------------------------------------------------------- file format
+    def to_json(self) -> dict:
+        return {
+            "schema": SCHEMA,
+            "version": SCHEMA_VERSION,
+            "created_by": f"ubot {__version__}",
+            "a0_hat_um": self.a0_hat_um,
+            "drift_hat_um_s": [float(v) for v in self.drift_hat_um_s],
+            "gamma_rad": self.gamma_rad,
+            "f_train_hz": [float(v) for v in self.f_train_hz],
+            "features": {
+                "names": self.features.names,
+                "f_offset_hz": self.features.f_offset_hz,
+                "f_scale_hz": self.features.f_scale_hz,
+            },
+            "axes": [self.axes[0].to_json("x"), self.axes[1].to_json("y")],
+            "training": self.training,
+        }
+
+    def save(self, path) -> None:
+        """Write the model file atomically (never half-written)."""
+        atomic_write_text(path, json.dumps(self.to_json(), separators=(",", ":")) + "\n")
+
+    @classmethod
+    def from_json(cls, d, where: str) -> "MismatchModel":
+        if not isinstance(d, dict):
+            raise ModelFileError(f"{where}: not a ubot model file (top level is not an object)")
+        if d.get("schema") != SCHEMA:
+            raise ModelFileError(f"{where}: not a ubot model file (schema {d.get('schema')!r}, expected {SCHEMA!r})")
+        ver = d.get("version")
+        if ver != SCHEMA_VERSION:
+            raise ModelFileError(f"{where}: model schema version {ver!r} is not supported (this ubot reads {SCHEMA_VERSION})")
+        a0 = _number(d, "a0_hat_um", where)
+        if a0 <= 0:
+            raise ModelFileError(f"{where}.a0_hat_um: must be positive, got {a0}")
+        drift = _array(d, "drift_hat_um_s", where, ndim=1)
+        if drift.shape != (2,):
+            raise ModelFileError(f"{where}.drift_hat_um_s: expected 2 numbers")
+        ftr = _array(d, "f_train_hz", where, ndim=1)
+        if ftr.shape != (2,) or ftr[0] < 0 or ftr[1] < ftr[0]:
+            raise ModelFileError(f"{where}.f_train_hz: expected [min, max] with 0 <= min <= max")
+        feats = _get(d, "features", dict, where)
+        names = feats.get("names")
+        if names not in (["cos_alpha", "sin_alpha"], ["cos_alpha", "sin_alpha", "f_scaled"]):
+            raise ModelFileError(f"{where}.features.names: unsupported {names!r}")
+        fmap = FeatureMap(
+            use_f=len(names) == 3,
+            f_offset_hz=_number(feats, "f_offset_hz", where + ".features"),
+            f_scale_hz=_number(feats, "f_scale_hz", where + ".features"),
+        )
+        if fmap.f_scale_hz <= 0:
+            raise ModelFileError(f"{where}.features.f_scale_hz: must be positive")
+        axes = d.get("axes")
+        if not isinstance(axes, list) or len(axes) != 2:
+            raise ModelFileError(f"{where}.axes: expected a list of 2 GP axes")
+        gps = [GpAxisParams.from_json(a, f"{where}.axes[{i}]", len(names)) for i, a in enumerate(axes)]
+        return cls(
+            a0_hat_um=a0,
+            drift_hat_um_s=drift,
+            gamma_rad=_number(d, "gamma_rad", where),
+            f_train_hz=(float(ftr[0]), float(ftr[1])),
+            features=fmap,
+            axes=gps,
+            training=d.get("training", {}) if isinstance(d.get("training", {}), dict) else {},
+        )
+
+    @classmethod
+    def load(cls, path) -> "MismatchModel":
+        path = Path(path)
+        try:
+            text = strip_bom(path.read_text(encoding="utf-8"))
+        except OSError as e:
+            raise ModelFileError(f"{path}: cannot read model file ({e.strerror})") from None
+        except UnicodeDecodeError:
+            raise ModelFileError(f"{path}: not a ubot model file (not UTF-8 text)") from None
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ModelFileError(f"{path}: corrupt model file (JSON error at line {e.lineno} column {e.colno}: {e.msg})") from None
+        return cls.from_json(d, str(path))

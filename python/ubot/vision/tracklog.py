@@ -1,0 +1,107 @@
+"""Tracks to run logs: the commands of a recording merged by time, one log per bot."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..io import runlog
+from ..io.files import per_robot_path
+from ..io.table import read_table
+from .calibration import PX_PER_UM_PER_X, Calibration
+from .detect import TrackError, TrackerConfig
+from .sources import open_source
+from .tracker import TrackResult, track_frames
+
+
+def read_commands(path) -> dict:
+    """A commands CSV (``t,alpha,f,gamma[,phase]``; s, rad, Hz, rad) as arrays, sorted by t.
+
+    Other columns are ignored; ``phase`` defaults to ``run``.
+    """
+    cols = ("t", "alpha", "f", "gamma")
+    tab = read_table(path, required=cols, numeric_columns=cols, error=TrackError, expected="header")
+    out = {c: tab[c] for c in cols}
+    out["phase"] = tab["phase"] if "phase" in tab else np.full(len(out["t"]), "run", dtype=object)
+    order = np.argsort(out["t"], kind="stable")
+    return {k: v[order] for k, v in out.items()}
+
+
+def to_runlog(result: TrackResult, bot: int = 0, calib: Calibration | None = None,
+              commands: dict | None = None, t_offset: float = 0.0, source: str = "<track>") -> runlog.RunLog:
+    """Run log of one bot (0-based index); frames where it was lost are left out.
+
+    Without ``commands`` the command columns are 0 and phase ``run``.  With commands
+    (from ``read_commands``), each frame takes the last command at or before its time
+    ``t + t_offset`` (zero-order hold, as a run log means it); frames before the first
+    command get phase ``idle`` and zeros.
+    """
+    calib = calib or Calibration()
+    if not 0 <= bot < result.n_bots:
+        raise TrackError(f"{result.source}: bot {bot + 1} not found (tracked {result.n_bots})")
+    xy = result.xy_px[:, bot]
+    ok = np.all(np.isfinite(xy), axis=1)
+    if not ok.any():
+        raise TrackError(f"{result.source}: bot {bot + 1} was never found")
+    um = calib.to_um(xy[ok])
+    t = result.t[ok]
+    n = len(t)
+    alpha, f, gamma = np.zeros(n), np.zeros(n), np.zeros(n)
+    phase = np.full(n, "run", dtype=object)
+    if commands is not None:
+        k = np.searchsorted(commands["t"], t + t_offset, side="right") - 1
+        has = k >= 0
+        kk = np.clip(k, 0, None)
+        alpha = np.where(has, commands["alpha"][kk], 0.0)
+        f = np.where(has, commands["f"][kk], 0.0)
+        gamma = np.where(has, commands["gamma"][kk], 0.0)
+        phase = np.where(has, commands["phase"][kk], "idle").astype(object)
+    frame = np.flatnonzero(ok).astype(float)
+    return runlog.from_columns(source=source, t=t, x=um[:, 0], y=um[:, 1], alpha=alpha, f=f,
+                               gamma=gamma, phase=phase, frame=frame)
+
+
+def track_to_logs(source, output, um_per_px: float | None = None, objective: float | None = None,
+                  fps: float | None = None, bots: int = 1, robot: int | None = 1, all_robots: bool = False,
+                  polarity: str = "auto", diameter_px: float | None = None, diameter_um: float = 22.0,
+                  commands=None, max_frames: int | None = None, say=lambda msg: None):
+    """Track bots in a video / camera / image folder and write run log(s) (``ubot track``).
+
+    Pixel scale: ``um_per_px``, else ``objective`` (``0.28985 × objective`` px/µm), else
+    inferred from the measured bot diameter and ``diameter_um`` (said).  ``robot`` is
+    1-based (bots numbered left to right on the first frame); ``all_robots`` writes one
+    log per bot.  ``commands``: optional CSV ``t,alpha,f,gamma[,phase]`` merged by time.
+    Returns (``TrackResult``, list of written paths).
+    """
+    for name, v in (("--um-per-px", um_per_px), ("--objective", objective), ("--fps", fps)):
+        if v is not None and not v > 0:
+            raise TrackError(f"{name} must be positive, got {v}")
+    if bots < 1:
+        raise TrackError(f"--bots must be at least 1, got {bots}")
+    calib_um_per_px = um_per_px or (1.0 / (PX_PER_UM_PER_X * objective) if objective else None)
+    if diameter_px is None and calib_um_per_px is not None:
+        diameter_px = diameter_um / calib_um_per_px
+    cmds = read_commands(commands) if commands else None
+    src = open_source(source, fps)
+    if not src.fps:
+        src.close()
+        raise TrackError(f"{src.name}: frame rate unknown: pass --fps")
+    cfg = TrackerConfig(diameter_px=diameter_px, polarity=polarity, n_bots=bots)
+    res = track_frames(src, src.fps, cfg, source=src.name, max_frames=max_frames)
+    how = "given"
+    if calib_um_per_px is None:
+        calib_um_per_px = diameter_um / res.diameter_px
+        how = f"inferred from the bot diameter {res.diameter_px:.1f} px = {diameter_um:g} um"
+    calib = Calibration(um_per_px=calib_um_per_px)
+    found = res.found_fraction()
+    say(f"{src.name}: {len(res.t)} frames at {src.fps:g} fps; {res.polarity} bots, diameter {res.diameter_px:.1f} px; "
+        f"scale {calib_um_per_px:.4f} um/px ({how})")
+    which = range(res.n_bots) if all_robots else [int(robot) - 1]
+    written = []
+    for b in which:
+        if not 0 <= b < res.n_bots:
+            raise TrackError(f"{src.name}: --robot {b + 1}: only {res.n_bots} bot(s) tracked (use --bots)")
+        log = to_runlog(res, b, calib, cmds, source=str(output))
+        out = per_robot_path(str(output), b + 1, all_robots and res.n_bots > 1)
+        runlog.write(out, log)
+        written.append(out)
+        say(f"bot {b + 1}: tracked in {100 * found[b]:.1f} % of frames, {len(log)} rows -> {out}")
+    return res, written
