@@ -15,7 +15,6 @@ from ubot.io import runlog
 from ubot.vision.render import RenderConfig, render_video
 from ubot.vision.calibration import Calibration
 
-from test_twin import _env  # noqa: E402  (same directory)
 
 
 @pytest.fixture
@@ -35,7 +34,7 @@ def test_rig_loop_on_a_pty_and_a_video(emu, video, tmp_path):
                         "--objective", "4", "--path", "line", "--path-size-um", "400", "--quiet", "--out", str(out),
                         # the emulated chip runs slower than real time, and a loaded machine starves it
                         "--link-timeout-s", "3"],
-                       capture_output=True, text=True, env=_env(), timeout=300)
+                       capture_output=True, text=True, timeout=300)
     # the recording ends before the path does: the camera "stops", the run ends with the coils off
     assert r.returncode == 1
     assert "end of video" in r.stderr and "coils turned off" in r.stderr and r.stderr.count("\n") == 1
@@ -61,5 +60,5 @@ def test_view_needs_a_gui_build(tmp_path):
     except cv2.error:
         pass
     r = subprocess.run([sys.executable, "-m", "ubot.cli", "run", "experiment", "--twin", "--view", "--quiet",
-                        "--out", str(tmp_path / "v")], capture_output=True, text=True, env=_env(), timeout=120)
+                        "--out", str(tmp_path / "v")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and "--view needs OpenCV with GUI support" in r.stderr

@@ -19,15 +19,9 @@ from ubot.io import runlog
 SMALL = ["--twin", "--idle-steps", "30", "--learn-steps", "240", "--sweeps", "1", "--run-steps", "45", "--quiet"]
 
 
-def _env():
-    # The CLI runs as installed (`make test` installs the working tree first); a
-    # PYTHONPATH given to pytest passes on to it.
-    return dict(os.environ)
-
-
 def _ubot(*args, timeout=900, **kw):
     return subprocess.run([sys.executable, "-m", "ubot.cli", *map(str, args)], capture_output=True, text=True,
-                          env=_env(), timeout=timeout, **kw)
+                          timeout=timeout, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +84,7 @@ def test_sigkill_mid_experiment_leaves_a_readable_log_at_most_a_second_short(fw_
     out = tmp_path / "killed"
     args = [sys.executable, "-m", "ubot.cli", "run", "experiment", "--twin", "--idle-steps", "30",
             "--learn-steps", "3000", "--quiet", "--out", str(out)]
-    p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env())
+    p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     log_path = out / "run_log.csv"
     deadline = time.monotonic() + 300
     try:
@@ -181,7 +175,7 @@ def test_ctrl_c_and_sigterm_end_the_run_with_the_coils_off(fw_build, tmp_path, s
     out = tmp_path / "stopped"
     # its own process group, signalled as a whole: what a Ctrl-C at a terminal does
     p = subprocess.Popen([sys.executable, "-m", "ubot.cli", "run", "experiment", *SMALL, "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
     try:
         deadline = time.monotonic() + 300
