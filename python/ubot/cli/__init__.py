@@ -36,7 +36,7 @@ def build_parser() -> OneLineParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    name = f"ubot {args.command}"
+    name = " ".join(["ubot", args.command] + [getattr(args, a) for a in ("firmware_command",) if getattr(args, a, None)])
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

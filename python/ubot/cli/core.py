@@ -2,11 +2,16 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from .common import UsageError, say
+
+# A solve whose best velocity misses the desired one by more than this share of the
+# desired speed (relative to the drift) is told it asked for more than the model reaches.
+REACH_TOLERANCE = 0.05
 
 
 # ------------------------------------------------------------------ commands
@@ -35,8 +40,10 @@ def cmd_demo(args) -> int:
 def cmd_simulate(args) -> int:
     from ..experiment import schedules
     from ..io import runlog
+    from ..io.files import check_outputs
     from ..sim import RollingUbotEnv
 
+    check_outputs([args.output], args.force)
     env = RollingUbotEnv(model_mismatch=not args.no_mismatch, rig_seed=args.rig_seed)
     if args.commands:
         sched = schedules.schedule_from_csv(args.commands, args.phase)
@@ -53,18 +60,20 @@ def cmd_simulate(args) -> int:
             raise UsageError("nothing to run (give --idle-steps, --learn-steps or --commands)")
         sched = schedules.concat(*parts)
     log = schedules.rollout(env, sched, seed=args.seed, source=args.output)
-    runlog.write(args.output, log)
+    runlog.write(args.output, log, overwrite=args.force)
     say(f"wrote {args.output}: {len(log)} rows, {log.t[-1]:.2f} s")
     return 0
 
 
 def cmd_train(args) -> int:
     from ..io import runlog
+    from ..io.files import check_outputs
     from ..learn.train import fit_from_log
 
+    check_outputs([args.output], args.force)
     log = runlog.read(args.log)
     model = fit_from_log(log, span=args.span, n_restarts_optimizer=args.restarts, random_state=args.seed)
-    model.save(args.output)
+    model.save(args.output, overwrite=args.force)
     ls = ", ".join("[" + " ".join(f"{v:.3g}" for v in ax.length_scale) + "]" for ax in model.axes)
     f_desc = (f"f input over [{model.f_train_hz[0]:g}, {model.f_train_hz[1]:g}] Hz" if model.f_is_input
               else f"f = {model.f_fixed_hz:g} Hz")
@@ -89,44 +98,78 @@ def _free_f_solver(model, args):
 
 
 def _check_f(f, where):
-    bad = np.flatnonzero(~(f > 0))
+    bad = np.flatnonzero(~((f > 0) & (f <= 1000)))
     if bad.size:
-        raise UsageError(f"{where}: row {bad[0] + 2}: f must be a positive frequency (Hz), got {f[bad[0]]:g}")
+        row = "" if where == "--f" else f"row {bad[0] + 2}: "
+        raise UsageError(f"{where}: {row}f must be a positive frequency up to 1000 Hz, got {f[bad[0]]:g}")
+
+
+def _warn_unreachable(model, vd, alpha, f, where: str) -> None:
+    """One warning line when the model cannot reach some desired velocities: the answer
+    is then the closest velocity it reaches (the desired one clipped to what it can do)."""
+    v = model.predict_velocity(alpha, f)
+    miss = np.linalg.norm(v - vd, axis=1)
+    speed = np.linalg.norm(vd - model.drift_hat_um_s, axis=1)
+    far = miss > REACH_TOLERANCE * np.maximum(speed, 1.0)
+    if far.any():
+        i = int(np.argmax(np.where(far, miss, -1.0)))
+        what = "the desired velocity is" if len(vd) == 1 else f"{int(far.sum())} of {len(vd)} desired velocities are"
+        row = "" if len(vd) == 1 else f" (farthest: row {i + 2})"
+        reach = (f"f in [{model.f_train_hz[0]:g}, {model.f_train_hz[1]:g}] Hz" if np.ptp(f) > 0 or model.f_is_input
+                 else f"f = {float(f[0]):g} Hz")
+        print(f"ubot solve: warning: {where}: {what} beyond what the model reaches at {reach}{row}: "
+              f"({vd[i, 0]:.3g}, {vd[i, 1]:.3g}) µm/s answered with the closest it reaches, "
+              f"({v[i, 0]:.3g}, {v[i, 1]:.3g}) µm/s, {miss[i]:.3g} µm/s away", file=sys.stderr)
+
+
+def _read_batch(path, required):
+    from ..io.limits import check_limits
+    from ..io.table import TableError, read_table
+
+    tab = read_table(path, required=required)
+    check_limits(tab, str(path), TableError)
+    return tab
 
 
 def cmd_solve(args) -> int:
     from ..control.headings import solve_batch
-    from ..io.table import read_table, write_table
+    from ..io.files import check_outputs
+    from ..io.table import write_table
     from ..learn.model import MismatchModel
 
-    model = MismatchModel.load(args.model)
     if (args.vd is None) == (args.batch is None):
         raise UsageError("give exactly one of --vd VX VY or --batch IN.csv")
+    if args.batch is not None and not args.output:
+        raise UsageError("--batch needs -o OUT.csv")
+    if args.output:
+        check_outputs([args.output], args.force)
+    model = MismatchModel.load(args.model)
     if args.batch is not None:
-        if not args.output:
-            raise UsageError("--batch needs -o OUT.csv")
-        tab = read_table(args.batch, required=("vx_des", "vy_des"))
+        tab = _read_batch(args.batch, ("vx_des", "vy_des"))
         vd = np.column_stack([tab["vx_des"], tab["vy_des"]])
         if args.free_f:
             tab["alpha"], tab["f"] = _free_f_solver(model, args).solve(vd)
-            write_table(args.output, tab)
+            _warn_unreachable(model, vd, tab["alpha"], tab["f"], args.batch)
+            write_table(args.output, tab, overwrite=args.force)
             say(f"wrote {args.output}: {len(vd)} headings and frequencies (corrected, free f)")
             return 0
         f = tab["f"] if "f" in tab else np.full(len(vd), args.f if args.f is not None else model.f_fixed_hz)
         _check_f(f, args.batch)
         tab["alpha"] = solve_batch(model, vd, f, args.method, args.kappa, args.backend, args.path)
-        write_table(args.output, tab)
+        _warn_unreachable(model, vd, tab["alpha"], f, args.batch)
+        write_table(args.output, tab, overwrite=args.force)
         say(f"wrote {args.output}: {len(vd)} headings ({args.method})")
         return 0
     vd = np.asarray([args.vd], dtype=float)
-    if not np.all(np.isfinite(vd)):
-        raise UsageError("--vd must be finite numbers (µm/s)")
+    if not np.all(np.isfinite(vd)) or np.any(np.abs(vd) > 1e5):
+        raise UsageError("--vd must be finite numbers within ±1e5 µm/s")
     if args.free_f:
         alpha, f = _free_f_solver(model, args).solve(vd)
     else:
         f = np.asarray([args.f if args.f is not None else model.f_fixed_hz])
         _check_f(f, "--f")
         alpha = solve_batch(model, vd, f, args.method, args.kappa, args.backend, args.path)
+    _warn_unreachable(model, vd, alpha, np.asarray(f, float), "--vd")
     v, sd = model.predict_velocity(alpha, f, return_std=True)
     say(json.dumps({
         "alpha_rad": float(alpha[0]), "f_hz": float(f[0]), "method": args.method,
@@ -137,16 +180,18 @@ def cmd_solve(args) -> int:
 
 
 def cmd_predict(args) -> int:
-    from ..io.table import read_table, write_table
+    from ..io.files import check_outputs
+    from ..io.table import write_table
     from ..learn.model import MismatchModel
 
+    check_outputs([args.output], args.force)
     model = MismatchModel.load(args.model)
     required = ("alpha", "f") if model.f_is_input else ("alpha",)
-    tab = read_table(args.batch, required=required)
+    tab = _read_batch(args.batch, required)
     f = tab["f"] if "f" in tab else np.full(len(tab["alpha"]), model.f_fixed_hz)
     v, sd = model.predict_velocity(tab["alpha"], f, return_std=True)
     tab.update(vx_pred=v[:, 0], vy_pred=v[:, 1], vx_sigma=sd[:, 0], vy_sigma=sd[:, 1])
-    write_table(args.output, tab)
+    write_table(args.output, tab, overwrite=args.force)
     say(f"wrote {args.output}: {len(f)} predictions")
     return 0
 
@@ -192,6 +237,7 @@ def add_commands(sub) -> None:
     s.add_argument("--seed", type=int, default=0, help="noise seed")
     s.add_argument("--rig-seed", type=int, default=None, help="random mismatched rig from this seed")
     s.add_argument("--no-mismatch", action="store_true", help="the exact nominal model, no noise")
+    s.add_argument("--force", action="store_true", help="replace the output file if it exists")
     s.set_defaults(func=cmd_simulate)
 
     t = sub.add_parser("train", help="train the mismatch model on a run log",
@@ -201,6 +247,7 @@ def add_commands(sub) -> None:
     t.add_argument("--span", type=int, default=1, help="velocity difference span, odd (default: %(default)s)")
     t.add_argument("--restarts", type=int, default=0, help="GP optimiser restarts (default: %(default)s)")
     t.add_argument("--seed", type=int, default=0, help="random state of the GP optimiser")
+    t.add_argument("--force", action="store_true", help="replace the model file if it exists")
     t.set_defaults(func=cmd_train)
 
     so = sub.add_parser("solve", help="headings for desired velocities",
@@ -215,6 +262,7 @@ def add_commands(sub) -> None:
     so.add_argument("--free-f", action="store_true", help="solve for (α, f) jointly (model with f as input); writes alpha and f")
     so.add_argument("--f-min", type=float, help="lowest f for --free-f, Hz (default: the model's learning range)")
     so.add_argument("--f-max", type=float, help="highest f for --free-f, Hz (default: the model's learning range)")
+    so.add_argument("--force", action="store_true", help="replace the output file if it exists")
     so.add_argument("--backend", default="auto", choices=["auto", "core", "python"],
                     help="C++ core (auto: when built) or the pure-Python reference")
     so.add_argument("--path", default="auto", choices=["auto", "exact", "fast"],
@@ -227,4 +275,5 @@ def add_commands(sub) -> None:
     pr.add_argument("model", help="model JSON")
     pr.add_argument("--batch", required=True, help="CSV with alpha[,f]")
     pr.add_argument("-o", "--output", required=True, help="output CSV (input + vx_pred,vy_pred,vx_sigma,vy_sigma)")
+    pr.add_argument("--force", action="store_true", help="replace the output file if it exists")
     pr.set_defaults(func=cmd_predict)

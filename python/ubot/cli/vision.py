@@ -9,7 +9,7 @@ def cmd_track(a) -> int:
 
     track_to_logs(a.source, a.output, um_per_px=a.um_per_px, objective=a.objective, fps=a.fps, bots=a.bots,
                   robot=a.robot, all_robots=a.all_robots, polarity=a.polarity, diameter_px=a.diameter_px,
-                  diameter_um=a.diameter_um, commands=a.commands, max_frames=a.max_frames, say=say)
+                  diameter_um=a.diameter_um, commands=a.commands, max_frames=a.max_frames, force=a.force, say=say)
     return 0
 
 
@@ -17,7 +17,7 @@ def cmd_import_xlsx(a) -> int:
     from ..vision.recordings import import_to_logs
 
     import_to_logs(a.workbook, a.output, robot=a.robot, all_robots=a.all_robots, objective=a.objective,
-                   um_per_px=a.um_per_px, keep_stuck=a.keep_stuck, say=say)
+                   um_per_px=a.um_per_px, keep_stuck=a.keep_stuck, force=a.force, say=say)
     return 0
 
 
@@ -41,7 +41,7 @@ def cmd_render(a) -> int:
 
     render_to_file(a.output, frames=a.frames, bots=a.bots, fps=a.fps, seed=a.seed, width=a.width, height=a.height,
                    diameter_px=a.diameter_px, read_noise=a.read_noise, blur_px=a.blur_px, bright=a.bright, log=a.log,
-                   um_per_px=a.um_per_px, truth=a.truth, fourcc=a.fourcc, say=say)
+                   um_per_px=a.um_per_px, truth=a.truth, fourcc=a.fourcc, force=a.force, say=say)
     return 0
 
 
@@ -57,6 +57,7 @@ def add_commands(subparsers) -> None:
     )
     p.add_argument("source", help="video file, camera index (0, 1, ...) or folder of images")
     p.add_argument("-o", "--output", required=True, help="run log CSV to write ({robot} is replaced by the bot number)")
+    p.add_argument("--force", action="store_true", help="replace output files that exist")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--um-per-px", type=positive_float, help="pixel scale, um per px")
     g.add_argument("--objective", type=positive_float, help="objective magnification; scale 0.28985 x K px/um")
@@ -92,6 +93,7 @@ def add_commands(subparsers) -> None:
     g.add_argument("--um-per-px", type=positive_float, help="pixel scale, um per px")
     p.add_argument("--keep-stuck", action="store_true", help="give 'Stuck?' rows their normal phase")
     p.add_argument("-o", "--output", required=True, help="run log CSV ({robot} is replaced by the robot number)")
+    p.add_argument("--force", action="store_true", help="replace output files that exist")
     p.set_defaults(func=cmd_import_xlsx)
 
     p = subparsers.add_parser(
@@ -118,6 +120,7 @@ def add_commands(subparsers) -> None:
         "at the camera's size (1936x1464 mono by default). Codec FFV1 (lossless) for .avi/.mkv, mp4v for .mp4.",
     )
     p.add_argument("output", help="video file to write (.avi, .mkv, .mp4)")
+    p.add_argument("--force", action="store_true", help="replace output files that exist")
     p.add_argument("--frames", type=int, default=120, help="number of frames (ignored with --log)")
     p.add_argument("--bots", type=int, default=2, help="number of bots (ignored with --log)")
     p.add_argument("--fps", type=positive_float, default=24.0)

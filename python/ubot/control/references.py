@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from ..io.limits import check_limits
 from ..io.table import read_table
 from .headings import wrap_angle
 
@@ -90,6 +91,7 @@ def shape(kind: str, size_um: float, speed_um_s: float, n: int = 2000) -> Refere
 def from_csv(path) -> Reference:
     """A reference from a CSV file with columns ``t_s, x_um, y_um`` (t increasing)."""
     tab = read_table(path, required=("t_s", "x_um", "y_um"), error=ReferenceInputError)
+    check_limits(tab, str(path), ReferenceInputError)
     t = tab["t_s"]
     if len(t) < 2:
         raise ReferenceInputError(f"{path}: a reference needs at least 2 rows")

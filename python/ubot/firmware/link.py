@@ -23,6 +23,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 import serial
 
 from . import protocol as P
+from .ports import check_port
 
 __all__ = ["Link", "LinkError", "LinkTimeout", "NakError"]
 
@@ -88,6 +89,7 @@ class Link:
         self.stats = {"sent": 0, "retries": 0, "bad_frames": 0, "reconnects": 0, "stray": 0}
         self._ser = serial_port
         if self._ser is None:
+            check_port(port)  # a regular file is refused before anything is written to it
             self._open()
 
     # ------------------------------------------------------------ transport

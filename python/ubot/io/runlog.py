@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .files import atomic_write_text
+from .limits import check_limits
 from .table import format_rows, read_table
 
 REQUIRED_COLUMNS = ("t", "x", "y", "alpha", "f", "gamma", "phase")
@@ -113,6 +114,7 @@ def validate(log: RunLog) -> None:
     bad = np.flatnonzero(log.f < 0)
     if bad.size:
         raise RunLogError(f"{log.source}: row {bad[0] + 2}: column 'f' is negative ({log.f[bad[0]]:g} Hz)")
+    check_limits({k: getattr(log, k) for k in REQUIRED_COLUMNS if k != "phase"} | log.extra, log.source, RunLogError)
     for i, p in enumerate(log.phase):
         if not isinstance(p, str) or not _PHASE_RE.match(p):
             raise RunLogError(f"{log.source}: row {i + 2}: phase {p!r} is not one word")
@@ -132,13 +134,14 @@ def read(path: str | os.PathLike) -> RunLog:
     return log
 
 
-def write(path: str | os.PathLike, log: RunLog) -> None:
-    """Write atomically: a temporary file in the same folder, fsync, then rename."""
+def write(path: str | os.PathLike, log: RunLog, overwrite: bool = True) -> None:
+    """Write atomically (a temporary file in the same folder, fsync, then rename);
+    ``overwrite=False`` refuses an existing file."""
     validate(log)
     cols = log.columns()
     names = list(REQUIRED_COLUMNS) + [k for k in OPTIONAL_COLUMNS if k in cols]
     names += [k for k in cols if k not in names]
-    atomic_write_text(path, format_rows(names, cols))
+    atomic_write_text(path, format_rows(names, cols), overwrite)
 
 
 class RunLogAppender:

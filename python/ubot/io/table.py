@@ -172,6 +172,7 @@ def _format_numbers(m: np.ndarray) -> str:
         return "".join(",".join(map(repr, r)) + "\n" for r in m.tolist())
 
 
-def write_table(path, cols: dict) -> None:
-    """Write columns atomically (readers see no half-written file)."""
-    atomic_write_text(os.fspath(path), format_rows(list(cols), cols))
+def write_table(path, cols: dict, overwrite: bool = True) -> None:
+    """Write columns atomically (readers see no half-written file); ``overwrite=False``
+    refuses an existing file."""
+    atomic_write_text(os.fspath(path), format_rows(list(cols), cols), overwrite)

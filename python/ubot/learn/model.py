@@ -106,9 +106,10 @@ class MismatchModel:
             "training": self.training,
         }
 
-    def save(self, path) -> None:
-        """Write the model file atomically (never half-written)."""
-        atomic_write_text(path, json.dumps(self.to_json(), separators=(",", ":")) + "\n")
+    def save(self, path, overwrite: bool = True) -> None:
+        """Write the model file atomically (never half-written); ``overwrite=False`` refuses
+        an existing file."""
+        atomic_write_text(path, json.dumps(self.to_json(), separators=(",", ":")) + "\n", overwrite)
 
     @classmethod
     def from_json(cls, d, where: str) -> "MismatchModel":

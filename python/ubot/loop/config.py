@@ -12,8 +12,9 @@ import math
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-from ..control.references import HEADING_REFERENCES, PATH_SHAPES
+from ..control.references import HEADING_REFERENCES, PATH_SHAPES, from_csv
 from ..experiment.schedules import ExperimentSettings
+from ..firmware.ports import PortError, check_port
 from ..sim.physics import RIG_KINDS
 
 MODES = ("experiment", "follow")
@@ -198,10 +199,19 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
     if not cfg.twin:
         if not cfg.port:
             bad("port", "is needed without --twin (the firmware's serial port)")
+        try:
+            check_port(cfg.port)
+        except PortError as e:
+            raise ConfigError(f"{where}: 'port' {e}") from None
         if not cfg.camera:
             bad("camera", "is needed without --twin (an OpenCV camera index or video source)")
-    if cfg.mode == "follow" and cfg.path not in PATH_SHAPES and not Path(cfg.path).is_file():
-        bad("path", f"must be one of {', '.join(PATH_SHAPES)} or an existing CSV file")
+    if cfg.mode == "follow" and cfg.path not in PATH_SHAPES:
+        if not Path(cfg.path).is_file():
+            bad("path", f"must be one of {', '.join(PATH_SHAPES)} or an existing CSV file")
+        try:
+            from_csv(cfg.path)  # read it now: a broken reference stops the run before it starts
+        except ValueError as e:
+            raise ConfigError(f"{where}: 'path' {e}") from None
     if cfg.mode == "follow" and cfg.model and not Path(cfg.model).is_file():
         bad("model", "is not a file")
 

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io import runlog
-from ..io.files import per_robot_path
+from ..io.files import check_outputs, per_robot_path
 from .calibration import PX_PER_UM_PER_X
 #: objectives the inferred scale may snap to.
 STANDARD_OBJECTIVES = (1, 2, 2.5, 4, 5, 10, 20, 40, 50, 60, 63, 100)
@@ -284,7 +284,9 @@ def import_robot(
             how = "inferred from Vel" + (f" (snapped to {obj:g}x objective)" if obj else "")
 
     keep = np.isfinite(px) & np.isfinite(py) & np.isfinite(times)
-    keep &= np.isfinite(alpha) & np.isfinite(gamma) & np.isfinite(freq) & (freq >= 0)
+    keep &= np.isfinite(alpha) & np.isfinite(gamma) & np.isfinite(freq)
+    negative_f = keep & (freq < 0)  # a run log takes f >= 0; a reversed field is another command
+    keep &= ~negative_f
     # Strictly increasing time: drop zero-duration (duplicate) frames after the first.
     tk = t[keep]
     dup = np.zeros(tk.size, dtype=bool)
@@ -298,7 +300,13 @@ def import_robot(
     ki = np.flatnonzero(keep)
     keep[ki[dup]] = False
     if not keep.any():
+        if negative_f.any():
+            i = int(np.flatnonzero(negative_f)[0])
+            raise RecordingError(f"{src}: sheet '{FIELD_SHEET}': row {idx[i] + 2}: 'Rolling Frequency' is negative "
+                                 f"({freq[i]:g} Hz), as in every row with a position: run logs take f >= 0 Hz")
         raise RecordingError(f"{src}: sheet '{rsheet}': no row has a finite position and time")
+    if negative_f.any():
+        notes.append(f"{int(negative_f.sum())} rows with a negative 'Rolling Frequency' dropped (run logs take f >= 0)")
 
     is_stuck = (np.nan_to_num(stuck) != 0) & keep
     phase = np.where(freq > 0, "learn", "idle").astype(object)
@@ -340,7 +348,7 @@ def import_workbook(path, **kw) -> list[ImportResult]:
 
 def import_to_logs(path, output, robot: int | None = 1, all_robots: bool = False,
                    objective: float | None = None, um_per_px: float | None = None,
-                   keep_stuck: bool = False, say=lambda msg: None) -> list:
+                   keep_stuck: bool = False, force: bool = False, say=lambda msg: None) -> list:
     """Import robot ``robot`` (or every robot) of a workbook to run log file(s) (``ubot import-xlsx``).
 
     ``output`` may hold ``{robot}``; with several robots and no ``{robot}`` the files are
@@ -350,9 +358,10 @@ def import_to_logs(path, output, robot: int | None = 1, all_robots: bool = False
         results = import_workbook(path, objective=objective, um_per_px=um_per_px, keep_stuck=keep_stuck)
     else:
         results = [import_robot(path, int(robot), objective=objective, um_per_px=um_per_px, keep_stuck=keep_stuck)]
-    for r in results:
-        out = per_robot_path(str(output), r.robot, len(results) > 1)
-        runlog.write(out, r.log)
+    outs = [per_robot_path(str(output), r.robot, len(results) > 1) for r in results]
+    check_outputs(outs, force)
+    for r, out in zip(results, outs):
+        runlog.write(out, r.log, overwrite=force)
         raw = f" (raw {r.px_per_um_raw:.4f})" if r.px_per_um_raw is not None else ""
         n_idle = int(np.sum(r.log.phase == "idle"))
         n_learn = int(np.sum(r.log.phase == "learn"))

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -29,7 +30,7 @@ import cv2
 import numpy as np
 
 from ..io import runlog
-from ..io.files import atomic_write_text
+from ..io.files import atomic_write_text, check_outputs, publish, temp_beside
 from .calibration import Calibration
 
 
@@ -193,14 +194,15 @@ class Microscope:
             yield self.render(pos)
 
 
-def write_video(path, frames, fps: float, fourcc: str | None = None) -> int:
+def write_video(path, frames, fps: float, fourcc: str | None = None, overwrite: bool = True) -> int:
     """Write uint8 monochrome frames; returns the count.
 
     Codec: FFV1 (lossless) for ``.avi``/``.mkv`` unless ``fourcc`` is given (``MJPG`` is
     smaller and lossy).  Frames are written as 3-channel BGR, which every codec accepts.
+    The video is written beside ``path`` and moved there when complete (``overwrite=False``
+    refuses an existing file).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     it = iter(frames)
     try:
         first = next(it)
@@ -208,16 +210,24 @@ def write_video(path, frames, fps: float, fourcc: str | None = None) -> int:
         raise RenderError(f"{path}: no frames to write") from None
     h, w = first.shape[:2]
     code = fourcc or ("mp4v" if path.suffix.lower() == ".mp4" else "FFV1")
-    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*code), float(fps), (w, h), True)
-    if not vw.isOpened():
-        raise RenderError(f"{path}: cannot open a video writer (codec {code})")
-    n = 0
+    fd, tmp = temp_beside(path, keep_suffix=True)
+    os.close(fd)
     try:
-        for fr in _chain(first, it):
-            vw.write(cv2.cvtColor(fr, cv2.COLOR_GRAY2BGR) if fr.ndim == 2 else fr)
-            n += 1
-    finally:
-        vw.release()
+        vw = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*code), float(fps), (w, h), True)
+        if not vw.isOpened():
+            raise RenderError(f"{path}: cannot open a video writer (codec {code})")
+        n = 0
+        try:
+            for fr in _chain(first, it):
+                vw.write(cv2.cvtColor(fr, cv2.COLOR_GRAY2BGR) if fr.ndim == 2 else fr)
+                n += 1
+        finally:
+            vw.release()
+        publish(tmp, path, overwrite)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
     return n
 
 
@@ -239,13 +249,13 @@ def crossing_trajectory(n_frames: int, cfg: RenderConfig, min_gap_diameters: flo
 
 
 def render_video(path, trajectory_px, fps: float = 24.0, cfg: RenderConfig | None = None,
-                 seed: int = 0, fourcc: str | None = None) -> np.ndarray:
+                 seed: int = 0, fourcc: str | None = None, overwrite: bool = True) -> np.ndarray:
     """Render a (T, N, 2) px trajectory to a video file; returns the ground truth (T, N, 2) px."""
     traj = np.asarray(trajectory_px, dtype=float)
     if traj.ndim == 2:
         traj = traj[:, None, :]
     scope = Microscope(cfg, seed=seed)
-    write_video(path, scope.frames(traj), fps, fourcc)
+    write_video(path, scope.frames(traj), fps, fourcc, overwrite)
     return traj
 
 
@@ -255,11 +265,18 @@ def random_walk_trajectory(n_frames: int, n_bots: int, cfg: RenderConfig, seed: 
     ``min_gap`` diameters apart (they turn back on approach): (T, N, 2) px."""
     rng = np.random.default_rng(seed)
     m = cfg.diameter_px
+    if cfg.width <= 2 * m or cfg.height <= 2 * m:
+        raise RenderError(f"a {cfg.width}x{cfg.height} px frame cannot hold a {m:g} px bot a diameter from its edges")
     pos = np.empty((0, 2))
-    while len(pos) < n_bots:  # start well apart
+    for _ in range(1000 * n_bots):  # start well apart
         p = np.array([rng.uniform(m, cfg.width - m), rng.uniform(m, cfg.height - m)])
         if len(pos) == 0 or np.min(np.linalg.norm(pos - p, axis=1)) > 3 * m:
             pos = np.vstack([pos, p])
+            if len(pos) == n_bots:
+                break
+    else:
+        raise RenderError(f"a {cfg.width}x{cfg.height} px frame has no room for {n_bots} bots of {m:g} px "
+                          "three diameters apart (use --bots, --width/--height or --diameter-px)")
     head = rng.uniform(-math.pi, math.pi, n_bots)
     out = np.empty((n_frames, n_bots, 2))
     for k in range(n_frames):
@@ -283,7 +300,7 @@ def random_walk_trajectory(n_frames: int, n_bots: int, cfg: RenderConfig, seed: 
 def render_to_file(output, frames: int = 120, bots: int = 2, fps: float = 24.0, seed: int = 0,
                    width: int = 1936, height: int = 1464, diameter_px: float = 64.0, read_noise: float = 2.0,
                    blur_px: float = 1.5, bright: bool = False, log=None, um_per_px: float | None = None,
-                   truth=None, fourcc: str | None = None, say=lambda msg: None) -> np.ndarray:
+                   truth=None, fourcc: str | None = None, force: bool = False, say=lambda msg: None) -> np.ndarray:
     """Render a synthetic microscope video (``ubot render``); returns the ground truth (T, N, 2) px.
 
     Without ``log`` the bots roll on random smooth paths; with ``log`` (a run log) one bot
@@ -292,6 +309,7 @@ def render_to_file(output, frames: int = 120, bots: int = 2, fps: float = 24.0, 
     """
     cfg = RenderConfig(width=width, height=height, diameter_px=diameter_px, read_noise=read_noise,
                        blur_sigma_px=blur_px, dark=not bright)
+    check_outputs([output] + ([truth] if truth is not None else []), force)
     if frames < 1:
         raise RenderError(f"--frames must be at least 1, got {frames}")
     if log is not None:
@@ -306,13 +324,13 @@ def render_to_file(output, frames: int = 120, bots: int = 2, fps: float = 24.0, 
     else:
         traj = random_walk_trajectory(frames, bots, cfg, seed=seed)
         t = np.arange(frames) / fps
-    gt = render_video(output, traj, fps=fps, cfg=cfg, seed=seed, fourcc=fourcc)
+    gt = render_video(output, traj, fps=fps, cfg=cfg, seed=seed, fourcc=fourcc, overwrite=force)
     if truth is not None:
         lines = ["frame,t,bot,x_px,y_px"]
         for k in range(gt.shape[0]):
             for b in range(gt.shape[1]):
                 lines.append(f"{k},{float(t[k])!r},{b + 1},{float(gt[k, b, 0])!r},{float(gt[k, b, 1])!r}")
-        atomic_write_text(truth, "\n".join(lines) + "\n")
+        atomic_write_text(truth, "\n".join(lines) + "\n", overwrite=force)
     say(f"{output}: {gt.shape[0]} frames {width}x{height} at {fps:g} fps, {gt.shape[1]} bot(s)"
         + (f"; ground truth -> {truth}" if truth else ""))
     return gt

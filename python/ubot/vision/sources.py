@@ -11,7 +11,10 @@ camera (``ubot.twin.camera``) gives the same ``Frame``s.
 """
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +41,26 @@ class SourceError(TrackError):
     """A source that cannot be opened, or that stopped delivering frames."""
 
 
+@contextlib.contextmanager
+def _native_stderr_silenced():
+    """Hold back what the native libraries print while a source opens (ffmpeg's "moov atom
+    not found", OpenCV's image-codec probes): the caller reports one line of its own."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no real fd 2 (embedded interpreters): nothing to hide
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+
+
 class VideoSource:
     """A camera (index), a video file or a stream URL through OpenCV.
 
@@ -53,12 +76,14 @@ class VideoSource:
         self.name = f"camera {source}" if self.is_camera else source
         if self.is_file and not Path(source).exists():
             raise SourceError(f"{source}: no such file")
-        self.cap = cv2.VideoCapture(int(source) if self.is_camera else source)
-        if not self.cap.isOpened():
+        with _native_stderr_silenced():
+            self.cap = cv2.VideoCapture(int(source) if self.is_camera else source)
+            opened = self.cap.isOpened()
+            ok, first = self.cap.read() if opened and self.is_file else (True, None)
+        if not opened:
             raise SourceError(f"{self.name}: cannot be opened" + ("" if self.is_camera else " as a video"))
         self._first = None
         if self.is_file:
-            ok, first = self.cap.read()
             if not ok or first is None:
                 self.cap.release()
                 raise SourceError(f"{self.name}: cannot be opened as a video (no frame could be decoded)")

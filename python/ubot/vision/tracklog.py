@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..io import runlog
-from ..io.files import per_robot_path
+from ..io.files import check_outputs, per_robot_path
 from ..io.table import read_table
 from .calibration import PX_PER_UM_PER_X, Calibration
 from .detect import TrackError, TrackerConfig
@@ -62,13 +62,14 @@ def to_runlog(result: TrackResult, bot: int = 0, calib: Calibration | None = Non
 def track_to_logs(source, output, um_per_px: float | None = None, objective: float | None = None,
                   fps: float | None = None, bots: int = 1, robot: int | None = 1, all_robots: bool = False,
                   polarity: str = "auto", diameter_px: float | None = None, diameter_um: float = 22.0,
-                  commands=None, max_frames: int | None = None, say=lambda msg: None):
+                  commands=None, max_frames: int | None = None, force: bool = False, say=lambda msg: None):
     """Track bots in a video / camera / image folder and write run log(s) (``ubot track``).
 
     Pixel scale: ``um_per_px``, else ``objective`` (``0.28985 × objective`` px/µm), else
     inferred from the measured bot diameter and ``diameter_um`` (said).  ``robot`` is
     1-based (bots numbered left to right on the first frame); ``all_robots`` writes one
     log per bot.  ``commands``: optional CSV ``t,alpha,f,gamma[,phase]`` merged by time.
+    Existing outputs are refused before any work unless ``force``.
     Returns (``TrackResult``, list of written paths).
     """
     for name, v in (("--um-per-px", um_per_px), ("--objective", objective), ("--fps", fps)):
@@ -76,6 +77,8 @@ def track_to_logs(source, output, um_per_px: float | None = None, objective: flo
             raise TrackError(f"{name} must be positive, got {v}")
     if bots < 1:
         raise TrackError(f"--bots must be at least 1, got {bots}")
+    which = range(bots) if all_robots else [int(robot) - 1]
+    check_outputs([per_robot_path(str(output), b + 1, all_robots and bots > 1) for b in which], force)
     calib_um_per_px = um_per_px or (1.0 / (PX_PER_UM_PER_X * objective) if objective else None)
     if diameter_px is None and calib_um_per_px is not None:
         diameter_px = diameter_um / calib_um_per_px
@@ -94,14 +97,13 @@ def track_to_logs(source, output, um_per_px: float | None = None, objective: flo
     found = res.found_fraction()
     say(f"{src.name}: {len(res.t)} frames at {src.fps:g} fps; {res.polarity} bots, diameter {res.diameter_px:.1f} px; "
         f"scale {calib_um_per_px:.4f} um/px ({how})")
-    which = range(res.n_bots) if all_robots else [int(robot) - 1]
     written = []
     for b in which:
         if not 0 <= b < res.n_bots:
             raise TrackError(f"{src.name}: --robot {b + 1}: only {res.n_bots} bot(s) tracked (use --bots)")
         log = to_runlog(res, b, calib, cmds, source=str(output))
         out = per_robot_path(str(output), b + 1, all_robots and res.n_bots > 1)
-        runlog.write(out, log)
+        runlog.write(out, log, overwrite=force)
         written.append(out)
         say(f"bot {b + 1}: tracked in {100 * found[b]:.1f} % of frames, {len(log)} rows -> {out}")
     return res, written
