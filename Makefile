@@ -13,6 +13,12 @@ APT_PKGS := build-essential cmake libeigen3-dev nlohmann-json3-dev libgtest-dev 
             gcc-avr avr-libc arduino-core-avr simavr libsimavr-dev clang libclang-rt-14-dev
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
+# One BLAS/OpenMP thread per process: on a small machine shared with other jobs,
+# oversubscribed BLAS threads make numpy and scikit-learn up to 10x slower.
+export OMP_NUM_THREADS ?= 1
+export OPENBLAS_NUM_THREADS ?= 1
+export MKL_NUM_THREADS ?= 1
+
 PY_SOURCES := $(shell find python cpp_core -type f \( -name '*.py' -o -name '*.pyi' -o -name '*.cpp' -o -name '*.hpp' -o -name 'CMakeLists.txt' \) 2>/dev/null)
 
 # demo-twin: the same experiment through the whole chain (firmware in simavr, ~10 min)
