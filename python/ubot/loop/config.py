@@ -199,8 +199,9 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
     if not cfg.twin:
         if not cfg.port:
             bad("port", "is needed without --twin (the firmware's serial port)")
-        try:
-            check_port(cfg.port)
+        try:  # a file that is not a device is refused now; a missing one when the link opens
+            if "://" in cfg.port or Path(cfg.port).exists():
+                check_port(cfg.port)
         except PortError as e:
             raise ConfigError(f"{where}: 'port' {e}") from None
         if not cfg.camera:
