@@ -8,6 +8,18 @@ else()
 endif()
 project(ubot LANGUAGES CXX VERSION ${UBOT_VERSION_FROM_PYPROJECT})
 
+# The commit the build came from (reports name it); "unknown" outside a git checkout.
+set(UBOT_GIT_COMMIT "unknown")
+find_package(Git QUIET)
+if(GIT_FOUND AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/.git)
+  execute_process(COMMAND ${GIT_EXECUTABLE} describe --always --dirty --abbrev=12
+                  WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR} OUTPUT_VARIABLE UBOT_GIT_DESCRIBE
+                  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET RESULT_VARIABLE UBOT_GIT_RC)
+  if(UBOT_GIT_RC EQUAL 0 AND UBOT_GIT_DESCRIBE)
+    set(UBOT_GIT_COMMIT ${UBOT_GIT_DESCRIBE})
+  endif()
+endif()
+
 # One tree builds the standalone C++ core, its Python bindings (when scikit-build-core
 # drives the build) and the C++ tests (ctest). The firmware has its own toolchain and
 # is built from firmware/ (see firmware/firmware.mk).

@@ -43,7 +43,7 @@ $(VENV)/bin/activate:
 	@touch $@
 
 .stamp-install: .stamp-apt .stamp-venv $(PY_SOURCES) pyproject.toml CMakeLists.txt
-	$(PIP) install -q --no-build-isolation ".[test]"
+	$(PIP) install -q --no-build-isolation -C cmake.define.UBOT_NATIVE=ON ".[test]"
 	@touch $@
 
 setup: .stamp-install

@@ -1,5 +1,13 @@
-find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(nlohmann_json 3.9 REQUIRED)
+# Each dependency missing gives one message naming the package that provides it.
+macro(ubot_require pkg debian)
+  find_package(${pkg} ${ARGN} QUIET)
+  if(NOT ${pkg}_FOUND)
+    message(FATAL_ERROR "ubot: ${pkg} not found. On Debian/Ubuntu: sudo apt-get install ${debian} "
+                        "(elsewhere install it and set ${pkg}_DIR to the folder holding its CMake config)")
+  endif()
+endmacro()
+ubot_require(Eigen3 libeigen3-dev 3.3 NO_MODULE)
+ubot_require(nlohmann_json nlohmann-json3-dev 3.9)
 
 # The standalone library: no pybind11 inside (bindings/ wraps it).
 add_library(ubot_core STATIC
@@ -14,15 +22,20 @@ target_include_directories(ubot_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(ubot_core PUBLIC Eigen3::Eigen PRIVATE nlohmann_json::nlohmann_json)
 target_compile_options(ubot_core PRIVATE -Wall -Wextra)
 
-# The GP sums are exp-bound: Eigen's vectorised exp is ~6x faster with AVX2 than with the
-# x86-64 baseline (SSE2). The package is compiled on the machine that runs it, so build
-# for that machine unless told otherwise.
-option(UBOT_NATIVE "Compile the core for this machine's CPU (-march=native)" ON)
+# Portable by default: a wheel or an sdist build runs on any x86-64 (or other) CPU.
+# UBOT_NATIVE=ON tunes for the building machine (-march=native: Eigen's vectorised exp, the
+# cost of the version-1 model's GP sums, is ~6x faster with AVX2); `make setup` turns it on
+# for the local install. Applied PRIVATE to ubot's own targets (ubot_tune), never passed on
+# to whoever links ubot_core.
+option(UBOT_NATIVE "Compile ubot's targets for this machine's CPU (-march=native)" OFF)
 include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native UBOT_HAS_MARCH_NATIVE)
-if(UBOT_NATIVE AND UBOT_HAS_MARCH_NATIVE)
-  target_compile_options(ubot_core PUBLIC -march=native)
-endif()
+function(ubot_tune target)
+  if(UBOT_NATIVE AND UBOT_HAS_MARCH_NATIVE)
+    target_compile_options(${target} PRIVATE -march=native)
+  endif()
+endfunction()
+ubot_tune(ubot_core)
 
 # The controller binary speaks the firmware's protocol: it reuses the firmware's own
 # framing sources (plain C++14, no avr/ includes) and its one protocol table.
@@ -30,6 +43,7 @@ set(UBOT_FIRMWARE_SRC ${PROJECT_SOURCE_DIR}/firmware/src)
 add_executable(ubot-controller apps/ubot_controller.cpp ${UBOT_FIRMWARE_SRC}/cobs.cpp ${UBOT_FIRMWARE_SRC}/crc16.cpp)
 target_include_directories(ubot-controller PRIVATE ${UBOT_FIRMWARE_SRC})
 target_link_libraries(ubot-controller PRIVATE ubot_core)
+ubot_tune(ubot-controller)
 if(UBOT_BUILD_PYTHON AND DEFINED SKBUILD_SCRIPTS_DIR)
   install(TARGETS ubot-controller RUNTIME DESTINATION ${SKBUILD_SCRIPTS_DIR})
 endif()
@@ -46,12 +60,13 @@ if(UBOT_BUILD_PYTHON)
   find_package(pybind11 CONFIG REQUIRED)
   pybind11_add_module(_core bindings/module.cpp bindings/bind_io.cpp bindings/bind_model.cpp bindings/bind_solver.cpp)
   target_link_libraries(_core PRIVATE ubot_core)
-  target_compile_definitions(_core PRIVATE UBOT_VERSION="${PROJECT_VERSION}")
+  ubot_tune(_core)
+  target_compile_definitions(_core PRIVATE UBOT_VERSION="${PROJECT_VERSION}" UBOT_GIT_COMMIT="${UBOT_GIT_COMMIT}")
   install(TARGETS _core LIBRARY DESTINATION ubot)
 endif()
 
 if(BUILD_TESTING)
-  find_package(GTest REQUIRED)
+  ubot_require(GTest libgtest-dev)
   add_executable(ubot_core_tests tests/test_gp_model.cpp tests/test_model_loading.cpp tests/test_solver.cpp)
   target_link_libraries(ubot_core_tests PRIVATE ubot_core GTest::gtest_main nlohmann_json::nlohmann_json)
   include(GoogleTest)

@@ -14,6 +14,11 @@ void bind_solver(py::module_& m);
 PYBIND11_MODULE(_core, m) {
   m.doc() = "ubot C++ core: exact GP evaluation and global heading solves at control rate";
   m.attr("__version__") = UBOT_VERSION;
+#ifdef UBOT_GIT_COMMIT
+  m.attr("__git_commit__") = UBOT_GIT_COMMIT;
+#else
+  m.attr("__git_commit__") = "unknown";
+#endif
   bind_io(m);
   bind_model(m);
   bind_solver(m);

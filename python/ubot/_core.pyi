@@ -5,6 +5,7 @@ from typing import Tuple
 import numpy as np
 
 __version__: str
+__git_commit__: str
 
 class ModelError(ValueError): ...
 

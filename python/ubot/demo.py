@@ -30,11 +30,12 @@ from .control.headings import FreeFrequencySolver, HeadingSolver, baseline_frequ
 from .control.references import HEADING_REFERENCES, reference_headings
 from .experiment import report
 from .experiment.metrics import format_table, format_twin, summary_table, trial_errors
-from .experiment.schedules import ExperimentSettings, command_schedule, rollout
+from .experiment.schedules import GAMMA_VERTICAL_RAD, ExperimentSettings, command_schedule, rollout
 from .io import runlog
 from .io.files import atomic_write_text
 from .learn.train import fit_from_log
 from .sim import RollingUbotEnv, make_rig, nominal_velocity
+from .sim.oracle import best_commands
 
 __all__ = ["DemoConfig", "format_table", "format_twin", "run"]
 
@@ -81,7 +82,7 @@ def _commands(cfg: DemoConfig, model, v_des: np.ndarray) -> dict:
 
 def _trials(cfg: DemoConfig, env, commands: dict, v_des, p_des, out: Path, bar):
     """``trials`` runs of each controller, each with its own noise seed; trial 0's logs kept."""
-    results = {"baseline": [], "corrected": []}
+    results = {m: [] for m in commands}
     logs0 = {}
     extra = {"vx_des": v_des[:, 0], "vy_des": v_des[:, 1]}
     for method, (alphas, freqs) in commands.items():
@@ -108,7 +109,7 @@ def run(**kwargs) -> dict:
     t_start = time.perf_counter()
     from tqdm import tqdm
 
-    bar = tqdm(total=3 + 2 * cfg.trials, desc="ubot demo", disable=None if cfg.progress else True, unit="step")
+    bar = tqdm(total=3 + 3 * cfg.trials, desc="ubot demo", disable=None if cfg.progress else True, unit="step")
     rig = make_rig("mismatched", cfg.rig_seed)
     env = RollingUbotEnv(model_mismatch=True, rig=rig)
     nominal = RollingUbotEnv(model_mismatch=False)
@@ -135,6 +136,9 @@ def run(**kwargs) -> dict:
     t0 = time.perf_counter()
     commands = _commands(cfg, model, v_des)
     timings["solve_per_step_ms"] = 1e3 * (time.perf_counter() - t0) / cfg.run_steps
+    # the ceiling: the true plant's best command for each desired velocity (the simulator knows it)
+    f_range = tuple(cfg.learn_frequencies_hz()[[0, -1]]) if cfg.free_f else None
+    commands["oracle"] = best_commands(v_des, rig, GAMMA_VERTICAL_RAD, cfg.f_hz, f_range)[:2]
     bar.update()
 
     results, logs0 = _trials(cfg, env, commands, v_des, p_des, out, bar)  # 4. trials
@@ -154,9 +158,11 @@ def run(**kwargs) -> dict:
         },
         "rig": asdict(rig),
         "timings": timings,
+        "build": report.build_info(),
     }
     if cfg.figures:
-        metrics["figures"] = report.write_demo_report(out, cfg, metrics, model, p_des, v_des, results, logs0, learn_log)
+        metrics["figures"] = report.write_demo_report(out, cfg, metrics, model, p_des, v_des, results, logs0, learn_log,
+                                                      rig=rig)
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     if cfg.twin:  # after the simulation's results are safe on disk
         _twin_section(cfg, out, metrics)

@@ -18,10 +18,10 @@ def demo_run(tmp_path_factory):
 @pytest.mark.slow
 def test_report_folder_holds_everything(demo_run):
     out, metrics = demo_run
-    for name in ("trajectories.png", "gp_error.png", "drift.png", "metrics.json", "report.html", "model.json", "learn_log.csv"):
+    for name in ("trajectories.png", "gp_error.png", "cumulative_drift.png", "metrics.json", "report.html", "model.json", "learn_log.csv"):
         assert (out / name).stat().st_size > 0, name
     html = (out / "report.html").read_text()
-    for fig in ("trajectories.png", "gp_error.png", "drift.png"):
+    for fig in ("trajectories.png", "gp_error.png", "cumulative_drift.png"):
         assert fig in html
     assert json.loads((out / "metrics.json").read_text())["table"] == metrics["table"]
 

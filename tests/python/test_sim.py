@@ -10,9 +10,76 @@ from ubot.sim import ENV_ID, RigParams, RollingUbotEnv, field_eq1, nominal_veloc
 from ubot.sim.physics import field_basis
 
 
-def test_registered_env_passes_gymnasium_checker():
-    env = gym.make(ENV_ID)
-    check_env(env.unwrapped, skip_render_check=True)
+# The one recommendation check_env makes that ubot keeps: the action is the physical
+# command (α, γ in rad, f in Hz) that the firmware, the controllers and the policies share;
+# an RL agent that wants [-1, 1] wraps the env in gymnasium.wrappers.RescaleAction.
+KEPT_WARNINGS = ("we recommend using a symmetric and normalized space",)
+
+
+def test_registered_env_passes_gymnasium_checker_with_rendering():
+    import warnings
+
+    env = gym.make(ENV_ID, render_mode="rgb_array")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    left = [str(w.message) for w in caught if not any(k in str(w.message) for k in KEPT_WARNINGS)]
+    assert left == []
+
+
+def test_import_ubot_registers_the_env():
+    import subprocess
+    import sys
+
+    code = ("import ubot, gymnasium, sys\n"
+            "env = gymnasium.make('ubot/RollingUbot-v0')\n"
+            "obs, info = env.reset(seed=0)\n"
+            "assert obs.shape == (4,)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_the_observation_holds_the_nominal_position_the_reward_uses():
+    env = RollingUbotEnv(rig=RigParams.mismatched())
+    obs, info = env.reset(seed=2)
+    for _ in range(5):
+        obs, reward, _, _, info = env.step([0.4, math.pi / 2, 10.0])
+    np.testing.assert_array_equal(obs[2:], info["nominal_position_um"])
+    assert np.linalg.norm(obs[:2] - info["position_um"]) < 1.0  # the camera's noisy view of the truth
+    assert reward == pytest.approx(-np.linalg.norm(info["position_um"] - obs[2:]))
+
+
+def test_rgb_array_renders_the_bot_where_it_is():
+    env = RollingUbotEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    a = env.render()
+    for _ in range(60):
+        env.step([0.0, math.pi / 2, 10.0])
+    b = env.render()
+    assert a.shape == (1464, 1936, 3) and a.dtype == np.uint8
+    from ubot.vision.detect import detect
+
+    d_px = 24.0 * 0.28985 * 4  # the 24 µm bot at 4x
+    (pa,), (pb,) = (detect(im[:, :, 0], d_px, "dark", max_blobs=1) for im in (a, b))
+    assert abs(pa.x - 1936 / 2) < 2 and abs(pa.y - 1464 / 2) < 2  # starts at the centre
+    moved_um = np.array([pb.x - pa.x, pa.y - pb.y]) / (0.28985 * 4)  # image y points down
+    np.testing.assert_allclose(moved_um, env.unwrapped._pos - env.initial_position_um, atol=1.0)
+
+
+def test_human_mode_needs_a_display(monkeypatch):
+    from ubot.sim import env as env_module
+
+    if "human" not in RollingUbotEnv.metadata["render_modes"]:
+        with pytest.raises(ValueError, match="'human' needs a display"):
+            RollingUbotEnv(render_mode="human")
+    monkeypatch.setitem(RollingUbotEnv.metadata, "render_modes", ["rgb_array", "human"])
+    monkeypatch.setattr("matplotlib.get_backend", lambda: "agg")
+    env = env_module.RollingUbotEnv(render_mode="human")
+    env.reset(seed=0)
+    with pytest.raises(RuntimeError, match="interactive matplotlib backend"):
+        env.step([0.0, math.pi / 2, 10.0])
+    with pytest.raises(ValueError, match="render_mode"):
+        RollingUbotEnv(render_mode="video")
 
 
 def test_same_seed_same_trajectory_other_seed_differs():

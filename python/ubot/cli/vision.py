@@ -1,4 +1,4 @@
-"""Commands of the vision side: ``track``, ``import-xlsx``, ``report-fit``, ``render``."""
+"""Commands of the vision side: ``track``, ``import-xlsx``, ``export``, ``report-fit``, ``render``."""
 from __future__ import annotations
 
 from .common import UsageError, positive_float, say
@@ -18,6 +18,13 @@ def cmd_import_xlsx(a) -> int:
 
     import_to_logs(a.workbook, a.output, robot=a.robot, all_robots=a.all_robots, objective=a.objective,
                    um_per_px=a.um_per_px, keep_stuck=a.keep_stuck, force=a.force, say=say)
+    return 0
+
+
+def cmd_export(a) -> int:
+    from ..vision.export import export_log
+
+    export_log(a.log, a.output, objective=a.objective, um_per_px=a.um_per_px, force=a.force, say=say)
     return 0
 
 
@@ -95,6 +102,21 @@ def add_commands(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, help="run log CSV ({robot} is replaced by the robot number)")
     p.add_argument("--force", action="store_true", help="replace output files that exist")
     p.set_defaults(func=cmd_import_xlsx)
+
+    p = subparsers.add_parser(
+        "export",
+        help="write a run log as the lab's workbook (.xlsx, what import-xlsx reads) or as Parquet",
+        description="A run log to a MagScope/MicroRoboScope workbook (sheets 'Magnetic Field Actions' and "
+        "'Robot 1', image pixels with y down at the given scale, the 15-frame 'Vel' columns) or to Parquet "
+        "(every column, units in the file's metadata).",
+    )
+    p.add_argument("log", help="run log CSV")
+    p.add_argument("-o", "--output", required=True, help="OUT.xlsx or OUT.parquet")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--objective", type=positive_float, help="for a workbook: objective magnification")
+    g.add_argument("--um-per-px", type=positive_float, help="for a workbook: pixel scale, um per px")
+    p.add_argument("--force", action="store_true", help="replace the output file if it exists")
+    p.set_defaults(func=cmd_export)
 
     p = subparsers.add_parser(
         "report-fit",

@@ -38,12 +38,51 @@ def improvement_pct(base: float, corr: float) -> float:
     return float(100.0 * (base - corr) / base) if base > 0 else 0.0
 
 
+#: The paper's in situ Table I improvements (%), for comparison beside ours.
+PAPER_IN_SITU_PCT = {"final_position_error_um": 43.0, "median_vx_error_um_s": 40.0, "median_vy_error_um_s": 23.0}
+
+
+def _spread(x: np.ndarray) -> dict:
+    """sd and the 95 % interval of the mean (Student t) of per-trial values."""
+    n = len(x)
+    if n < 2:
+        return {"sd": float("nan"), "ci95": [float("nan"), float("nan")]}
+    from scipy.stats import t as student_t
+
+    sd = float(np.std(x, ddof=1))
+    h = float(student_t.ppf(0.975, n - 1)) * sd / np.sqrt(n)
+    return {"sd": sd, "ci95": [float(np.mean(x) - h), float(np.mean(x) + h)]}
+
+
+def _improvement_ci(b: np.ndarray, c: np.ndarray, draws: int = 2000, seed: int = 0) -> list:
+    """95 % bootstrap interval of the improvement of the means (trials resampled)."""
+    if len(b) < 2 or len(c) < 2:
+        return [float("nan"), float("nan")]
+    rng = np.random.default_rng(seed)
+    mb = b[rng.integers(0, len(b), (draws, len(b)))].mean(1)
+    mc = c[rng.integers(0, len(c), (draws, len(c)))].mean(1)
+    imp = 100.0 * (mb - mc) / mb
+    return [float(np.percentile(imp, 2.5)), float(np.percentile(imp, 97.5))]
+
+
 def summary_table(results: dict) -> dict:
-    """Mean over trials, baseline vs corrected, and the improvement (%) (NaN without trials)."""
+    """Mean over trials, baseline vs corrected, and the improvement (%) (NaN without trials),
+    with each mean's sd and 95 % interval, the improvement's 95 % bootstrap interval, and
+    the paper's in situ improvement; an ``oracle`` entry of ``results`` (the true plant's
+    best command) adds its mean as the ceiling."""
     table = {}
     for key in TABLE_KEYS:
-        b, c = (float(np.mean([r[key] for r in results[m]])) if results[m] else float("nan") for m in METHODS)
-        table[key] = {"baseline": b, "corrected": c, "improvement_pct": improvement_pct(b, c)}
+        vals = {m: np.array([r[key] for r in results.get(m, [])], float) for m in (*METHODS, "oracle")}
+        b, c = (float(vals[m].mean()) if len(vals[m]) else float("nan") for m in METHODS)
+        row = {"baseline": b, "corrected": c, "improvement_pct": improvement_pct(b, c),
+               "baseline_spread": _spread(vals["baseline"]), "corrected_spread": _spread(vals["corrected"]),
+               "improvement_ci95_pct": _improvement_ci(vals["baseline"], vals["corrected"]),
+               "paper_in_situ_improvement_pct": PAPER_IN_SITU_PCT[key]}
+        if len(vals["oracle"]):
+            o = float(vals["oracle"].mean())
+            row["oracle"] = o
+            row["oracle_improvement_pct"] = improvement_pct(b, o)
+        table[key] = row
     return table
 
 

@@ -1,77 +1,68 @@
-"""Figures and the HTML page of ``ubot demo`` (matplotlib, headless)."""
+"""The report of ``ubot demo``: ``report.html`` with its figures (``figures``), a header
+that traces it to the code and the settings that made it, and Table I with its spread,
+the paper's in situ numbers and the ceiling (the true plant's best command)."""
 from __future__ import annotations
 
 import html
+import json
+import math
+from dataclasses import asdict
+from datetime import datetime, timezone
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .. import __version__
+from ..io.files import atomic_write_text
+from ..learn.train import estimate_velocity, prepare_training
+from . import figures
+from .metrics import TABLE_ROWS, format_table, format_twin
 
-from ..io.files import atomic_write_text  # noqa: E402
-from ..learn.train import estimate_velocity  # noqa: E402
-from .metrics import format_table, format_twin  # noqa: E402
-
-C_DES, C_BASE, C_CORR = "tab:blue", "tab:orange", "tab:green"
-
-
-def _cumulative_drift(verr: np.ndarray, dt_s: float) -> np.ndarray:
-    """Cumulative trapezoidal integral of |velocity error| per axis (µm), paper Sec. V-B."""
-    a = np.abs(verr)
-    steps = 0.5 * (a[1:] + a[:-1]) * dt_s
-    return np.vstack([np.zeros((1, 2)), np.cumsum(steps, axis=0)])
+# The figures every demo report holds (tests check each file is written and shown).
+DEMO_FIGURES = ("trajectories", "gp_vs_heading", "gp_error", "cumulative_drift", "learning_sweep", "estimates")
 
 
-def write_demo_report(out: Path, cfg, metrics, model, p_des, v_des, results, logs0, learn_log) -> dict:
+def build_info() -> dict:
+    """Version, commit and date of the code writing the report."""
+    try:
+        from .. import _core
+
+        commit = getattr(_core, "__git_commit__", "unknown")
+    except ImportError:  # pragma: no cover - without the compiled core
+        commit = "unknown"
+    return {"version": __version__, "commit": commit,
+            "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")}
+
+
+def true_a0_um(rig, f_hz: float, gamma_rad: float = math.pi / 2) -> float:
+    """The rig's effective a0 (µm per turn): its mean rolling speed over the headings / f."""
+    from ..sim.physics import rolling_velocity
+
+    a = np.linspace(-np.pi, np.pi, 720, endpoint=False)
+    return float(np.linalg.norm(rolling_velocity(a, gamma_rad, f_hz, rig), axis=1).mean() / f_hz)
+
+
+def write_demo_report(out: Path, cfg, metrics, model, p_des, v_des, results, logs0, learn_log, rig=None) -> dict:
+    """Every figure of the demo and ``report.html``; returns {figure: file name}."""
     dt = 1.0 / 30.0 if len(learn_log) < 2 else float(np.median(np.diff(learn_log.t)))
-    figs = {}
+    figs = {"trajectories": figures.trajectories(out, p_des, results)}
+    data = prepare_training(learn_log)
+    true_err = None
+    if rig is not None:
+        from ..sim.physics import true_velocity
 
-    fig, ax = plt.subplots(figsize=(6, 6))
-    for method, color in (("baseline", C_BASE), ("corrected", C_CORR)):
-        for i, r in enumerate(results[method]):
-            p = r["positions_um"]
-            ax.plot(p[:, 0], p[:, 1], color=color, alpha=0.25, lw=0.8, label=method if i == 0 else None)
-    ax.plot(p_des[:, 0], p_des[:, 1], "--", color=C_DES, lw=2, label="desired")
-    ax.set_xlabel("x (µm)")
-    ax.set_ylabel("y (µm)")
-    ax.set_aspect("equal")
-    ax.legend()
-    ax.set_title(f"Trajectories, {len(results['baseline'])} trials")
-    figs["trajectories"] = _save(fig, out / "trajectories.png")
-
-    # GP prediction against the actual velocity error along baseline trial 0 (measured velocity)
-    log = logs0["baseline"]
-    v_meas = estimate_velocity(log)[:-1]
-    alpha, f = log.alpha[:-1], log.f[:-1]
-    actual = v_meas - model.predict_parametric(alpha, f)
-    mu, sd = model.predict_error(alpha, f, return_std=True, include_noise=True)
-    t = log.t[:-1]
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for k, (axn, name) in enumerate(zip(axes, ("x", "y"))):
-        axn.fill_between(t, mu[:, k] - 2 * sd[:, k], mu[:, k] + 2 * sd[:, k], color="tab:blue", alpha=0.25, label="2σ")
-        axn.fill_between(t, mu[:, k] - sd[:, k], mu[:, k] + sd[:, k], color="tab:orange", alpha=0.5, label="1σ")
-        axn.plot(t, mu[:, k], color="tab:red", lw=1.2, label="GP mean")
-        axn.plot(t, actual[:, k], color="k", lw=0.8, label="actual")
-        axn.set_ylabel(f"$v^e_{name}$ (µm/s)")
-    axes[0].legend(ncol=4, fontsize=8)
-    axes[1].set_xlabel("t (s)")
-    axes[0].set_title("GP prediction of the velocity error (baseline trial 0)")
-    figs["gp_error"] = _save(fig, out / "gp_error.png")
-
-    fig, ax = plt.subplots(figsize=(8, 4))
-    tt = dt * np.arange(len(v_des) + 1)
-    for method, color in (("baseline", C_BASE), ("corrected", C_CORR)):
-        d = np.mean([_cumulative_drift(r["velocity_error_um_s"], dt) for r in results[method]], axis=0)
-        ax.plot(tt[1:], d[:, 0], color=color, label=f"{method} x")
-        ax.plot(tt[1:], d[:, 1], color=color, ls=":", label=f"{method} y")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("cumulative drift (µm)")
-    ax.set_title("Cumulative drift, ∫|v − v_d| dt per axis (mean over trials)")
-    ax.legend()
-    figs["drift"] = _save(fig, out / "drift.png")
-
+        def true_err(a):
+            f = np.full_like(a, cfg.f_hz)
+            return true_velocity(a, math.pi / 2, f, rig) - model.predict_parametric(a, f)
+    at_f = np.abs(data.f_hz - cfg.f_hz) < 1e-6
+    figs["gp_vs_heading"] = figures.gp_against_heading(out, model, data.alpha_rad[at_f], data.v_error_um_s[at_f],
+                                                       cfg.f_hz, true_err)
+    figs["gp_error"] = figures.gp_along_trial(out, model, logs0["baseline"], estimate_velocity(logs0["baseline"])[:-1])
+    figs["cumulative_drift"] = figures.cumulative_drift(out, results, dt, len(v_des))
+    figs["learning_sweep"] = figures.learning_sweep(out, learn_log)
+    if rig is not None:
+        figs["estimates"] = figures.estimates_against_truth(out, model, true_a0_um(rig, cfg.f_hz), rig.drift_um_s,
+                                                            metrics["model"]["a0_nominal_um"])
     _write_html(out / "report.html", cfg, metrics, figs)
     return figs
 
@@ -79,30 +70,39 @@ def write_demo_report(out: Path, cfg, metrics, model, p_des, v_des, results, log
 def write_twin_report(out: Path, cfg, metrics, twin_results: dict) -> dict:
     """The twin's trajectories (true positions, each run against its own desired path)
     and its section of report.html."""
-    fig, ax = plt.subplots(figsize=(6, 6))
-    for method, color in (("baseline", C_BASE), ("corrected", C_CORR)):
-        for i, r in enumerate(twin_results[method]):
-            p, d = r["positions_um"] - r["desired_um"][0], r["desired_um"] - r["desired_um"][0]
-            ax.plot(p[:, 0], p[:, 1], color=color, lw=1.0, label=method if i == 0 else None)
-    ax.plot(d[:, 0], d[:, 1], "--", color=C_DES, lw=2, label="desired")
-    ax.set_xlabel("x (µm, from the run's start)")
-    ax.set_ylabel("y (µm)")
-    ax.set_aspect("equal")
-    ax.legend()
-    ax.set_title(f"Digital twin, {len(twin_results['baseline'])} trials")
+    d = twin_results["baseline"][0]["desired_um"] if twin_results["baseline"] else np.zeros((1, 2))
+    shifted = {m: [{**r, "positions_um": r["positions_um"] - r["desired_um"][0]} for r in rs]
+               for m, rs in twin_results.items()}
     figs = dict(metrics.get("figures") or {})
-    figs["twin_trajectories"] = _save(fig, out / "twin_trajectories.png")
+    figs["twin_trajectories"] = figures.trajectories(out, d - d[0], shifted, "twin_trajectories.png",
+                                                     f"Digital twin, {len(twin_results['baseline'])} trials")
     _write_html(out / "report.html", cfg, {**metrics, "figures": figs}, figs)
     return figs
 
 
-def _save(fig, path: Path) -> str:
-    fig.tight_layout()
-    tmp = path.with_name("." + path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
-    return path.name
+def _fmt_ci(ci, unit="") -> str:
+    return "–" if any(math.isnan(v) for v in ci) else f"[{ci[0]:.2f}, {ci[1]:.2f}]{unit}"
+
+
+def table_html(table: dict) -> str:
+    """Table I: mean ± sd [95 % interval of the mean] per controller, the improvement with
+    its bootstrap interval, the paper's in situ improvement, and the ceiling."""
+    has_oracle = all("oracle" in table[k] for _, k, _ in TABLE_ROWS)
+    head = ("<tr><th></th><th>Baseline</th><th>Corrected</th><th>Improvement [95 %]</th>"
+            "<th>Paper, in situ</th>" + ("<th>True plant's best (ceiling)</th>" if has_oracle else "") + "</tr>")
+    rows = []
+    for label, key, unit in TABLE_ROWS:
+        r = table[key]
+        cells = [html.escape(label)]
+        for m in ("baseline", "corrected"):
+            s = r[f"{m}_spread"]
+            cells.append(f"{r[m]:.2f} ± {s['sd']:.2f} {unit} {_fmt_ci(s['ci95'])}")
+        cells.append(f"{r['improvement_pct']:.0f} % {_fmt_ci(r['improvement_ci95_pct'], ' %')}")
+        cells.append(f"{r['paper_in_situ_improvement_pct']:.0f} %")
+        if has_oracle:
+            cells.append(f"{r['oracle']:.2f} {unit} ({r['oracle_improvement_pct']:.0f} %)")
+        rows.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+    return f"<table>{head}{''.join(rows)}</table>"
 
 
 def _twin_html(metrics, figs) -> str:
@@ -115,34 +115,36 @@ def _twin_html(metrics, figs) -> str:
             f"<pre>{html.escape(format_twin(metrics))}</pre><img src=\"{figs['twin_trajectories']}\">")
 
 
+def _img(figs, name, caption) -> str:
+    return f"<h2>{caption}</h2><img src=\"{figs[name]}\">" if name in figs else ""
+
+
 def _write_html(path: Path, cfg, metrics, figs) -> None:
-    rows = []
-    labels = {
-        "final_position_error_um": ("Final position error", "µm"),
-        "median_vx_error_um_s": ("Median |v<sub>x</sub>| error", "µm/s"),
-        "median_vy_error_um_s": ("Median |v<sub>y</sub>| error", "µm/s"),
-    }
-    for key, (label, unit) in labels.items():
-        r = metrics["table"][key]
-        rows.append(
-            f"<tr><td>{label}</td><td>{r['baseline']:.2f} {unit}</td><td>{r['corrected']:.2f} {unit}</td>"
-            f"<td>{r['improvement_pct']:.0f} %</td></tr>"
-        )
+    info = metrics.get("build") or build_info()
     m = metrics["model"]
+    settings = html.escape(json.dumps(asdict(cfg), indent=1))
     body = f"""<!doctype html><html><head><meta charset="utf-8"><title>ubot demo report</title>
-<style>body{{font-family:sans-serif;max-width:960px;margin:2em auto}}table{{border-collapse:collapse}}
-td,th{{border:1px solid #aaa;padding:4px 10px}}img{{max-width:100%}}</style></head><body>
+<style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto}}table{{border-collapse:collapse}}
+td,th{{border:1px solid #aaa;padding:4px 8px}}img{{max-width:100%}}pre.settings{{font-size:80%;background:#f6f6f6}}</style>
+</head><body>
 <h1>ubot demo: in-silico experiment</h1>
+<p><b>ubot {html.escape(info['version'])}</b>, commit <code>{html.escape(info['commit'])}</code>,
+written {html.escape(info['date'])}.</p>
+<details><summary>Settings</summary><pre class="settings">{settings}</pre></details>
 <p>{cfg.trials} trials, {cfg.idle_steps} idle + {cfg.learn_steps} learning steps, {cfg.run_steps}-step
 '{html.escape(cfg.reference)}' reference at f = {cfg.f_hz:g} Hz, seed {cfg.seed}.
 â0 = {m['a0_hat_um']:.3f} µm (nominal {m['a0_nominal_um']:.3f}); D̂ = ({m['drift_hat_um_s'][0]:.2f}, {m['drift_hat_um_s'][1]:.2f}) µm/s
 (true drift ({m['drift_true_um_s'][0]:.2f}, {m['drift_true_um_s'][1]:.2f}) µm/s).</p>
-<h2>Table I (mean over trials)</h2>
-<table><tr><th></th><th>Baseline</th><th>Corrected</th><th>Improvement</th></tr>{''.join(rows)}</table>
-<h2>Trajectories</h2><p>Desired (dashed blue), baseline (orange), corrected (green), all trials overlaid.</p>
-<img src="{figs['trajectories']}">
-<h2>GP prediction of the velocity error</h2><img src="{figs['gp_error']}">
-<h2>Cumulative drift</h2><img src="{figs['drift']}">
+<h2>Table I (mean ± sd over trials, [95 % interval of the mean])</h2>
+{table_html(metrics['table'])}
+<p>The ceiling is what the true plant's best command gives (the simulator knows the rig); the paper's numbers
+are its in situ experiment (Table I).</p>
+{_img(figs, 'trajectories', 'Trajectories: desired (dashed blue), baseline (orange), corrected (green); start marked, arrows show the direction')}
+{_img(figs, 'gp_vs_heading', 'The learned velocity error against the heading, with its training points')}
+{_img(figs, 'gp_error', 'GP prediction of the velocity error along a trial')}
+{_img(figs, 'cumulative_drift', 'Cumulative drift (paper Fig. 6)')}
+{_img(figs, 'learning_sweep', 'The learning sweep')}
+{_img(figs, 'estimates', 'â0 and D̂ against the true values of the simulated rig')}
 <pre>{html.escape(format_table(metrics))}</pre>
 {_twin_html(metrics, figs)}
 </body></html>

@@ -113,6 +113,7 @@ def rollout(env, schedule: dict, seed: int | None = None, t0_s: float = 0.0, res
         obs, info = env.reset(seed=seed)
     else:
         obs, info = env.unwrapped._observe(), env.unwrapped._info()
+    obs = obs[:2]  # the camera's position (the observation also holds the nominal one)
     n = len(schedule["alpha"])
     dt = env.unwrapped.dt_s
     xy = np.empty((n + 1, 2))
@@ -121,6 +122,7 @@ def rollout(env, schedule: dict, seed: int | None = None, t0_s: float = 0.0, res
         xy[k] = obs if observed else info["position_um"]
         truth[k] = info["position_um"]
         obs, _r, _term, _trunc, info = env.step([schedule["alpha"][k], schedule["gamma"][k], schedule["f"][k]])
+        obs = obs[:2]
     xy[n] = obs if observed else info["position_um"]
     truth[n] = info["position_um"]
     off = {"alpha": 0.0, "f": 0.0, "gamma": schedule["gamma"][-1]}

@@ -138,7 +138,10 @@ def read_file(path) -> dict:
         if p.suffix == ".json":
             data = json.loads(text)
         else:
-            import tomllib
+            try:
+                import tomllib
+            except ModuleNotFoundError:  # Python 3.10: the same parser, from PyPI
+                import tomli as tomllib
 
             data = tomllib.loads(text)
     except (ValueError, json.JSONDecodeError) as exc:

@@ -9,6 +9,16 @@ from gymnasium import spaces
 
 from .physics import RigParams, make_rig, nominal_velocity, true_velocity
 
+WORKSPACE_UM = 1e6  # observation bound, µm (ubot.io.limits' position range)
+
+
+def _display_available() -> bool:
+    """A screen to show a window on: a desktop OS, or an X / Wayland display on Linux."""
+    import os
+    import sys
+
+    return sys.platform in ("win32", "darwin") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
 
 class RollingUbotEnv(gym.Env):
     """A magnetic sphere rolling on glass, filmed from below, steered by eq. 1's field.
@@ -17,12 +27,18 @@ class RollingUbotEnv(gym.Env):
     (rad, [−π, π]), rotation frequency f (Hz, [0, f_max_hz]).  The command holds for one
     frame (``dt_s``).
 
-    **Observation** ``Box(2)``: the camera's position of the bot ``[x, y]`` (µm, camera
-    frame, right-handed, y up), with tracking noise when the rig has it.
+    **Observation** ``Box(4)``: ``[x, y, x_nominal, y_nominal]`` (µm, camera frame,
+    right-handed, y up): the camera's position of the bot (with tracking noise when the rig
+    has it) and where the nominal model (eq. 2, no drift) says the same commands would have
+    put it.  Bounded by ``WORKSPACE_UM`` (a microscope's field is millimetres).
 
-    **Reward**: minus the distance (µm) between the true position and where the nominal
-    model (eq. 2, no drift) says the same commands would have put it, i.e. the open-loop
-    tracking error the learned controller exists to shrink.
+    **Reward**: minus the distance (µm) between the true position and the nominal one, i.e.
+    the open-loop tracking error the learned controller exists to shrink; both of what it
+    is computed from are observed (the true position through the camera).
+
+    **Rendering** (``render_mode``): ``"rgb_array"`` returns the synthetic microscope's
+    frame (4× objective, 1936×1464, the bot where it truly is, as ``ubot.vision.render``
+    films it), ``"human"`` shows it in a window (matplotlib, where a display exists).
 
     **Episode** never terminates; it is truncated after ``max_steps`` frames.
 
@@ -35,7 +51,7 @@ class RollingUbotEnv(gym.Env):
     command), ``nominal_position_um``, ``t_s``.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"] + (["human"] if _display_available() else []), "render_fps": 30}
 
     def __init__(
         self,
@@ -46,7 +62,13 @@ class RollingUbotEnv(gym.Env):
         f_max_hz: float = 40.0,
         max_steps: int = 100_000,
         initial_position_um=(0.0, 0.0),
+        render_mode: str | None = None,
     ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            why = " ('human' needs a display)" if render_mode == "human" else ""
+            raise ValueError(f"render_mode {render_mode!r}: choose one of {', '.join(self.metadata['render_modes'])}{why}")
+        self.render_mode = render_mode
+        self._scope = self._window = None
         if rig is None:
             rig = make_rig("mismatched" if model_mismatch else "nominal", rig_seed if model_mismatch else None)
         self.rig = rig
@@ -58,7 +80,7 @@ class RollingUbotEnv(gym.Env):
         self.action_space = spaces.Box(
             low=np.array([-math.pi, -math.pi, 0.0]), high=np.array([math.pi, math.pi, f_max_hz]), dtype=np.float64
         )
-        self.observation_space = spaces.Box(low=-np.inf, high=np.inf, shape=(2,), dtype=np.float64)
+        self.observation_space = spaces.Box(low=-WORKSPACE_UM, high=WORKSPACE_UM, shape=(4,), dtype=np.float64)
         self._pos = self.initial_position_um.copy()
         self._nom = self.initial_position_um.copy()
         self._steps = 0
@@ -68,11 +90,15 @@ class RollingUbotEnv(gym.Env):
         """The a0 (µm per turn) that the nominal model (and so the controller) starts from."""
         return self.nominal_rig.a0_um
 
-    def _observe(self) -> np.ndarray:
+    def _camera(self) -> np.ndarray:
+        """The camera's position of the bot (µm): the true one plus tracking noise."""
         noise = self.rig.tracking_noise_um
         if noise > 0:
             return self._pos + self.np_random.normal(0.0, noise, 2)
         return self._pos.copy()
+
+    def _observe(self) -> np.ndarray:
+        return np.clip(np.concatenate([self._camera(), self._nom]), -WORKSPACE_UM, WORKSPACE_UM)
 
     def _info(self, vel=None) -> dict:
         return {
@@ -108,4 +134,49 @@ class RollingUbotEnv(gym.Env):
         self._steps += 1
         reward = -float(np.linalg.norm(self._pos - self._nom))
         truncated = self._steps >= self.max_steps
+        if self.render_mode == "human":
+            self.render()
         return self._observe(), reward, False, truncated, self._info(vel)
+
+    # ---------------------------------------------------------------- rendering
+    def _frame(self) -> np.ndarray:
+        from ..vision.calibration import Calibration
+        from ..vision.render import Microscope, RenderConfig
+
+        if self._scope is None:
+            cal = Calibration.from_objective(4.0)
+            cfg = RenderConfig(diameter_px=2 * self.rig.radius_um / cal.um_per_px)
+            c = self.initial_position_um
+            cal = Calibration(um_per_px=cal.um_per_px, origin_px=(cfg.width / 2 - c[0] / cal.um_per_px,
+                                                                  cfg.height / 2 + c[1] / cal.um_per_px))
+            self._scope = Microscope(cfg, seed=0, calibration=cal)
+        gray = self._scope.render_um([self._pos])
+        return np.repeat(gray[:, :, None], 3, axis=2)
+
+    def render(self):
+        """``rgb_array``: the microscope's frame (H, W, 3) uint8; ``human``: shown in a window."""
+        if self.render_mode is None:
+            return None
+        frame = self._frame()
+        if self.render_mode == "rgb_array":
+            return frame
+        import matplotlib
+        import matplotlib.pyplot as plt
+
+        if self._window is None:
+            if matplotlib.get_backend().lower() in ("agg", "pdf", "svg", "ps", "cairo", "template"):
+                raise RuntimeError("render_mode='human' needs an interactive matplotlib backend (it is "
+                                   f"{matplotlib.get_backend()!r}); use render_mode='rgb_array'")
+            self._window = plt.figure("ubot/RollingUbot-v0")
+            self._image = self._window.gca().imshow(frame)
+            self._window.gca().set_axis_off()
+        self._image.set_data(frame)
+        plt.pause(1.0 / self.metadata["render_fps"])
+        return None
+
+    def close(self):
+        if self._window is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._window)
+            self._window = None

@@ -1,0 +1,33 @@
+"""The true plant's best command: what no controller can beat (the simulator knows the rig).
+
+For each desired velocity, the command whose true mean velocity (``true_velocity``: the
+rig's rolling and drift, without noise) comes closest to it: over the heading at a fixed
+frequency (the paper's setting), or over heading and frequency within a range.  Report
+a controller's error beside this ceiling, not only beside the paper's numbers.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .physics import RigParams, true_velocity
+
+HEADINGS = 4096  # 1.5 mrad apart: at 35 µm/s the grid costs < 0.03 µm/s
+FREQUENCIES = 64
+
+
+def best_commands(v_des_um_s, rig: RigParams, gamma_rad: float, f_hz: float | None = None,
+                  f_range_hz: tuple | None = None) -> tuple:
+    """(alpha (N,) rad, f (N,) Hz, miss (N,) µm/s): the true plant's closest command to each
+    desired velocity (N, 2) µm/s, at ``f_hz`` or over ``f_range_hz`` = (lo, hi)."""
+    vd = np.atleast_2d(np.asarray(v_des_um_s, float))
+    alpha = -np.pi + 2 * np.pi * np.arange(HEADINGS) / HEADINGS
+    freqs = np.array([f_hz], float) if f_range_hz is None else np.linspace(*f_range_hz, FREQUENCIES)
+    a, f = np.meshgrid(alpha, freqs)
+    v = true_velocity(a.ravel(), gamma_rad, f.ravel(), rig)  # (G, 2)
+    best = np.empty(len(vd), int)
+    miss = np.empty(len(vd))
+    for i0 in range(0, len(vd), 256):  # bounded memory: 256 × G distances at a time
+        d = ((v[None, :, :] - vd[i0:i0 + 256, None, :]) ** 2).sum(-1)
+        best[i0:i0 + 256] = np.argmin(d, axis=1)
+        miss[i0:i0 + 256] = np.sqrt(d[np.arange(len(d)), best[i0:i0 + 256]])
+    return a.ravel()[best], f.ravel()[best], miss
