@@ -39,8 +39,19 @@ class TrackerConfig:
     area_range: accepted blob area as a fraction of the expected disk area.
     threshold_frac: mask level as a fraction of the blob's contrast (0.5 = half height).
     detect_sigma: full-frame detection threshold in robust noise standard deviations.
-    reacquire_after: frames lost before full-frame re-acquisition runs.
+    reacquire_after: frames lost before the search switches from the tracking region to a
+        detection (``detect_near``) over the whole gate.
     downsample: full-frame detection downsampling (None: ~diameter_px / 6).
+    min_fill, max_eccentricity: shape gate of a lone bot (fill of its bounding box; above
+        that eccentricity something is taken to touch it and its outline is circle-fitted).
+    wobble_diameters: how far a bot's centroid may move besides rolling (localisation,
+        a lobed bot's centroid as it turns), in diameters: the margin of the physical gate.
+    reacquire_max_diameters: a lost bot is searched for within this distance of where its
+        motion predicts it (and within the physical bound of where it was last seen).
+    mass_ratio, area_ratio: appearance gate: a candidate's integrated contrast (area ×
+        contrast) over the track's, within 3.5 standard deviations of the bot's own spread
+        (learned as it is tracked) and never beyond ``mass_ratio``; its area within
+        ``area_ratio`` squared (defocus spreads a bot).
     """
 
     diameter_px: float | None = None
@@ -55,16 +66,31 @@ class TrackerConfig:
     downsample: int | None = None
     min_fill: float = 0.45
     max_eccentricity: float = 0.02
+    wobble_diameters: float = 0.25
+    reacquire_max_diameters: float = 4.0
+    area_ratio: tuple = (0.5, 2.0)
+    mass_ratio: tuple = (1 / 3, 3.0)
 
 
 @dataclass
 class Blob:
-    """A candidate bot: sub-pixel centre (px), area (px²), contrast (DN above background)."""
+    """A candidate bot: sub-pixel centre (px), area (px²), contrast (DN above background),
+    and its shape and focus: ``ecc`` (0 for a disk, → 1 for a line: the normalised second
+    moments), ``fill`` (area over bounding box) and ``blur_px`` (edge blur, the σ in px of
+    a Gaussian that would blur a sharp edge of this contrast to the steepest gradient
+    seen on the blob's outline; grows as the bot leaves focus).  ``x, y`` is the centroid,
+    or, when something touches a round bot (too large, not round), the centre of a circle
+    fitted to its outline; ``centroid`` keeps the centroid (a lobed bot's centre)."""
 
     x: float
     y: float
     area: float
     contrast: float
+    ecc: float = 0.0
+    fill: float = 1.0
+    blur_px: float = float("nan")
+    mass: float = 0.0  # integrated contrast (DN·px²) over the blob and a rim of D/4: defocus spreads it, keeps it
+    centroid: tuple | None = None  # the contrast-weighted centroid (x, y) px, before any circle fit
 
     @property
     def xy(self) -> np.ndarray:
@@ -94,13 +120,17 @@ def region_blobs(
     diameter_px: float,
     polarity: str,
     cfg: TrackerConfig,
+    area_px: float | None = None,
 ) -> list[Blob]:
     """All plausible bots whose whole blob lies in the square region around ``center_px``.
 
     The region's background is a quadratic surface fitted to its border; a pixel belongs to a
     blob when its contrast exceeds ``threshold_frac`` of the region's peak contrast
     (found after a light blur, so noise does not set it).  The centre is the centroid
-    weighted by contrast above that level: unbiased for a symmetric spot.
+    weighted by contrast above that level: unbiased for a symmetric spot.  ``area_px`` is the
+    area the size gate expects (default: the disk of ``diameter_px``; a tracker passes the
+    bot's own, which grows as it leaves focus).  Gaps narrower than ~D/10 in the mask are
+    closed first, so the lobes of a lobed bot stay one blob.
     """
     h, w = gray.shape[:2]
     cx, cy = float(center_px[0]), float(center_px[1])
@@ -130,7 +160,12 @@ def region_blobs(
     mask = (c > thr).astype(np.uint8)
     # Outer contours are ~10x cheaper than labelled components on a small region.
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    area0 = math.pi / 4.0 * diameter_px**2
+    if len(contours) > 1 and diameter_px >= 24:
+        # Several pieces: close gaps of ~D/10, so the lobes of a lobed bot are one blob.
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _disk_kernel(max(int(0.1 * diameter_px) | 1, 3)))
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    disk = math.pi / 4.0 * diameter_px**2
+    area0 = area_px or disk
     lo, hi = cfg.area_range[0] * area0, cfg.area_range[1] * area0
     out = []
     ph, pw = patch.shape
@@ -152,16 +187,33 @@ def region_blobs(
         if m["m00"] <= 0:
             continue
         mx, my = m["m10"] / m["m00"], m["m01"] / m["m00"]
+        centroid = (x0 + bx + mx, y0 + by + my)
         ecc = math.hypot(m["mu20"] - m["mu02"], 2.0 * m["mu11"]) / max(m["mu20"] + m["mu02"], 1e-9)
-        if area > 1.1 * area0 or ecc > cfg.max_eccentricity:
+        if area > 1.1 * max(area0, disk) or ecc > cfg.max_eccentricity:
             # Not a lone disk: something (a particle, debris) touches the bot.  Open the
             # mask with a disk of 0.6 D (erases anything narrower, and the bridges),
             # then fit a circle to what is left, trimming points that stick out.
             fit = _robust_centre(filled, diameter_px)
             if fit is not None:
                 mx, my = fit
-        out.append(Blob(x=x0 + bx + mx, y=y0 + by + my, area=area, contrast=peak))
+        e = int(0.25 * diameter_px) + 1  # the light a blurred bot spreads past its outline
+        mass = float(cv2.sumElems(cv2.max(c[max(by - e, 0) : by + bh + e, max(bx - e, 0) : bx + bw + e], 0.0))[0])
+        g = float(_gradient_magnitude(c[max(by - 3, 0) : by + bh + 3, max(bx - 3, 0) : bx + bw + 3]).max())
+        blur = peak / (g * SQRT_2PI) if g > 0 else float("inf")
+        out.append(Blob(x=x0 + bx + mx, y=y0 + by + my, area=area, contrast=peak, ecc=ecc,
+                        fill=area / float(bw * bh), blur_px=blur, centroid=centroid, mass=mass))
     return out
+
+
+SQRT_2PI = math.sqrt(2.0 * math.pi)
+
+
+def _gradient_magnitude(c: np.ndarray) -> np.ndarray:
+    """|∇c| (DN per px) after a 3×3 box: the Sobel kernels sum to 8× the central difference."""
+    sm = cv2.blur(c, (3, 3))
+    gx = cv2.Sobel(sm, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(sm, cv2.CV_32F, 0, 1, ksize=3)
+    return cv2.magnitude(gx, gy) * np.float32(1.0 / 8.0)
 
 
 @functools.lru_cache(maxsize=16)
@@ -233,6 +285,40 @@ def _border_background(patch: np.ndarray):
     return bg, mad
 
 
+def flatten_background(img: np.ndarray, kernel_px: int, polarity: str = "dark") -> np.ndarray:
+    """Contrast of objects narrower than ``kernel_px`` over a flattened background (float32 DN).
+
+    The background is the image closed (dark objects) or opened (bright) by a square of
+    ``kernel_px``: what remains once everything narrower is removed.  Dark objects'
+    contrast is taken relative to it, ``(bg − I)·mean(bg)/bg``, so a bot in a dim corner
+    scores like one in the bright centre (bright-field = illumination × transmission);
+    bright objects' is ``I − bg``.
+    """
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (kernel_px, kernel_px))
+    img = img.astype(np.float32, copy=False)
+    if polarity == "dark":
+        bg = cv2.morphologyEx(img, cv2.MORPH_CLOSE, kernel)
+        return (bg - img) * (float(bg.mean()) / cv2.max(bg, 1.0))
+    return img - cv2.morphologyEx(img, cv2.MORPH_OPEN, kernel)
+
+
+def detect_near(gray: np.ndarray, center_px, half_px: float, diameter_px: float, polarity: str = "dark",
+                cfg: "TrackerConfig | None" = None) -> list[Blob]:
+    """``detect`` within the square of half-size ``half_px`` around ``center_px`` (frame px)."""
+    gray = to_gray(gray)
+    h, w = gray.shape[:2]
+    half = max(float(half_px), 1.5 * diameter_px)
+    x0, y0 = max(int(center_px[0] - half), 0), max(int(center_px[1] - half), 0)
+    x1, y1 = min(int(center_px[0] + half) + 1, w), min(int(center_px[1] + half) + 1, h)
+    if x1 - x0 < diameter_px or y1 - y0 < diameter_px:
+        return []
+    blobs = detect(gray[y0:y1, x0:x1], diameter_px, polarity, cfg)
+    for b in blobs:
+        b.x += x0
+        b.y += y0
+    return blobs
+
+
 def _auto_downsample(diameter_px: float | None) -> int:
     if diameter_px is None:
         return 4
@@ -264,9 +350,7 @@ def detect(
     sx, sy = w / small.shape[1], h / small.shape[0]
     d_s = diameter_px / ds
     k = int(2 * math.ceil(0.75 * d_s) + 3)
-    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
-    op = cv2.MORPH_BLACKHAT if polarity == "dark" else cv2.MORPH_TOPHAT
-    hat = cv2.morphologyEx(small, op, kernel)
+    hat = flatten_background(small, k, polarity)
     # Noise from neighbour differences (smooth illumination cancels); the level is also
     # held at a quarter of the strongest blob so faint clutter does not flood the list.
     diff = small[::2, 1:] - small[::2, :-1]
