@@ -9,7 +9,8 @@ def cmd_track(a) -> int:
 
     track_to_logs(a.source, a.output, um_per_px=a.um_per_px, objective=a.objective, fps=a.fps, bots=a.bots,
                   robot=a.robot, all_robots=a.all_robots, polarity=a.polarity, diameter_px=a.diameter_px,
-                  diameter_um=a.diameter_um, commands=a.commands, max_frames=a.max_frames, force=a.force, say=say)
+                  diameter_um=a.diameter_um, commands=a.commands, max_frames=a.max_frames,
+                  max_speed_um_s=a.max_speed_um_s, preview=a.preview, force=a.force, say=say)
     return 0
 
 
@@ -73,6 +74,10 @@ def add_commands(subparsers) -> None:
     p.add_argument("--diameter-um", type=positive_float, default=22.0, help="bot diameter in um, to infer the scale (default 22)")
     p.add_argument("--commands", help="CSV t,alpha,f,gamma[,phase] merged by time (zero-order hold)")
     p.add_argument("--max-frames", type=int, help="stop after this many frames")
+    p.add_argument("--max-speed-um-s", type=positive_float, default=160.0,
+                   help="the fastest a bot can roll, um/s: a track never steps farther than this x dt + D/4 "
+                        "(default 160: a0 16 um per turn at 10 Hz)")
+    p.add_argument("--preview", metavar="OUT.mp4", help="also write the video with tracks, ids and lost markers drawn")
     p.set_defaults(polarity="auto", func=cmd_track)
 
     p = subparsers.add_parser(

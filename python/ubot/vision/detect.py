@@ -89,7 +89,7 @@ class Blob:
     ecc: float = 0.0
     fill: float = 1.0
     blur_px: float = float("nan")
-    mass: float = 0.0  # integrated contrast (DN·px²) over the blob and a rim of D/4: defocus spreads it, keeps it
+    mass: float = 0.0  # integrated contrast (DN·px²) within 0.75 D of the centroid: defocus spreads it, keeps it
     centroid: tuple | None = None  # the contrast-weighted centroid (x, y) px, before any circle fit
 
     @property
@@ -196,8 +196,11 @@ def region_blobs(
             fit = _robust_centre(filled, diameter_px)
             if fit is not None:
                 mx, my = fit
-        e = int(0.25 * diameter_px) + 1  # the light a blurred bot spreads past its outline
-        mass = float(cv2.sumElems(cv2.max(c[max(by - e, 0) : by + bh + e, max(bx - e, 0) : bx + bw + e], 0.0))[0])
+        # Integrated contrast over a square of 1.5 D around the centroid (the light a
+        # blurred bot spreads past its outline), the same whatever the region's size.
+        e = int(0.75 * diameter_px)
+        ix, iy = int(bx + mx), int(by + my)
+        mass = float(cv2.sumElems(cv2.max(c[max(iy - e, 0) : iy + e + 1, max(ix - e, 0) : ix + e + 1], 0.0))[0])
         g = float(_gradient_magnitude(c[max(by - 3, 0) : by + bh + 3, max(bx - 3, 0) : bx + bw + 3]).max())
         blur = peak / (g * SQRT_2PI) if g > 0 else float("inf")
         out.append(Blob(x=x0 + bx + mx, y=y0 + by + my, area=area, contrast=peak, ecc=ecc,

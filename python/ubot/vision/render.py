@@ -61,6 +61,7 @@ class RenderConfig:
     particle_diameter_frac: tuple = (0.2, 0.45)
     particle_step_px: float = 0.8  # Brownian step per frame (std, px)
     debris_seed: int = 12345
+    lobes: int = 0  # 0: disk bots; n ≥ 2: n lobes of 0.6 D around the centre (their centroid wobbles)
 
     @property
     def shape(self) -> tuple:
@@ -124,31 +125,59 @@ def _stamp(img, cx, cy, diameter, amount, blur, multiplicative, spot=0.0):
         img[ya:yb, xa:xb] += amount * c
 
 
+def _stamp_bot(img, x, y, cfg: RenderConfig, blur: float, angle: float = 0.0, diameter=None) -> None:
+    d = cfg.diameter_px if diameter is None else diameter
+    if cfg.lobes >= 2:  # lobes of 0.6 D on a circle of 0.22 D: the outline turns as the bot rolls
+        for k in range(cfg.lobes):
+            a = angle + 2.0 * math.pi * k / cfg.lobes
+            lx, ly = x + 0.22 * d * math.cos(a), y + 0.22 * d * math.sin(a)
+            if cfg.dark:
+                _stamp(img, lx, ly, 0.6 * d, -0.6 * cfg.absorption, blur, True)
+            else:
+                _stamp(img, lx, ly, 0.6 * d, 0.6 * cfg.glow, blur, False)
+        return
+    if cfg.dark:
+        _stamp(img, x, y, d, -cfg.absorption, blur, True, cfg.lens_spot)
+    else:
+        _stamp(img, x, y, d, cfg.glow, blur, False, cfg.lens_spot)
+
+
 def render_frame(
     positions_px,
     rng: np.random.Generator,
     cfg: RenderConfig | None = None,
     particles_px=None,
     particle_diameters_px=None,
+    blur_px=None,
+    angles_rad=None,
+    decoys_px=None,
 ) -> np.ndarray:
     """One uint8 monochrome frame with bots at ``positions_px`` ((N, 2) px, x right, y down).
 
     ``rng`` draws the noise; ``particles_px`` / ``particle_diameters_px`` optionally add
     free particles (see ``Microscope``).  Static debris and illumination come from
-    ``cfg`` (cached).
+    ``cfg`` (cached).  The failure modes of real footage: ``blur_px`` ((N,) px) defocuses
+    each bot by its own σ (a bot leaving the focal plane); ``angles_rad`` ((N,)) turns
+    lobed bots (``cfg.lobes``); ``decoys_px`` ((M, 2) px) adds debris that looks like a bot
+    (its size and contrast); a bot partly or wholly past the frame's edge is drawn as
+    much as is in the frame.
     """
     cfg = cfg or RenderConfig()
     img = _static_background(cfg).copy()
     if particles_px is not None:
         for (x, y), dd in zip(np.atleast_2d(particles_px), particle_diameters_px):
             _stamp(img, x, y, dd, -0.45 if cfg.dark else 0.45, cfg.blur_sigma_px, multiplicative=True)
-    for x, y in np.atleast_2d(np.asarray(positions_px, dtype=float)).reshape(-1, 2):
+    if decoys_px is not None and len(decoys_px):
+        plain = RenderConfig(**{**cfg.__dict__, "lobes": 0}) if cfg.lobes else cfg
+        for x, y in np.atleast_2d(np.asarray(decoys_px, dtype=float)):
+            _stamp_bot(img, x, y, plain, cfg.blur_sigma_px)
+    pos = np.atleast_2d(np.asarray(positions_px, dtype=float)).reshape(-1, 2)
+    for i, (x, y) in enumerate(pos):
         if not (np.isfinite(x) and np.isfinite(y)):
             continue
-        if cfg.dark:
-            _stamp(img, x, y, cfg.diameter_px, -cfg.absorption, cfg.blur_sigma_px, True, cfg.lens_spot)
-        else:
-            _stamp(img, x, y, cfg.diameter_px, cfg.glow, cfg.blur_sigma_px, False, cfg.lens_spot)
+        blur = cfg.blur_sigma_px if blur_px is None else float(np.ravel(blur_px)[i])
+        angle = 0.0 if angles_rad is None else float(np.ravel(angles_rad)[i])
+        _stamp_bot(img, x, y, cfg, blur, angle)
     # Shot + read noise, Gaussian approximation of Poisson (signal ≫ 1 e-).
     var = cv2.max(img, 0.0) * np.float32(1.0 / cfg.gain) + np.float32(cfg.read_noise**2)
     noise = np.empty_like(img)
@@ -174,15 +203,21 @@ class Microscope:
             [self.rng.uniform(0, c.width, c.n_particles), self.rng.uniform(0, c.height, c.n_particles)]
         )
         self.particle_d = c.diameter_px * self.rng.uniform(*c.particle_diameter_frac, c.n_particles)
+        self.decoys: list = []  # debris of a bot's size and contrast (drop_debris)
 
-    def render(self, positions_px) -> np.ndarray:
-        """Next frame (uint8) with bots at ``positions_px`` (N, 2) px."""
+    def render(self, positions_px, blur_px=None, angles_rad=None) -> np.ndarray:
+        """Next frame (uint8) with bots at ``positions_px`` (N, 2) px (see ``render_frame``)."""
         c = self.cfg
         if c.n_particles:
             self.particles += self.rng.normal(0.0, c.particle_step_px, self.particles.shape)
             self.particles[:, 0] %= c.width
             self.particles[:, 1] %= c.height
-        return render_frame(positions_px, self.rng, c, self.particles, self.particle_d)
+        return render_frame(positions_px, self.rng, c, self.particles, self.particle_d, blur_px=blur_px,
+                            angles_rad=angles_rad, decoys_px=self.decoys)
+
+    def drop_debris(self, xy_px) -> None:
+        """From the next frame on, a piece of debris that looks like a bot lies at ``xy_px``."""
+        self.decoys.append((float(xy_px[0]), float(xy_px[1])))
 
     def render_um(self, positions_um) -> np.ndarray:
         """Next frame with bots at (N, 2) µm positions (y up), via ``calibration``."""

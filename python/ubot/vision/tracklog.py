@@ -55,24 +55,71 @@ def to_runlog(result: TrackResult, bot: int = 0, calib: Calibration | None = Non
         gamma = np.where(has, commands["gamma"][kk], 0.0)
         phase = np.where(has, commands["phase"][kk], "idle").astype(object)
     frame = np.flatnonzero(ok).astype(float)
+    extra = {}
+    if result.blur_px is not None:
+        blur = result.blur_px[ok, bot]
+        extra["blur_px"] = np.where(np.isfinite(blur), blur, -1.0)  # -1: not measured
     return runlog.from_columns(source=source, t=t, x=um[:, 0], y=um[:, 1], alpha=alpha, f=f,
-                               gamma=gamma, phase=phase, frame=frame)
+                               gamma=gamma, phase=phase, frame=frame, **extra)
+
+
+#: The fastest the lab's bots roll: a0 ≤ 16 µm per field turn (the largest a0 in its
+#: recordings is 15.9 µm) at the videos' 10 Hz.
+MAX_SPEED_UM_S = 160.0
+
+
+def step_bound_um(dt_s, max_speed_um_s: float, diameter_um: float, wobble_diameters: float = 0.25):
+    """How far a bot can move in ``dt_s``: rolling at ``max_speed_um_s`` plus its centroid's
+    wobble (``wobble_diameters`` × D: localisation, a lobed bot's centroid as it turns)."""
+    return max_speed_um_s * np.asarray(dt_s, dtype=float) + wobble_diameters * diameter_um
+
+
+def track_quality(result: TrackResult, bot: int, calib: Calibration, max_speed_um_s: float,
+                  diameter_um: float, frames=None) -> dict:
+    """Coverage, refused re-acquisitions and steps of one bot (0-based) against the bound.
+
+    ``frames``: the frames that count for coverage (e.g. where the bot is in the frame);
+    default all.  Steps are between consecutive tracked frames, however far apart.
+    """
+    xy = result.xy_px[:, bot]
+    ok = np.all(np.isfinite(xy), axis=1)
+    sel = np.zeros(len(ok), bool)
+    sel[np.arange(len(ok)) if frames is None else np.asarray(frames, int)] = True
+    idx = np.flatnonzero(ok)
+    um = calib.to_um(xy[idx]) if len(idx) else np.zeros((0, 2))
+    step = np.linalg.norm(np.diff(um, axis=0), axis=1)
+    dt = np.diff(result.t[idx])
+    bound = step_bound_um(dt, max_speed_um_s, diameter_um)
+    over = step > bound
+    worst = int(np.argmax(step / bound)) if len(step) else -1
+    return {"frames": int(len(ok)), "coverage": float(ok[sel].mean()) if sel.any() else float("nan"),
+            "tracked_frames": int(ok.sum()),
+            "refused": int(result.refused[bot]) if result.refused is not None else 0,
+            "largest_step_um": float(step.max()) if len(step) else 0.0,
+            "steps_over_bound": int(over.sum()),
+            "worst_step_um": float(step[worst]) if worst >= 0 else 0.0,
+            "worst_bound_um": float(bound[worst]) if worst >= 0 else 0.0,
+            "worst_frame": int(idx[worst + 1]) if worst >= 0 else -1}
 
 
 def track_to_logs(source, output, um_per_px: float | None = None, objective: float | None = None,
                   fps: float | None = None, bots: int = 1, robot: int | None = 1, all_robots: bool = False,
                   polarity: str = "auto", diameter_px: float | None = None, diameter_um: float = 22.0,
-                  commands=None, max_frames: int | None = None, force: bool = False, say=lambda msg: None):
+                  commands=None, max_frames: int | None = None, max_speed_um_s: float = MAX_SPEED_UM_S,
+                  preview=None, force: bool = False, say=lambda msg: None):
     """Track bots in a video / camera / image folder and write run log(s) (``ubot track``).
 
     Pixel scale: ``um_per_px``, else ``objective`` (``0.28985 × objective`` px/µm), else
     inferred from the measured bot diameter and ``diameter_um`` (said).  ``robot`` is
     1-based (bots numbered left to right on the first frame); ``all_robots`` writes one
     log per bot.  ``commands``: optional CSV ``t,alpha,f,gamma[,phase]`` merged by time.
-    Existing outputs are refused before any work unless ``force``.
+    ``max_speed_um_s``: the fastest a bot can roll (the tracker's physical gate).
+    ``preview``: a video to write with the tracks, ids and lost markers drawn.
+    Existing outputs (logs, preview) are refused before any work unless ``force``.
     Returns (``TrackResult``, list of written paths).
     """
-    for name, v in (("--um-per-px", um_per_px), ("--objective", objective), ("--fps", fps)):
+    for name, v in (("--um-per-px", um_per_px), ("--objective", objective), ("--fps", fps),
+                    ("--max-speed-um-s", max_speed_um_s)):
         if v is not None and not v > 0:
             raise TrackError(f"{name} must be positive, got {v}")
     if bots < 1:
@@ -87,8 +134,21 @@ def track_to_logs(source, output, um_per_px: float | None = None, objective: flo
     if not src.fps:
         src.close()
         raise TrackError(f"{src.name}: frame rate unknown: pass --fps")
-    cfg = TrackerConfig(diameter_px=diameter_px, polarity=polarity, n_bots=bots)
-    res = track_frames(src, src.fps, cfg, source=src.name, max_frames=max_frames)
+    cfg = TrackerConfig(diameter_px=diameter_px, polarity=polarity, n_bots=bots,
+                        max_step_diameters=max_speed_um_s / src.fps / diameter_um)
+    writer = None
+    if preview is not None:
+        from .preview import PreviewWriter
+
+        writer = PreviewWriter(preview, src.fps, scale=0.5 if getattr(src, "is_file", False) else 1.0)
+    try:
+        res = track_frames(src, src.fps, cfg, source=src.name, max_frames=max_frames,
+                           on_frame=None if writer is None else (lambda i, img, tr: writer.add(img, tr)))
+    finally:
+        if writer is not None:
+            writer.close()
+    if writer is not None:
+        say(f"preview: {writer.frames} frames -> {preview}")
     how = "given"
     if calib_um_per_px is None:
         calib_um_per_px = diameter_um / res.diameter_px
@@ -105,5 +165,8 @@ def track_to_logs(source, output, um_per_px: float | None = None, objective: flo
         out = per_robot_path(str(output), b + 1, all_robots and res.n_bots > 1)
         runlog.write(out, log, overwrite=force)
         written.append(out)
-        say(f"bot {b + 1}: tracked in {100 * found[b]:.1f} % of frames, {len(log)} rows -> {out}")
+        q = track_quality(res, b, calib, max_speed_um_s, diameter_um)
+        say(f"bot {b + 1}: tracked in {100 * found[b]:.1f} % of frames, {len(log)} rows -> {out}; "
+            f"{q['refused']} refused re-acquisitions; largest step {q['largest_step_um']:.1f} um, "
+            f"{q['steps_over_bound']} over the bound {max_speed_um_s:g} um/s x dt + {0.25 * diameter_um:.1f} um")
     return res, written
