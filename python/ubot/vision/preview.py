@@ -55,9 +55,16 @@ class PreviewWriter:
             else:
                 hist.append(None)
             del hist[: -self.trail]
-            pts = [p for p in hist if p is not None]
-            if len(pts) > 1:
-                cv2.polylines(img, [np.int32(pts)], False, colour, thick, cv2.LINE_AA)
+            segments, seg = [], []
+            for p in hist + [None]:  # a gap (lost) ends a segment: no line is drawn across it
+                if p is None:
+                    if len(seg) > 1:
+                        segments.append(np.int32(seg))
+                    seg = []
+                else:
+                    seg.append(p)
+            if segments:
+                cv2.polylines(img, segments, False, colour, thick, cv2.LINE_AA)
             if status[i] == TRACKED:
                 c = tuple(int(round(v)) for v in pos[i] * s)
                 cv2.circle(img, c, r, colour, thick, cv2.LINE_AA)
