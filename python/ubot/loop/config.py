@@ -48,7 +48,8 @@ class RunConfig(ExperimentSettings):
     gamma_rad: float = math.pi / 2
     watchdog_ms: int = 500
     link_timeout_s: float = 0.25  # a command unanswered this long (frame clock) is a lost link
-    lost_frames_max: int = 15  # consecutive frames without the bot before the run stops
+    lost_frames_max: int = 15  # consecutive frames without the bot (coils off) before the run stops
+    lost_total_max: int = -1  # frames without the bot in all before the run stops (-1: no limit)
     # -- experiment mode: returning to the start between trials
     return_tolerance_um: float = 2.0
     return_timeout_s: float = 10.0
@@ -64,6 +65,7 @@ class RunConfig(ExperimentSettings):
     rig: str = "mismatched"
     rig_seed: int = -1  # >= 0: a random off-model rig
     twin_unplug_at_s: float = -1.0  # >= 0: cut the serial line then (fault injection)
+    twin_debris_at_s: float = -1.0  # >= 0: drop debris that looks like the bot onto its path then
 
 
 _FIELDS = {f.name: f for f in fields(RunConfig)}
@@ -84,7 +86,8 @@ HELP = {
     "f_hz": "field rotation frequency, Hz",
     "watchdog_ms": "the firmware's command watchdog, ms (coils off without commands)",
     "link_timeout_s": "a command unanswered this long (frame clock, s) ends the run",
-    "lost_frames_max": "frames in a row without the bot before the run stops",
+    "lost_frames_max": "frames in a row without the bot (lost, or a jump the tracker refused; coils off) before the run stops",
+    "lost_total_max": "frames without the bot in all before the run stops (-1: no limit)",
     "idle_steps": "experiment: frames with the field off (drift D̂)",
     "learn_steps": "experiment: frames of the learning sweep",
     "sweeps": "experiment: α sweeps over [−π, π) in the learning frames",
@@ -104,6 +107,7 @@ HELP = {
     "rig": "twin: mismatched or nominal rig",
     "rig_seed": "twin: a random off-model rig from this seed (-1: --rig)",
     "twin_unplug_at_s": "twin: cut the serial line at this frame time, s (fault injection)",
+    "twin_debris_at_s": "twin: drop debris of the bot's size and contrast onto its path at this time, s (fault injection)",
 }
 
 
@@ -194,6 +198,8 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
                     ("lost_frames_max", 1), ("baud", 1)):
         if getattr(cfg, key) < lo:
             bad(key, f"must be >= {lo}")
+    if cfg.lost_total_max < -1:
+        bad("lost_total_max", "must be >= -1 (-1: no limit)")
     if cfg.feedback_gain_per_s < 0:
         bad("feedback_gain_per_s", "must be >= 0")
     if not cfg.twin:

@@ -27,7 +27,7 @@ from ..experiment import metrics
 from ..firmware.link import Link
 from ..io import runlog
 from ..io.files import atomic_write_text
-from ..sim.physics import make_rig
+from ..sim.physics import RigParams, make_rig
 from ..vision.calibration import Calibration
 from ..vision.detect import TrackerConfig
 from ..vision.sources import VideoSource
@@ -124,11 +124,15 @@ def _drive(cfg: RunConfig, rig: _Rig, view, out: Path, log_path: Path, report: d
     rig.link.set_limits(duty_limit=0.95, watchdog_ms=cfg.watchdog_ms, f_max_hz=F_LIMIT_HZ)
     rig.link.off()
     unplugged = {"done": cfg.twin_unplug_at_s < 0}
+    debris = {"done": cfg.twin_debris_at_s < 0}
     bar = _progress_bar(cfg)
 
     def on_frame(frame):
         if bar is not None:
             bar.update()
+        if not debris["done"] and frame.t_s >= cfg.twin_debris_at_s:
+            report["twin_debris"] = rig.world.drop_debris_ahead()
+            debris["done"] = True
         if not unplugged["done"] and frame.t_s >= cfg.twin_unplug_at_s:
             rig.world.unplug()
             unplugged["done"] = True
@@ -138,7 +142,8 @@ def _drive(cfg: RunConfig, rig: _Rig, view, out: Path, log_path: Path, report: d
     columns = EXTRA_COLUMNS + (TRUTH_COLUMNS if cfg.twin else ())
     with runlog.RunLogAppender(log_path, extra=columns) as log:
         session = rig.session = Session(rig.source, Tracker(rig.tracker_cfg), rig.cal, commander, log,
-                                        cfg.gamma_rad, cfg.lost_frames_max, on_frame=on_frame, view=view)
+                                        cfg.gamma_rad, cfg.lost_frames_max, on_frame=on_frame, view=view,
+                                        a0_um=RigParams.nominal().a0_um, lost_total_max=cfg.lost_total_max)
         if view is not None:
             view.cal = rig.cal
         # Everything set up so far lives for the whole run: keep it out of the
@@ -162,6 +167,7 @@ def _results(cfg: RunConfig, log_path: Path, session, link, report: dict) -> Non
     if session is not None:
         report["latency"] = session.latency_summary(1e3 / cfg.fps)
         report["lost_frames"] = session.lost_frames
+        report["refused_frames"] = int(session.tracker.refused()[0]) if session.tracker.tracks else 0
         report["link"] = {"acked": session.commander.acked, "damaged": session.commander.damaged,
                           **link.stats} if link is not None else {}
     if not log_path.exists():

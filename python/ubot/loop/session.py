@@ -6,6 +6,14 @@ the next frame.  Latency, per frame, is from the moment the frame reached the ho
 (``capture``) to the moment its command was written to the serial port (``sent``): it
 covers tracking, the link check, the controller and the write, and is logged as
 ``latency_ms``; ``t_host_s`` is the host's clock (Unix time, s) at capture.
+
+A frame in which the tracker does not have the bot (lost, or a jump its gate refused)
+sends no command computed from a position: the coils go off (``OFF``) until the bot is
+found again, and the frame gets a row of phase ``lost`` with ``f`` = 0, the last tracked
+position, ``tracked`` = 0 and the tracker's ``track_status`` (``vision.tracker``'s codes).
+The run stops (``TrackingLost``) after ``lost_frames_max`` such frames in a row, or
+``lost_total_max`` in all (−1: no limit).  The tracker's motion model is told each
+frame the displacement the command in force should cause (``a0·f`` along α, µm → px).
 """
 from __future__ import annotations
 
@@ -26,7 +34,8 @@ class TrackingLost(RuntimeError):
 
 class Session:
     def __init__(self, source, tracker: Tracker, calibration: Calibration, commander: Commander,
-                 log: runlog.RunLogAppender, gamma_rad: float, lost_frames_max: int, on_frame=None, view=None):
+                 log: runlog.RunLogAppender, gamma_rad: float, lost_frames_max: int, on_frame=None, view=None,
+                 a0_um: float = 0.0, lost_total_max: int = -1):
         self.source = source
         self.tracker = tracker
         self.calibration = calibration
@@ -39,13 +48,25 @@ class Session:
         self.has_truth = "x_true" in log.columns
         self.latency_ms: list[float] = []
         self.lost_frames = 0
+        self.lost_total_max = int(lost_total_max)
+        self.a0_um = float(a0_um)
+        self.command_um_s = np.zeros(2)  # the rolling velocity the command in force asks for
+        self._t_prev = None
         self.frame = None
         self.position_um = None
         self.t_capture = 0.0
         self.t_host = 0.0
 
+    def _command_px(self, t_s: float):
+        """The displacement (px, image axes) the command in force should cause up to ``t_s``."""
+        if self._t_prev is None or not np.any(self.command_um_s):
+            return None
+        d_um = self.command_um_s * (t_s - self._t_prev)
+        return np.array([d_um[0], -d_um[1]]) / self.calibration.um_per_px
+
     def grab(self) -> None:
-        """Take frames until one shows the bot (a skipped frame re-sends the command in force)."""
+        """Take frames until one shows the bot; in each one that does not, the coils go off
+        and a ``lost`` row is logged."""
         missed = 0
         while True:
             frame = self.source.next()
@@ -53,29 +74,48 @@ class Session:
             self.t_host = time.time()
             if self.on_frame is not None:
                 self.on_frame(frame)
-            px = self.tracker.update(frame.image)[0]
+            px = self.tracker.update(frame.image, command_px=self._command_px(frame.t_s))[0]
+            self._t_prev = frame.t_s
             if np.all(np.isfinite(px)):
                 break
             missed += 1
             self.lost_frames += 1
-            if missed > self.lost_frames_max:
-                raise TrackingLost(f"{self.source.name}: the tracker lost the bot for {missed} frames "
-                                   f"(t={frame.t_s:.3f} s)")
             self.commander.check(frame.t_s)
-            self.commander.repeat(frame.t_s)
+            self.commander.field(frame.t_s, 0.0, self.gamma_rad, 0.0)  # coils off: no command from a guess
+            self.command_um_s = np.zeros(2)
+            self._log_lost(frame)
+            if missed > self.lost_frames_max or 0 <= self.lost_total_max < self.lost_frames:
+                what = (f"for {missed} frames" if missed > self.lost_frames_max
+                        else f"in {self.lost_frames} frames in all (lost_total_max {self.lost_total_max})")
+                raise TrackingLost(f"{self.source.name}: the tracker lost the bot {what} "
+                                   f"(t={frame.t_s:.3f} s); the coils were off meanwhile")
         self.frame = frame
         self.position_um = self.calibration.to_um(px)[0]
+
+    def _log_lost(self, frame) -> None:
+        if self.position_um is None:  # never seen yet: nothing to log a row at
+            return
+        row = {"t": frame.t_s, "x": self.position_um[0], "y": self.position_um[1], "alpha": 0.0, "f": 0.0,
+               "gamma": self.gamma_rad, "phase": "lost", "latency_ms": 1e3 * (time.perf_counter() - self.t_capture),
+               "t_host_s": self.t_host, "trial": -1, "vx_des": 0.0, "vy_des": 0.0, "x_ref": 0.0, "y_ref": 0.0,
+               "tracked": 0.0, "track_status": float(self.tracker.status()[0])}
+        if self.has_truth:
+            row["x_true"], row["y_true"] = frame.truth_um
+        self.log.append(**row)
 
     def act(self, phase: str, alpha_rad: float, f_hz: float, **extra) -> None:
         """Command the frame in hand, log its row, take the next frame."""
         fr = self.frame
         self.commander.check(fr.t_s)
         self.commander.field(fr.t_s, alpha_rad, self.gamma_rad, f_hz)
+        self.command_um_s = (self.a0_um * f_hz * np.array([math.cos(alpha_rad), math.sin(alpha_rad)])
+                             if f_hz > 0 else np.zeros(2))
         latency = 1e3 * (time.perf_counter() - self.t_capture)
         row = {"t": fr.t_s, "x": self.position_um[0], "y": self.position_um[1], "alpha": alpha_rad, "f": f_hz,
                "gamma": self.gamma_rad, "phase": phase, "latency_ms": latency,
                "t_host_s": self.t_host}
-        row.update({"trial": -1, "vx_des": 0.0, "vy_des": 0.0, "x_ref": 0.0, "y_ref": 0.0})
+        row.update({"trial": -1, "vx_des": 0.0, "vy_des": 0.0, "x_ref": 0.0, "y_ref": 0.0, "tracked": 1.0,
+                    "track_status": 1.0})
         row.update(extra)
         if self.has_truth:
             row["x_true"], row["y_true"] = fr.truth_um
@@ -100,5 +140,5 @@ class Session:
         }
 
 
-EXTRA_COLUMNS = ("trial", "vx_des", "vy_des", "x_ref", "y_ref", "latency_ms", "t_host_s")
+EXTRA_COLUMNS = ("trial", "vx_des", "vy_des", "x_ref", "y_ref", "latency_ms", "t_host_s", "tracked", "track_status")
 TRUTH_COLUMNS = ("x_true", "y_true")

@@ -49,6 +49,7 @@ class TwinWorld:
         self.dropped = 0
         self.last_on_s: float | None = None  # last sample with a coil driven
         self.coils_off_at_s: float | None = None  # first sample after it with every coil at 0
+        self._captured = None  # the bot's true positions (µm) at the last two captures
 
     @property
     def port(self) -> str:
@@ -86,7 +87,24 @@ class TwinWorld:
     def capture(self) -> tuple:
         """A frame of the bot where it is now, and its true position (µm)."""
         p = tuple(self.plant.position_um)
+        self._captured = ((self._captured or (p, p))[1], p)
         return self.microscope.render_um([p]), p
+
+    def drop_debris_ahead(self, ahead_diameters: float = 1.6, side_diameters: float = 0.35) -> dict:
+        """Drop a piece of debris that looks like the bot (its size and contrast) onto its
+        path: ``ahead_diameters`` along the way it last moved, ``side_diameters`` to its
+        left, so that the bot rolls into it (fault injection).  Returns where (µm, px)."""
+        now = tuple(self.plant.position_um)
+        prev = self._captured[0] if self._captured else now
+        step = np.subtract(now, prev)
+        n = float(np.hypot(*step))
+        u = step / n if n > 1e-9 else np.array([1.0, 0.0])
+        d_um = 2.0 * self.rig.radius_um
+        at_um = np.asarray(now) + d_um * (ahead_diameters * u + side_diameters * np.array([-u[1], u[0]]))
+        at_px = self.calibration.to_px(at_um)[0]
+        self.microscope.drop_debris(at_px)
+        return {"t_s": self.t_s, "x_um": float(at_um[0]), "y_um": float(at_um[1]),
+                "x_px": float(at_px[0]), "y_px": float(at_px[1])}
 
     # -- for ubot.link.Link: its timeouts in emulated time, its waits advance the world
     def link_clock(self) -> float:

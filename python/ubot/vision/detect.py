@@ -69,7 +69,7 @@ class TrackerConfig:
     wobble_diameters: float = 0.25
     reacquire_max_diameters: float = 4.0
     area_ratio: tuple = (0.5, 2.0)
-    mass_ratio: tuple = (1 / 3, 3.0)
+    mass_ratio: tuple = (0.5, 2.0)
 
 
 @dataclass
@@ -121,6 +121,7 @@ def region_blobs(
     polarity: str,
     cfg: TrackerConfig,
     area_px: float | None = None,
+    near_px=None,
 ) -> list[Blob]:
     """All plausible bots whose whole blob lies in the square region around ``center_px``.
 
@@ -130,7 +131,9 @@ def region_blobs(
     weighted by contrast above that level: unbiased for a symmetric spot.  ``area_px`` is the
     area the size gate expects (default: the disk of ``diameter_px``; a tracker passes the
     bot's own, which grows as it leaves focus).  Gaps narrower than ~D/10 in the mask are
-    closed first, so the lobes of a lobed bot stay one blob.
+    closed first, so the lobes of a lobed bot stay one blob.  ``near_px``: where the bot is
+    expected (a tracker's prediction); a blob up to 2.4× the area is then taken too (the bot
+    touching something of its own size) and split, keeping the part nearest that point.
     """
     h, w = gray.shape[:2]
     cx, cy = float(center_px[0]), float(center_px[1])
@@ -167,13 +170,16 @@ def region_blobs(
     disk = math.pi / 4.0 * diameter_px**2
     area0 = area_px or disk
     lo, hi = cfg.area_range[0] * area0, cfg.area_range[1] * area0
+    max_aspect = 2.0
+    if near_px is not None:
+        hi, max_aspect = max(hi, 2.4 * area0), 2.6
     out = []
     ph, pw = patch.shape
     for cnt in contours:
         bx, by, bw, bh = cv2.boundingRect(cnt)
         if bw * bh < lo or bx == 0 or by == 0 or bx + bw >= pw or by + bh >= ph:
             continue  # too small, or cut by the region edge (another region holds it whole)
-        if not (0.5 <= bw / bh <= 2.0):
+        if not (1.0 / max_aspect <= bw / bh <= max_aspect):
             continue
         filled = np.zeros((bh, bw), np.uint8)
         cv2.drawContours(filled, [cnt], -1, 1, thickness=-1, offset=(-bx, -by))
@@ -193,13 +199,16 @@ def region_blobs(
             # Not a lone disk: something (a particle, debris) touches the bot.  Open the
             # mask with a disk of 0.6 D (erases anything narrower, and the bridges),
             # then fit a circle to what is left, trimming points that stick out.
-            fit = _robust_centre(filled, diameter_px)
+            near = None if near_px is None else (float(near_px[0]) - x0 - bx, float(near_px[1]) - y0 - by)
+            fit = _robust_centre(filled, diameter_px, near=near, merged=area > 1.5 * area0)
             if fit is not None:
                 mx, my = fit
+            elif area > 1.5 * area0:
+                continue  # the bot merged with something of its size: no trustworthy centre
         # Integrated contrast over a square of 1.5 D around the centroid (the light a
         # blurred bot spreads past its outline), the same whatever the region's size.
         e = int(0.75 * diameter_px)
-        ix, iy = int(bx + mx), int(by + my)
+        ix, iy = int(round(bx + mx)), int(round(by + my))
         mass = float(cv2.sumElems(cv2.max(c[max(iy - e, 0) : iy + e + 1, max(ix - e, 0) : ix + e + 1], 0.0))[0])
         g = float(_gradient_magnitude(c[max(by - 3, 0) : by + bh + 3, max(bx - 3, 0) : bx + bw + 3]).max())
         blur = peak / (g * SQRT_2PI) if g > 0 else float("inf")
@@ -224,12 +233,13 @@ def _disk_kernel(size: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
 
 
-def _robust_centre(mask: np.ndarray, diameter_px: float, iters: int = 5):
+def _robust_centre(mask: np.ndarray, diameter_px: float, iters: int = 5, near=None, merged: bool = False):
     """Centre (x, y) px of a bot in a mask that also holds a touching particle.
 
     Opening by a 0.6 D disk removes what is narrower than that; a circle is then fitted
     to the remaining outline (algebraic least squares), refitted on the points within
-    1.5 px of it.  None when nothing bot-like is left.
+    1.5 px of it.  None when nothing bot-like is left, or when the blob is ``merged`` (as
+    large as two bots) and the opening does not split it.
     """
     k = max(int(0.6 * diameter_px) | 1, 3)
     pad = cv2.copyMakeBorder(mask, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
@@ -237,7 +247,19 @@ def _robust_centre(mask: np.ndarray, diameter_px: float, iters: int = 5):
     cs, _ = cv2.findContours(opened, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not cs:
         return None
-    pts = max(cs, key=cv2.contourArea).reshape(-1, 2).astype(np.float64) - 1.0
+    disk = math.pi / 4.0 * diameter_px**2
+    cs = [c for c in cs if cv2.contourArea(c) > 0.2 * disk] or cs
+    if len(cs) == 1 and merged:
+        return None  # still one blob of two bots' size: which part is the bot is unknown
+    if near is not None and len(cs) > 1:  # the part where the bot is expected
+        def dist(c):
+            m = cv2.moments(c)
+            return math.inf if m["m00"] <= 0 else math.hypot(m["m10"] / m["m00"] - 1.0 - near[0],
+                                                             m["m01"] / m["m00"] - 1.0 - near[1])
+        best = min(cs, key=dist)
+    else:
+        best = max(cs, key=cv2.contourArea)
+    pts = best.reshape(-1, 2).astype(np.float64) - 1.0
     keep = np.ones(len(pts), bool)
     xc = yc = r = None
     for _ in range(iters):

@@ -155,7 +155,7 @@ class Tracker:
         r = self._radius(tr)
         if tr.lost == 0:  # tracked: the bot whole, wherever its gate allows this frame
             half = 0.55 * d + min(r, self._mcfg.max_step_px + self._mcfg.margin_px)
-            found = region_blobs(gray, pred, half, d, self.polarity, self.cfg, area_px=tr.area)
+            found = region_blobs(gray, pred, half, d, self.polarity, self.cfg, area_px=tr.area, near_px=pred)
         elif tr.lost < self.cfg.reacquire_after:
             half = self.cfg.roi_diameters * d + r
             found = region_blobs(gray, pred, half, d, self.polarity, self.cfg, area_px=tr.area)
