@@ -163,57 +163,63 @@ def region_blobs(
     mask = (c > thr).astype(np.uint8)
     # Outer contours are ~10x cheaper than labelled components on a small region.
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    if len(contours) > 1 and diameter_px >= 24:
-        # Several pieces: close gaps of ~D/10, so the lobes of a lobed bot are one blob.
-        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _disk_kernel(max(int(0.1 * diameter_px) | 1, 3)))
-        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     disk = math.pi / 4.0 * diameter_px**2
     area0 = area_px or disk
     lo, hi = cfg.area_range[0] * area0, cfg.area_range[1] * area0
     max_aspect = 2.0
     if near_px is not None:
         hi, max_aspect = max(hi, 2.4 * area0), 2.6
-    out = []
-    ph, pw = patch.shape
-    for cnt in contours:
-        bx, by, bw, bh = cv2.boundingRect(cnt)
-        if bw * bh < lo or bx == 0 or by == 0 or bx + bw >= pw or by + bh >= ph:
-            continue  # too small, or cut by the region edge (another region holds it whole)
-        if not (1.0 / max_aspect <= bw / bh <= max_aspect):
-            continue
-        filled = np.zeros((bh, bw), np.uint8)
-        cv2.drawContours(filled, [cnt], -1, 1, thickness=-1, offset=(-bx, -by))
-        sub = filled & mask[by : by + bh, bx : bx + bw]  # the outline's inside, minus holes
-        area = float(cv2.countNonZero(sub))
-        if not (lo <= area <= hi) or area < cfg.min_fill * bw * bh:
-            continue
-        wgt = c[by : by + bh, bx : bx + bw] - thr
-        wgt[sub == 0] = 0.0
-        m = cv2.moments(wgt)
-        if m["m00"] <= 0:
-            continue
-        mx, my = m["m10"] / m["m00"], m["m01"] / m["m00"]
-        centroid = (x0 + bx + mx, y0 + by + my)
-        ecc = math.hypot(m["mu20"] - m["mu02"], 2.0 * m["mu11"]) / max(m["mu20"] + m["mu02"], 1e-9)
-        if area > 1.1 * max(area0, disk) or ecc > cfg.max_eccentricity:
-            # Not a lone disk: something (a particle, debris) touches the bot.  Open the
-            # mask with a disk of 0.6 D (erases anything narrower, and the bridges),
-            # then fit a circle to what is left, trimming points that stick out.
-            near = None if near_px is None else (float(near_px[0]) - x0 - bx, float(near_px[1]) - y0 - by)
-            fit = _robust_centre(filled, diameter_px, near=near, merged=area > 1.5 * area0)
-            if fit is not None:
-                mx, my = fit
-            elif area > 1.5 * area0:
-                continue  # the bot merged with something of its size: no trustworthy centre
-        # Integrated contrast over a square of 1.5 D around the centroid (the light a
-        # blurred bot spreads past its outline), the same whatever the region's size.
-        e = int(0.75 * diameter_px)
-        ix, iy = int(round(bx + mx)), int(round(by + my))
-        mass = float(cv2.sumElems(cv2.max(c[max(iy - e, 0) : iy + e + 1, max(ix - e, 0) : ix + e + 1], 0.0))[0])
-        g = float(_gradient_magnitude(c[max(by - 3, 0) : by + bh + 3, max(bx - 3, 0) : bx + bw + 3]).max())
-        blur = peak / (g * SQRT_2PI) if g > 0 else float("inf")
-        out.append(Blob(x=x0 + bx + mx, y=y0 + by + my, area=area, contrast=peak, ecc=ecc,
-                        fill=area / float(bw * bh), blur_px=blur, centroid=centroid, mass=mass))
+
+    def blobs_of(contours, mask):
+        out = []
+        ph, pw = patch.shape
+        for cnt in contours:
+            bx, by, bw, bh = cv2.boundingRect(cnt)
+            if bw * bh < lo or bx == 0 or by == 0 or bx + bw >= pw or by + bh >= ph:
+                continue  # too small, or cut by the region edge (another region holds it whole)
+            if not (1.0 / max_aspect <= bw / bh <= max_aspect):
+                continue
+            filled = np.zeros((bh, bw), np.uint8)
+            cv2.drawContours(filled, [cnt], -1, 1, thickness=-1, offset=(-bx, -by))
+            sub = filled & mask[by : by + bh, bx : bx + bw]  # the outline's inside, minus holes
+            area = float(cv2.countNonZero(sub))
+            if not (lo <= area <= hi) or area < cfg.min_fill * bw * bh:
+                continue
+            wgt = c[by : by + bh, bx : bx + bw] - thr
+            wgt[sub == 0] = 0.0
+            m = cv2.moments(wgt)
+            if m["m00"] <= 0:
+                continue
+            mx, my = m["m10"] / m["m00"], m["m01"] / m["m00"]
+            centroid = (x0 + bx + mx, y0 + by + my)
+            ecc = math.hypot(m["mu20"] - m["mu02"], 2.0 * m["mu11"]) / max(m["mu20"] + m["mu02"], 1e-9)
+            if area > 1.1 * max(area0, disk) or ecc > cfg.max_eccentricity:
+                # Not a lone disk: something (a particle, debris) touches the bot.  Open the
+                # mask with a disk of 0.6 D (erases anything narrower, and the bridges),
+                # then fit a circle to what is left, trimming points that stick out.
+                near = None if near_px is None else (float(near_px[0]) - x0 - bx, float(near_px[1]) - y0 - by)
+                fit = _robust_centre(filled, diameter_px, near=near, merged=area > 1.5 * area0)
+                if fit is not None:
+                    mx, my = fit
+                elif area > 1.5 * area0:
+                    continue  # the bot merged with something of its size: no trustworthy centre
+            # Integrated contrast over a square of 1.5 D around the centroid (the light a
+            # blurred bot spreads past its outline), the same whatever the region's size.
+            e = int(0.75 * diameter_px)
+            ix, iy = int(round(bx + mx)), int(round(by + my))
+            mass = float(cv2.sumElems(cv2.max(c[max(iy - e, 0) : iy + e + 1, max(ix - e, 0) : ix + e + 1], 0.0))[0])
+            g = float(_gradient_magnitude(c[max(by - 3, 0) : by + bh + 3, max(bx - 3, 0) : bx + bw + 3]).max())
+            blur = peak / (g * SQRT_2PI) if g > 0 else float("inf")
+            out.append(Blob(x=x0 + bx + mx, y=y0 + by + my, area=area, contrast=peak, ecc=ecc,
+                            fill=area / float(bw * bh), blur_px=blur, centroid=centroid, mass=mass))
+        return out
+
+    out = blobs_of(contours, mask)
+    if not out and len(contours) > 1 and diameter_px >= 24:
+        # Several pieces and no bot: close gaps of ~D/10 (the lobes of a lobed bot), retry.
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _disk_kernel(max(int(0.1 * diameter_px) | 1, 3)))
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        out = blobs_of(contours, mask)
     return out
 
 

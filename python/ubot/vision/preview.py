@@ -1,7 +1,7 @@
 """``ubot track --preview OUT.mp4``: the video with each bot's track, id and state drawn.
 
 Per frame: every tracked bot's circle and id in its colour, its last ``trail`` positions
-as a line; a lost bot as a grey cross at where its motion model puts it, with ``LOST``,
+as a line; a lost bot as an orange cross at where its motion model puts it, with ``LOST``,
 ``REFUSED`` (the gate turned a candidate down) or ``OUT`` (it left the frame); and the
 frame number.  So a user sees at once whether a track can be trusted.
 """
@@ -16,7 +16,7 @@ from .detect import TrackError
 from .tracker import LOST, OUT, REFUSED, TRACKED, Tracker
 
 COLOURS = ((0, 0, 255), (0, 200, 0), (255, 80, 0), (0, 200, 255), (255, 0, 255), (255, 255, 0))
-GREY = (160, 160, 160)
+GREY = (0, 165, 255)  # orange (BGR): readable on bright-field grey
 LABELS = {LOST: "LOST", REFUSED: "REFUSED", OUT: "OUT"}
 
 

@@ -170,10 +170,10 @@ class Tracker:
         for where it left."""
         h, w = self.shape
         m = 0.5 * self.diameter_px
-        xy = tr.motion.xy
-        clipped = np.clip(xy, [-m, -m], [w - 1 + m, h - 1 + m])
-        if np.any(clipped != xy):
-            tr.motion.hold(clipped)
+        x, y = tr.motion.p
+        cx, cy = min(max(x, -m), w - 1 + m), min(max(y, -m), h - 1 + m)
+        if cx != x or cy != y:
+            tr.motion.hold((cx, cy))
             tr.status = OUT
 
     def _appearance(self, tr: _Track, b: Blob, d2: float = math.inf) -> float | None:
@@ -239,22 +239,22 @@ class Tracker:
 
     def _associate(self, cands: list[Blob]):
         n_t, n_c = len(self.tracks), len(cands)
-        cost = np.full((n_t, max(n_c, 1)), _FAR)
+        cost = [[_FAR] * max(n_c, 1) for _ in range(n_t)]
         for i, tr in enumerate(self.tracks):
             for j, b in enumerate(cands):
                 if tr.seen:
-                    cost[i, j] = self._cost(tr, b)
+                    cost[i][j] = self._cost(tr, b)
                 elif self._free_for_new_track(b):
-                    cost[i, j] = 1e6  # a placeholder takes whatever is left over
+                    cost[i][j] = 1e6  # a placeholder takes whatever is left over
         if n_c == 0:
             rows, cols = [], []
         elif n_t == 1:
-            rows, cols = [0], [int(np.argmin(cost[0]))]
+            rows, cols = [0], [min(range(n_c), key=cost[0].__getitem__)]
         else:
-            rows, cols = _linear_sum_assignment()(cost)
+            rows, cols = _linear_sum_assignment()(np.array(cost))
         matched, taken = set(), set()
         for i, j in zip(rows, cols):
-            if cost[i, j] >= _FAR:
+            if cost[i][j] >= _FAR:
                 continue
             tr, b = self.tracks[i], cands[j]
             if not tr.seen:
