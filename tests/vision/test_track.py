@@ -153,3 +153,20 @@ def test_source_errors(tmp_path):
     bad.write_text("t,alpha,f\n0,0,0\n")
     with pytest.raises(detect.TrackError, match="missing column"):
         tracklog.read_commands(bad)
+
+
+def test_preview_video_and_its_refusals(tmp_path, capsys):
+    cfg = render.RenderConfig(width=320, height=240, diameter_px=32.0)
+    video = tmp_path / "bot.avi"
+    render.render_video(video, render.random_walk_trajectory(12, 1, cfg, seed=3), fps=10.0, cfg=cfg, seed=1)
+    pv = tmp_path / "preview.avi"
+    assert cli.main(["track", str(video), "-o", str(tmp_path / "log.csv"), "--um-per-px", "0.7",
+                     "--preview", str(pv)]) == 0
+    cap = cv2.VideoCapture(str(pv))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 12
+    assert "preview: 12 frames" in capsys.readouterr().out
+    before = video.read_bytes()
+    assert cli.main(["track", str(video), "-o", str(tmp_path / "log2.csv"), "--preview", str(video)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "write over the video" in err[0]
+    assert video.read_bytes() == before

@@ -129,6 +129,14 @@ def track_to_logs(source, output, um_per_px: float | None = None, objective: flo
     calib_um_per_px = um_per_px or (1.0 / (PX_PER_UM_PER_X * objective) if objective else None)
     if diameter_px is None and calib_um_per_px is not None:
         diameter_px = diameter_um / calib_um_per_px
+    if preview is not None:
+        from pathlib import Path
+
+        pv = Path(preview).resolve()
+        if Path(str(source)).exists() and pv == Path(str(source)).resolve():
+            raise TrackError(f"{preview}: --preview would write over the video being tracked")
+        if pv.suffix.lower() == ".csv" or pv == Path(str(output)).resolve():
+            raise TrackError(f"{preview}: --preview must be a video file (.mp4, .avi), not the log")
     cmds = read_commands(commands) if commands else None
     src = open_source(source, fps)
     if not src.fps:
