@@ -170,3 +170,8 @@ def test_preview_video_and_its_refusals(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "write over the video" in err[0]
     assert video.read_bytes() == before
+    # an existing preview is kept unless --force
+    assert cli.main(["track", str(video), "-o", str(tmp_path / "log3.csv"), "--preview", str(pv)]) == 2
+    assert "exists already" in capsys.readouterr().err
+    assert cli.main(["track", str(video), "-o", str(tmp_path / "log3.csv"), "--preview", str(pv), "--force"]) == 0
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".preview")]  # no temporary left

@@ -7,11 +7,13 @@ frame number.  So a user sees at once whether a track can be trusted.
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from ..io.files import publish, temp_beside
 from .detect import TrackError
 from .tracker import LOST, OUT, REFUSED, TRACKED, Tracker
 
@@ -23,17 +25,22 @@ LABELS = {LOST: "LOST", REFUSED: "REFUSED", OUT: "OUT"}
 class PreviewWriter:
     """Writes the annotated frames; call ``add(image, tracker)`` after each ``update``."""
 
-    def __init__(self, path, fps: float, trail: int = 60, scale: float = 1.0):
+    def __init__(self, path, fps: float, trail: int = 60, scale: float = 1.0, overwrite: bool = False):
         self.path = Path(path)
         self.fps, self.trail, self.scale = float(fps), int(trail), float(scale)
+        self.overwrite = overwrite
         self.writer = None
+        self.tmp = None
         self.frames = 0
         self.history: dict[int, list] = {}
 
     def _open(self, w: int, h: int) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        # Written beside the preview and moved there when complete: an interrupted run
+        # leaves no half video under its name.
+        fd, self.tmp = temp_beside(self.path, keep_suffix=True)
+        os.close(fd)
         code = "mp4v" if self.path.suffix.lower() in (".mp4", ".m4v", ".mov") else "MJPG"
-        self.writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*code), self.fps, (w, h), True)
+        self.writer = cv2.VideoWriter(str(self.tmp), cv2.VideoWriter_fourcc(*code), self.fps, (w, h), True)
         if not self.writer.isOpened():
             raise TrackError(f"{self.path}: cannot open a video writer for the preview (codec {code})")
 
@@ -82,7 +89,14 @@ class PreviewWriter:
         self.writer.write(img)
         self.frames += 1
 
-    def close(self) -> None:
+    def close(self, complete: bool = True) -> None:
+        """Finish the video and move it to its name (``complete``), or delete it."""
         if self.writer is not None:
             self.writer.release()
             self.writer = None
+        if self.tmp is not None:
+            tmp, self.tmp = self.tmp, None
+            if complete:
+                publish(tmp, self.path, self.overwrite)
+            else:
+                os.unlink(tmp)

@@ -137,6 +137,7 @@ def track_to_logs(source, output, um_per_px: float | None = None, objective: flo
             raise TrackError(f"{preview}: --preview would write over the video being tracked")
         if pv.suffix.lower() == ".csv" or pv == Path(str(output)).resolve():
             raise TrackError(f"{preview}: --preview must be a video file (.mp4, .avi), not the log")
+        check_outputs([preview], force)
     cmds = read_commands(commands) if commands else None
     src = open_source(source, fps)
     if not src.fps:
@@ -148,13 +149,17 @@ def track_to_logs(source, output, um_per_px: float | None = None, objective: flo
     if preview is not None:
         from .preview import PreviewWriter
 
-        writer = PreviewWriter(preview, src.fps, scale=0.5 if getattr(src, "is_file", False) else 1.0)
+        writer = PreviewWriter(preview, src.fps, scale=0.5 if getattr(src, "is_file", False) else 1.0,
+                               overwrite=force)
     try:
         res = track_frames(src, src.fps, cfg, source=src.name, max_frames=max_frames,
                            on_frame=None if writer is None else (lambda i, img, tr: writer.add(img, tr)))
-    finally:
+    except BaseException:
         if writer is not None:
-            writer.close()
+            writer.close(complete=False)
+        raise
+    if writer is not None:
+        writer.close()
     if writer is not None:
         say(f"preview: {writer.frames} frames -> {preview}")
     how = "given"
