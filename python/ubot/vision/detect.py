@@ -39,8 +39,19 @@ class TrackerConfig:
     area_range: accepted blob area as a fraction of the expected disk area.
     threshold_frac: mask level as a fraction of the blob's contrast (0.5 = half height).
     detect_sigma: full-frame detection threshold in robust noise standard deviations.
-    reacquire_after: frames lost before full-frame re-acquisition runs.
+    reacquire_after: frames lost before the search switches from the tracking region to a
+        detection (``detect_near``) over the whole gate.
     downsample: full-frame detection downsampling (None: ~diameter_px / 6).
+    min_fill, max_eccentricity: shape gate of a lone bot (fill of its bounding box; above
+        that eccentricity something is taken to touch it and its outline is circle-fitted).
+    wobble_diameters: how far a bot's centroid may move besides rolling (localisation,
+        a lobed bot's centroid as it turns), in diameters: the margin of the physical gate.
+    reacquire_max_diameters: a lost bot is searched for within this distance of where its
+        motion predicts it (and within the physical bound of where it was last seen).
+    mass_ratio, area_ratio: appearance gate: a candidate's integrated contrast (area ×
+        contrast) over the track's, within 3.5 standard deviations of the bot's own spread
+        (learned as it is tracked) and never beyond ``mass_ratio``; its area within
+        ``area_ratio`` squared (defocus spreads a bot).
     """
 
     diameter_px: float | None = None
@@ -55,16 +66,31 @@ class TrackerConfig:
     downsample: int | None = None
     min_fill: float = 0.45
     max_eccentricity: float = 0.02
+    wobble_diameters: float = 0.25
+    reacquire_max_diameters: float = 4.0
+    area_ratio: tuple = (0.5, 2.0)
+    mass_ratio: tuple = (0.5, 2.0)
 
 
 @dataclass
 class Blob:
-    """A candidate bot: sub-pixel centre (px), area (px²), contrast (DN above background)."""
+    """A candidate bot: sub-pixel centre (px), area (px²), contrast (DN above background),
+    and its shape and focus: ``ecc`` (0 for a disk, → 1 for a line: the normalised second
+    moments), ``fill`` (area over bounding box) and ``blur_px`` (edge blur, the σ in px of
+    a Gaussian that would blur a sharp edge of this contrast to the steepest gradient
+    seen on the blob's outline; grows as the bot leaves focus).  ``x, y`` is the centroid,
+    or, when something touches a round bot (too large, not round), the centre of a circle
+    fitted to its outline; ``centroid`` keeps the centroid (a lobed bot's centre)."""
 
     x: float
     y: float
     area: float
     contrast: float
+    ecc: float = 0.0
+    fill: float = 1.0
+    blur_px: float = float("nan")
+    mass: float = 0.0  # integrated contrast (DN·px²) within 0.75 D of the centroid: defocus spreads it, keeps it
+    centroid: tuple | None = None  # the contrast-weighted centroid (x, y) px, before any circle fit
 
     @property
     def xy(self) -> np.ndarray:
@@ -94,13 +120,20 @@ def region_blobs(
     diameter_px: float,
     polarity: str,
     cfg: TrackerConfig,
+    area_px: float | None = None,
+    near_px=None,
 ) -> list[Blob]:
     """All plausible bots whose whole blob lies in the square region around ``center_px``.
 
     The region's background is a quadratic surface fitted to its border; a pixel belongs to a
     blob when its contrast exceeds ``threshold_frac`` of the region's peak contrast
     (found after a light blur, so noise does not set it).  The centre is the centroid
-    weighted by contrast above that level: unbiased for a symmetric spot.
+    weighted by contrast above that level: unbiased for a symmetric spot.  ``area_px`` is the
+    area the size gate expects (default: the disk of ``diameter_px``; a tracker passes the
+    bot's own, which grows as it leaves focus).  Gaps narrower than ~D/10 in the mask are
+    closed first, so the lobes of a lobed bot stay one blob.  ``near_px``: where the bot is
+    expected (a tracker's prediction); a blob up to 2.4× the area is then taken too (the bot
+    touching something of its own size) and split, keeping the part nearest that point.
     """
     h, w = gray.shape[:2]
     cx, cy = float(center_px[0]), float(center_px[1])
@@ -130,38 +163,75 @@ def region_blobs(
     mask = (c > thr).astype(np.uint8)
     # Outer contours are ~10x cheaper than labelled components on a small region.
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    area0 = math.pi / 4.0 * diameter_px**2
+    disk = math.pi / 4.0 * diameter_px**2
+    area0 = area_px or disk
     lo, hi = cfg.area_range[0] * area0, cfg.area_range[1] * area0
-    out = []
-    ph, pw = patch.shape
-    for cnt in contours:
-        bx, by, bw, bh = cv2.boundingRect(cnt)
-        if bw * bh < lo or bx == 0 or by == 0 or bx + bw >= pw or by + bh >= ph:
-            continue  # too small, or cut by the region edge (another region holds it whole)
-        if not (0.5 <= bw / bh <= 2.0):
-            continue
-        filled = np.zeros((bh, bw), np.uint8)
-        cv2.drawContours(filled, [cnt], -1, 1, thickness=-1, offset=(-bx, -by))
-        sub = filled & mask[by : by + bh, bx : bx + bw]  # the outline's inside, minus holes
-        area = float(cv2.countNonZero(sub))
-        if not (lo <= area <= hi) or area < cfg.min_fill * bw * bh:
-            continue
-        wgt = c[by : by + bh, bx : bx + bw] - thr
-        wgt[sub == 0] = 0.0
-        m = cv2.moments(wgt)
-        if m["m00"] <= 0:
-            continue
-        mx, my = m["m10"] / m["m00"], m["m01"] / m["m00"]
-        ecc = math.hypot(m["mu20"] - m["mu02"], 2.0 * m["mu11"]) / max(m["mu20"] + m["mu02"], 1e-9)
-        if area > 1.1 * area0 or ecc > cfg.max_eccentricity:
-            # Not a lone disk: something (a particle, debris) touches the bot.  Open the
-            # mask with a disk of 0.6 D (erases anything narrower, and the bridges),
-            # then fit a circle to what is left, trimming points that stick out.
-            fit = _robust_centre(filled, diameter_px)
-            if fit is not None:
-                mx, my = fit
-        out.append(Blob(x=x0 + bx + mx, y=y0 + by + my, area=area, contrast=peak))
+    max_aspect = 2.0
+    if near_px is not None:
+        hi, max_aspect = max(hi, 2.4 * area0), 2.6
+
+    def blobs_of(contours, mask):
+        out = []
+        ph, pw = patch.shape
+        for cnt in contours:
+            bx, by, bw, bh = cv2.boundingRect(cnt)
+            if bw * bh < lo or bx == 0 or by == 0 or bx + bw >= pw or by + bh >= ph:
+                continue  # too small, or cut by the region edge (another region holds it whole)
+            if not (1.0 / max_aspect <= bw / bh <= max_aspect):
+                continue
+            filled = np.zeros((bh, bw), np.uint8)
+            cv2.drawContours(filled, [cnt], -1, 1, thickness=-1, offset=(-bx, -by))
+            sub = filled & mask[by : by + bh, bx : bx + bw]  # the outline's inside, minus holes
+            area = float(cv2.countNonZero(sub))
+            if not (lo <= area <= hi) or area < cfg.min_fill * bw * bh:
+                continue
+            wgt = c[by : by + bh, bx : bx + bw] - thr
+            wgt[sub == 0] = 0.0
+            m = cv2.moments(wgt)
+            if m["m00"] <= 0:
+                continue
+            mx, my = m["m10"] / m["m00"], m["m01"] / m["m00"]
+            centroid = (x0 + bx + mx, y0 + by + my)
+            ecc = math.hypot(m["mu20"] - m["mu02"], 2.0 * m["mu11"]) / max(m["mu20"] + m["mu02"], 1e-9)
+            if area > 1.1 * max(area0, disk) or ecc > cfg.max_eccentricity:
+                # Not a lone disk: something (a particle, debris) touches the bot.  Open the
+                # mask with a disk of 0.6 D (erases anything narrower, and the bridges),
+                # then fit a circle to what is left, trimming points that stick out.
+                near = None if near_px is None else (float(near_px[0]) - x0 - bx, float(near_px[1]) - y0 - by)
+                fit = _robust_centre(filled, diameter_px, near=near, merged=area > 1.5 * area0)
+                if fit is not None:
+                    mx, my = fit
+                elif area > 1.5 * area0:
+                    continue  # the bot merged with something of its size: no trustworthy centre
+            # Integrated contrast over a square of 1.5 D around the centroid (the light a
+            # blurred bot spreads past its outline), the same whatever the region's size.
+            e = int(0.75 * diameter_px)
+            ix, iy = int(round(bx + mx)), int(round(by + my))
+            mass = float(cv2.sumElems(cv2.max(c[max(iy - e, 0) : iy + e + 1, max(ix - e, 0) : ix + e + 1], 0.0))[0])
+            g = float(_gradient_magnitude(c[max(by - 3, 0) : by + bh + 3, max(bx - 3, 0) : bx + bw + 3]).max())
+            blur = peak / (g * SQRT_2PI) if g > 0 else float("inf")
+            out.append(Blob(x=x0 + bx + mx, y=y0 + by + my, area=area, contrast=peak, ecc=ecc,
+                            fill=area / float(bw * bh), blur_px=blur, centroid=centroid, mass=mass))
+        return out
+
+    out = blobs_of(contours, mask)
+    if not out and len(contours) > 1 and diameter_px >= 24:
+        # Several pieces and no bot: close gaps of ~D/10 (the lobes of a lobed bot), retry.
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _disk_kernel(max(int(0.1 * diameter_px) | 1, 3)))
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        out = blobs_of(contours, mask)
     return out
+
+
+SQRT_2PI = math.sqrt(2.0 * math.pi)
+
+
+def _gradient_magnitude(c: np.ndarray) -> np.ndarray:
+    """|∇c| (DN per px) after a 3×3 box: the Sobel kernels sum to 8× the central difference."""
+    sm = cv2.blur(c, (3, 3))
+    gx = cv2.Sobel(sm, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(sm, cv2.CV_32F, 0, 1, ksize=3)
+    return cv2.magnitude(gx, gy) * np.float32(1.0 / 8.0)
 
 
 @functools.lru_cache(maxsize=16)
@@ -169,12 +239,13 @@ def _disk_kernel(size: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
 
 
-def _robust_centre(mask: np.ndarray, diameter_px: float, iters: int = 5):
+def _robust_centre(mask: np.ndarray, diameter_px: float, iters: int = 5, near=None, merged: bool = False):
     """Centre (x, y) px of a bot in a mask that also holds a touching particle.
 
     Opening by a 0.6 D disk removes what is narrower than that; a circle is then fitted
     to the remaining outline (algebraic least squares), refitted on the points within
-    1.5 px of it.  None when nothing bot-like is left.
+    1.5 px of it.  None when nothing bot-like is left, or when the blob is ``merged`` (as
+    large as two bots) and the opening does not split it.
     """
     k = max(int(0.6 * diameter_px) | 1, 3)
     pad = cv2.copyMakeBorder(mask, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
@@ -182,7 +253,19 @@ def _robust_centre(mask: np.ndarray, diameter_px: float, iters: int = 5):
     cs, _ = cv2.findContours(opened, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not cs:
         return None
-    pts = max(cs, key=cv2.contourArea).reshape(-1, 2).astype(np.float64) - 1.0
+    disk = math.pi / 4.0 * diameter_px**2
+    cs = [c for c in cs if cv2.contourArea(c) > 0.2 * disk] or cs
+    if len(cs) == 1 and merged:
+        return None  # still one blob of two bots' size: which part is the bot is unknown
+    if near is not None and len(cs) > 1:  # the part where the bot is expected
+        def dist(c):
+            m = cv2.moments(c)
+            return math.inf if m["m00"] <= 0 else math.hypot(m["m10"] / m["m00"] - 1.0 - near[0],
+                                                             m["m01"] / m["m00"] - 1.0 - near[1])
+        best = min(cs, key=dist)
+    else:
+        best = max(cs, key=cv2.contourArea)
+    pts = best.reshape(-1, 2).astype(np.float64) - 1.0
     keep = np.ones(len(pts), bool)
     xc = yc = r = None
     for _ in range(iters):
@@ -233,6 +316,40 @@ def _border_background(patch: np.ndarray):
     return bg, mad
 
 
+def flatten_background(img: np.ndarray, kernel_px: int, polarity: str = "dark") -> np.ndarray:
+    """Contrast of objects narrower than ``kernel_px`` over a flattened background (float32 DN).
+
+    The background is the image closed (dark objects) or opened (bright) by a square of
+    ``kernel_px``: what remains once everything narrower is removed.  Dark objects'
+    contrast is taken relative to it, ``(bg − I)·mean(bg)/bg``, so a bot in a dim corner
+    scores like one in the bright centre (bright-field = illumination × transmission);
+    bright objects' is ``I − bg``.
+    """
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (kernel_px, kernel_px))
+    img = img.astype(np.float32, copy=False)
+    if polarity == "dark":
+        bg = cv2.morphologyEx(img, cv2.MORPH_CLOSE, kernel)
+        return (bg - img) * (float(bg.mean()) / cv2.max(bg, 1.0))
+    return img - cv2.morphologyEx(img, cv2.MORPH_OPEN, kernel)
+
+
+def detect_near(gray: np.ndarray, center_px, half_px: float, diameter_px: float, polarity: str = "dark",
+                cfg: "TrackerConfig | None" = None) -> list[Blob]:
+    """``detect`` within the square of half-size ``half_px`` around ``center_px`` (frame px)."""
+    gray = to_gray(gray)
+    h, w = gray.shape[:2]
+    half = max(float(half_px), 1.5 * diameter_px)
+    x0, y0 = max(int(center_px[0] - half), 0), max(int(center_px[1] - half), 0)
+    x1, y1 = min(int(center_px[0] + half) + 1, w), min(int(center_px[1] + half) + 1, h)
+    if x1 - x0 < diameter_px or y1 - y0 < diameter_px:
+        return []
+    blobs = detect(gray[y0:y1, x0:x1], diameter_px, polarity, cfg)
+    for b in blobs:
+        b.x += x0
+        b.y += y0
+    return blobs
+
+
 def _auto_downsample(diameter_px: float | None) -> int:
     if diameter_px is None:
         return 4
@@ -264,9 +381,7 @@ def detect(
     sx, sy = w / small.shape[1], h / small.shape[0]
     d_s = diameter_px / ds
     k = int(2 * math.ceil(0.75 * d_s) + 3)
-    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
-    op = cv2.MORPH_BLACKHAT if polarity == "dark" else cv2.MORPH_TOPHAT
-    hat = cv2.morphologyEx(small, op, kernel)
+    hat = flatten_background(small, k, polarity)
     # Noise from neighbour differences (smooth illumination cancels); the level is also
     # held at a quarter of the strongest blob so faint clutter does not flood the list.
     diff = small[::2, 1:] - small[::2, :-1]
