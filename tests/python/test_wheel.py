@@ -40,8 +40,10 @@ def isa_violations(path: Path, limit: int = 5) -> list:
 @pytest.mark.slow
 @pytest.mark.skipif(platform.machine() != "x86_64" or not shutil.which("objdump"), reason="x86-64 with objdump only")
 def test_a_default_wheel_is_portable_and_typed(tmp_path):
+    # its own build folder: what a fresh clone builds, whatever `make setup` left in build/
     r = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
-                        "-w", str(tmp_path), str(REPO)], capture_output=True, text=True, timeout=1500)
+                        "-C", f"build-dir={tmp_path / 'build'}", "-w", str(tmp_path), str(REPO)],
+                       capture_output=True, text=True, timeout=1500)
     assert r.returncode == 0, r.stderr[-2000:]
     (wheel,) = tmp_path.glob("ubot-*.whl")
     with zipfile.ZipFile(wheel) as z:
