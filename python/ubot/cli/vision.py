@@ -53,6 +53,22 @@ def cmd_render(a) -> int:
     return 0
 
 
+def cmd_cameras(a) -> int:
+    from ..vision.cameras import list_cameras
+
+    found = 0
+    for backend, spec, text in list_cameras():
+        if spec is None:
+            if a.all:
+                say(f"{backend:10s} -  {text}")
+            continue
+        found += 1
+        say(f"{backend:10s} {spec:24s} {text}")
+    if not found:
+        say("no camera found" + ("" if a.all else " (--all says why for each backend)"))
+    return 0
+
+
 def add_commands(subparsers) -> None:
     """Register ``track``, ``import-xlsx``, ``report-fit`` and ``render``."""
     p = subparsers.add_parser(
@@ -163,3 +179,11 @@ def add_commands(subparsers) -> None:
     p.add_argument("--truth", help="write ground truth CSV frame,t,bot,x_px,y_px")
     p.add_argument("--fourcc", help="codec FourCC (e.g. MJPG, FFV1)")
     p.set_defaults(func=cmd_render)
+
+    p = subparsers.add_parser(
+        "cameras", help="list the cameras each backend finds (for ubot run --camera BACKEND:ID)",
+        description="Backends: opencv (V4L2/UVC devices), pylon (Basler, pypylon; PYLON_CAMEMU=1 adds an emulated "
+        "camera), spinnaker (FLIR, PySpin), genicam (harvesters + a GenTL .cti), file (a recording), and any "
+        "registered under the entry-point group ubot.cameras.")
+    p.add_argument("--all", action="store_true", help="also the backends that cannot look, and why")
+    p.set_defaults(func=cmd_cameras)

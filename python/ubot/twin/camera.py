@@ -19,7 +19,7 @@ class TwinCamera:
         self.world.advance_to(self._t_next)
         self._t_next += self.period_s
         image, truth = self.world.capture()
-        return Frame(self.world.t_s, image, truth)
+        return Frame(self.world.t_s, image, truth, t_camera_s=self.world.t_s)  # the emulated clock is its "hardware" clock
 
     def resync(self) -> None:
         pass

@@ -29,12 +29,15 @@ IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp", ".pgm")
 
 @dataclass
 class Frame:
-    """One camera frame: capture time (s, the twin's or the rig's clock), image, and in
-    the twin the true position (µm) the frame was rendered from."""
+    """One camera frame: capture time (s, the twin's or the rig's clock), image, in the
+    twin the true position (µm) the frame was rendered from, and where the camera has
+    them its own (hardware) timestamp (s) and frame counter (``ubot.vision.cameras``)."""
 
     t_s: float
     image: np.ndarray
     truth_um: tuple | None = None
+    t_camera_s: float | None = None
+    camera_frame: int | None = None
 
 
 class SourceError(TrackError):
