@@ -9,8 +9,10 @@ PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 JOBS ?= 2
 
+# chromium: the real browser of the dashboard's test (headless, driven by Playwright)
 APT_PKGS := build-essential cmake libeigen3-dev nlohmann-json3-dev libgtest-dev googletest \
-            gcc-avr avr-libc arduino-core-avr simavr libsimavr-dev clang libclang-rt-14-dev
+            gcc-avr avr-libc arduino-core-avr simavr libsimavr-dev clang libclang-rt-14-dev \
+            chromium
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 # One BLAS/OpenMP thread per process: on a small machine shared with other jobs,

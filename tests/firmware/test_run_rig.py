@@ -62,3 +62,40 @@ def test_view_needs_a_gui_build(tmp_path):
     r = subprocess.run([sys.executable, "-m", "ubot.cli", "run", "experiment", "--twin", "--view", "--quiet",
                         "--out", str(tmp_path / "v")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and "--view needs OpenCV with GUI support" in r.stderr
+
+
+def test_rig_loop_on_a_basler_camera_logs_its_timestamps(emu, tmp_path):
+    """The same loop with a Basler camera through pypylon: pylon's emulated camera serves
+    a rendered frame of a bot (a folder of images), and every row carries the camera's
+    frame counter and, where the camera has one (the emulation has not), its hardware
+    timestamp."""
+    pytest.importorskip("pypylon.pylon", reason="pypylon not installed (pip install 'ubot[basler]')")
+    import cv2
+    from ubot.vision.render import render_frame
+
+    cfg = RenderConfig(width=640, height=480, diameter_px=28.0, n_particles=0)
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    img = render_frame(np.array([[320.0, 240.0]]), np.random.default_rng(0), cfg)
+    cv2.imwrite(str(frames / "f0.png"), img)
+    out = tmp_path / "rig"
+    spec = f"pylon:0815-0000?TestImageSelector=Off&ImageFilename={frames}&ImageFileMode=On"
+    r = subprocess.run([sys.executable, "-m", "ubot.cli", "run", "follow", "--port", emu.port, "--camera", spec,
+                        "--camera-roi", "0,0,640,480", "--camera-exposure-us", "5000", "--fps", "20",
+                        "--objective", "4", "--path", "line", "--path-size-um", "40", "--quiet", "--out", str(out),
+                        "--link-timeout-s", "3"],
+                       capture_output=True, text=True, timeout=300, env={**__import__("os").environ, "PYLON_CAMEMU": "1"})
+    assert r.returncode == 0, r.stderr
+    log = runlog.read(out / "run_log.csv")
+    assert len(log) > 10
+    # every row carries the camera's frame counter (from the camera, so it may skip)...
+    assert np.all(log.extra["camera_frame"] >= 0) and np.all(np.diff(log.extra["camera_frame"]) >= 1)
+    t_cam = log.extra["t_camera_s"]
+    if np.all(t_cam == -1):  # ...and its hardware timestamp, which pylon's emulation does not have
+        pass
+    else:
+        assert np.all(np.diff(t_cam) > 0) and np.allclose(np.diff(log.t), np.diff(t_cam))
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["camera"]["name"].startswith("pylon:0815-0000") and rep["camera"]["applied"]["exposure_us"] == 5000
+    assert rep["camera"]["applied"]["fps"] == pytest.approx(20.0)
+    assert rep["coils_off"]["by"] == "host"

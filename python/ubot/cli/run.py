@@ -7,6 +7,7 @@ import sys
 from dataclasses import fields
 
 from ..loop.config import HELP, MODES, RunConfig
+from ..loop.dashboard import DEFAULT_ADDRESS
 from .common import EXIT_INTERRUPTED, CommandFailed
 
 
@@ -35,7 +36,10 @@ def add_commands(sub) -> None:
             continue
         default = getattr(RunConfig, f.name)
         text = f"{HELP.get(f.name, '')} (default: {default!r})".replace("%", "%%")
-        if isinstance(default, bool):
+        if f.name == "dashboard":
+            r.add_argument("--dashboard", dest="dashboard", nargs="?", const=DEFAULT_ADDRESS, default=argparse.SUPPRESS,
+                           metavar="[HOST:]PORT", help=text)
+        elif isinstance(default, bool):
             r.add_argument(_flag(f.name), dest=f.name, action=argparse.BooleanOptionalAction,
                            default=argparse.SUPPRESS, help=text)
         else:
@@ -48,7 +52,7 @@ def add_commands(sub) -> None:
 
 def cmd_run(args) -> int:
     from ..loop.config import resolve
-    from ..loop.run import Interrupted, RunError, format_summary, run
+    from ..loop.run import Interrupted, RunError, Stopped, format_summary, run
 
     overrides = {k: v for k, v in vars(args).items() if k not in ("func", "command", "config", "quiet")}
     if args.quiet:
@@ -56,6 +60,11 @@ def cmd_run(args) -> int:
     cfg = resolve(args.config, overrides)  # a ConfigError is a usage error: one line, exit 2
     try:
         report = run(cfg, say=lambda m: print(m, file=sys.stderr))
+    except Stopped as exc:
+        print("ubot run: stopped from the dashboard; " + ("coils off" if exc.coils_off.get("by") else
+                                                          "could not turn the coils off: the firmware's command "
+                                                          "watchdog does"), file=sys.stderr)
+        return EXIT_INTERRUPTED
     except Interrupted as exc:
         how = exc.coils_off.get("by")
         print("ubot run: interrupted; " + ("coils off" if how else "could not turn the coils off: the firmware's "

@@ -16,6 +16,8 @@ from ..control.references import HEADING_REFERENCES, PATH_SHAPES, from_csv
 from ..experiment.schedules import ExperimentSettings
 from ..firmware.ports import PortError, check_port
 from ..sim.physics import RIG_KINDS
+from ..vision.cameras import CameraError, parse_roi, parse_spec
+from .dashboard import DashboardError, is_loopback, parse_address
 
 MODES = ("experiment", "follow")
 F_LIMIT_HZ = 50.0  # the frequency limit ubot run sets in the firmware (SET_LIMITS f_max)
@@ -35,10 +37,15 @@ class RunConfig(ExperimentSettings):
     out_dir: str = ""  # default: runs/<mode>-<date>-<time>
     progress: bool = True
     view: bool = False  # live window (needs an OpenCV build with GUI support)
+    dashboard: str = ""  # [HOST:]PORT of the live page ("" off; --dashboard alone: 127.0.0.1:8765)
+    dashboard_remote: bool = False  # allow binding beyond loopback (requests then need the printed token)
     # -- rig: serial port and camera
     port: str = ""
     baud: int = 115200
-    camera: str = ""  # OpenCV camera index ("0") or a video file / stream URL
+    camera: str = ""  # BACKEND:ID (opencv:0, file:PATH, pylon:SERIAL, spinnaker:0, genicam:CTI); "0" / a path still work
+    camera_exposure_us: float = 0.0  # 0: the camera's own
+    camera_gain_db: float = -1.0  # < 0: the camera's own
+    camera_roi: str = ""  # "x,y,width,height" px; empty: the full sensor
     um_per_px: float = 0.0  # 0: from objective
     objective: float = 4.0  # the twin films at 4x too: 1670 x 1263 um holds the learning sweep
     bot_diameter_um: float = 24.0  # the twin uses its rig's bot
@@ -73,10 +80,16 @@ _FIELDS = {f.name: f for f in fields(RunConfig)}
 HELP = {
     "seed": "noise seed (the twin's rig and camera; the GP optimiser)",
     "progress": "progress bar on the terminal",
-    "view": "live window: frame, tracked bot, trajectory, reference (OpenCV with GUI)",
+    "view": "live window: frame, tracked bot, trajectory, reference (OpenCV with GUI; else --dashboard)",
+    "dashboard": "live page in the browser at [HOST:]PORT: frame, path, command, trials, Stop (alone: 127.0.0.1:8765)",
+    "dashboard_remote": "let --dashboard bind beyond loopback; every request then needs the token it prints",
     "port": "the firmware's serial port, e.g. /dev/ttyACM0 (rig)",
     "baud": "serial baud rate (the firmware's build setting)",
-    "camera": "OpenCV camera index (e.g. 0) or video file / stream URL (rig)",
+    "camera": "BACKEND:ID: opencv:0, file:VIDEO, pylon:SERIAL|INDEX, spinnaker:INDEX, genicam:CTI_PATH "
+              "(?Feature=value&... sets camera features; `ubot cameras` lists them) (rig)",
+    "camera_exposure_us": "camera exposure time, µs (0: the camera's own)",
+    "camera_gain_db": "camera gain, dB (< 0: the camera's own)",
+    "camera_roi": "camera region of interest x,y,width,height, px (empty: full sensor)",
     "um_per_px": "image scale, µm per px (0: from --objective)",
     "objective": "objective magnification; scale 0.28985 px/µm per ×",
     "bot_diameter_um": "bot diameter, µm (the tracker's expected size)",
@@ -205,6 +218,13 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
         bad("lost_total_max", "must be >= -1 (-1: no limit)")
     if cfg.feedback_gain_per_s < 0:
         bad("feedback_gain_per_s", "must be >= 0")
+    if cfg.dashboard:
+        try:
+            host, _ = parse_address(cfg.dashboard)
+        except DashboardError as e:
+            raise ConfigError(f"{where}: 'dashboard' {e}") from None
+        if not is_loopback(host) and not cfg.dashboard_remote:
+            bad("dashboard", "is beyond loopback: give --dashboard-remote too (requests then need its access token)")
     if not cfg.twin:
         if not cfg.port:
             bad("port", "is needed without --twin (the firmware's serial port)")
@@ -214,7 +234,12 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
         except PortError as e:
             raise ConfigError(f"{where}: 'port' {e}") from None
         if not cfg.camera:
-            bad("camera", "is needed without --twin (an OpenCV camera index or video source)")
+            bad("camera", "is needed without --twin (BACKEND:ID, e.g. opencv:0 or pylon:0; `ubot cameras` lists them)")
+        try:
+            parse_spec(cfg.camera)
+            parse_roi(cfg.camera_roi)
+        except CameraError as e:
+            raise ConfigError(f"{where}: {e}") from None
     if cfg.mode == "follow" and cfg.path not in PATH_SHAPES:
         if not Path(cfg.path).is_file():
             bad("path", f"must be one of {', '.join(PATH_SHAPES)} or an existing CSV file")

@@ -30,12 +30,12 @@ from ..io.files import atomic_write_text
 from ..sim.physics import RigParams, make_rig
 from ..vision.calibration import Calibration
 from ..vision.detect import TrackerConfig
-from ..vision.sources import VideoSource
+from ..vision.cameras import CameraSettings, open_camera, parse_roi
 from ..vision.tracker import Tracker
 from . import programs
 from .commander import Commander
 from .config import F_LIMIT_HZ, RunConfig, to_json
-from .session import EXTRA_COLUMNS, TRUTH_COLUMNS, Session
+from .session import EXTRA_COLUMNS, TRUTH_COLUMNS, Session, StopRequested
 
 WATCHDOG_GRACE_S = 0.1  # the twin runs this long past the watchdog before judging the coils
 
@@ -54,6 +54,10 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, coils_off: dict):
         super().__init__("interrupted")
         self.coils_off = coils_off
+
+
+class Stopped(Interrupted):
+    """The run was stopped from the dashboard (``POST /stop``)."""
 
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -96,8 +100,11 @@ class _Rig:
             self.cal = (Calibration(um_per_px=cfg.um_per_px) if cfg.um_per_px > 0
                         else Calibration.from_objective(cfg.objective))
             self.link = Link(cfg.port, baud=cfg.baud, timeout_s=0.5)
-            self.source = VideoSource(cfg.camera, paced=True, fps_default=cfg.fps)
-            self.source.name = f"camera {cfg.camera}"
+            self.source = open_camera(cfg.camera, CameraSettings(exposure_us=cfg.camera_exposure_us,
+                                                                  gain_db=cfg.camera_gain_db,
+                                                                  roi=parse_roi(cfg.camera_roi), fps=cfg.fps))
+            report["camera"] = {"name": self.source.name, "fps": self.source.fps,
+                                "applied": getattr(self.source, "applied", {})}
             self.tracker_cfg = TrackerConfig(diameter_px=cfg.bot_diameter_um / self.cal.um_per_px)
 
     def close(self) -> None:
@@ -109,16 +116,21 @@ class _Rig:
                 pass
 
 
+def _total_frames(cfg: RunConfig):
+    """Frames a run will take at least (experiment; the returns to the start come on top)."""
+    return (cfg.idle_steps + cfg.learn_steps + 2 * cfg.trials * cfg.run_steps) if cfg.mode == "experiment" else None
+
+
 def _progress_bar(cfg: RunConfig):
     if not cfg.progress:
         return None
     from tqdm import tqdm
 
-    total = (cfg.idle_steps + cfg.learn_steps + 2 * cfg.trials * cfg.run_steps) if cfg.mode == "experiment" else None
+    total = _total_frames(cfg)
     return tqdm(total=total, desc=f"ubot run {cfg.mode}", unit="frame", leave=False, disable=None)  # terminals only
 
 
-def _drive(cfg: RunConfig, rig: _Rig, view, out: Path, log_path: Path, report: dict, say) -> None:
+def _drive(cfg: RunConfig, rig: _Rig, view, dash, out: Path, log_path: Path, report: dict, say) -> None:
     """Firmware limits, then the program on the loop, one logged row per frame."""
     report["firmware"] = rig.link.wait_ready(3.0)
     rig.link.set_limits(duty_limit=0.95, watchdog_ms=cfg.watchdog_ms, f_max_hz=F_LIMIT_HZ)
@@ -143,9 +155,11 @@ def _drive(cfg: RunConfig, rig: _Rig, view, out: Path, log_path: Path, report: d
     with runlog.RunLogAppender(log_path, extra=columns) as log:
         session = rig.session = Session(rig.source, Tracker(rig.tracker_cfg), rig.cal, commander, log,
                                         cfg.gamma_rad, cfg.lost_frames_max, on_frame=on_frame, view=view,
-                                        a0_um=RigParams.nominal().a0_um, lost_total_max=cfg.lost_total_max)
-        if view is not None:
-            view.cal = rig.cal
+                                        a0_um=RigParams.nominal().a0_um, lost_total_max=cfg.lost_total_max,
+                                        dashboard=dash, stop=dash.stop_requested if dash is not None else None)
+        for shown in (view, dash):
+            if shown is not None:
+                shown.cal = rig.cal
         # Everything set up so far lives for the whole run: keep it out of the
         # collector's full passes, which otherwise show as latency spikes.
         gc.collect()
@@ -204,11 +218,13 @@ def run(cfg: RunConfig, say=print) -> dict:
     signal.signal(signal.SIGTERM, _term)
     signal.signal(signal.SIGHUP, _term)
     t_wall0 = time.perf_counter()
+    dash = None
     try:
         view = _open_view() if cfg.view else None  # before anything starts: a headless OpenCV refuses
+        dash = _open_dashboard(cfg, say)
         rig.open(cfg, report)
-        _drive(cfg, rig, view, out, log_path, report, say)
-    except (KeyboardInterrupt, Terminated) as exc:
+        _drive(cfg, rig, view, dash, out, log_path, report, say)
+    except (KeyboardInterrupt, Terminated, StopRequested) as exc:
         error = exc
     except Exception as exc:  # every failure still ends with the coils off, below
         error = exc
@@ -224,16 +240,44 @@ def run(cfg: RunConfig, say=print) -> dict:
         for sig, handler in old_handlers.items():
             signal.signal(sig, handler)
         gc.unfreeze()
+    if isinstance(error, StopRequested):
+        off_at = report["coils_off"].pop("host_off_perf_s", None)
+        report["stopped"] = {"by": "user", "via": "dashboard", "coils_off_by": report["coils_off"].get("by"),
+                             # the POST to the firmware's acknowledgement of OFF (None: the watchdog did it)
+                             "request_to_coils_off_s": off_at - dash.stop_requested_at if off_at else None,
+                             "request_to_teardown_done_s": time.perf_counter() - dash.stop_requested_at}
+        off_s, asked_s = report["coils_off"].get("off_at_s"), dash.stop_requested_frame_s
+        if off_s is not None and asked_s is not None:  # the twin: on its own clock, which load does not stretch
+            report["stopped"]["request_to_coils_off_frame_clock_s"] = off_s - asked_s
+    if dash is not None:
+        dash.finish("stopped" if isinstance(error, StopRequested) else ("failed" if error else "finished"))
+        dash.close()
+    report.get("coils_off", {}).pop("host_off_perf_s", None)
     report["wall_s"] = time.perf_counter() - t_wall0
     _results(cfg, log_path, rig.session, rig.link, report)
     if error is not None:
         report["error"] = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
     atomic_write_text(out / "report.json", json.dumps(report, indent=2, default=_json_default) + "\n")
+    if isinstance(error, StopRequested):
+        raise Stopped(report["coils_off"])
     if isinstance(error, (KeyboardInterrupt, Terminated)):
         raise Interrupted(report["coils_off"])
     if error is not None:
         raise RunError(_one_line(error, report)) from error
     return report
+
+
+def _open_dashboard(cfg: RunConfig, say):
+    if not cfg.dashboard:
+        return None
+    from .dashboard import Dashboard, DashboardError
+
+    try:
+        dash = Dashboard(cfg.dashboard, remote=cfg.dashboard_remote, total_frames=_total_frames(cfg), mode=cfg.mode)
+    except DashboardError as exc:
+        raise RunError(str(exc)) from exc
+    say(f"dashboard: {dash.url}" + (" (beyond loopback: requests need this token)" if dash.token else ""))
+    return dash
 
 
 def _open_view():
@@ -271,6 +315,7 @@ def _coils_off(link, world, cfg: RunConfig) -> dict:
         try:
             link.off()
             res["by"] = "host"
+            res["host_off_perf_s"] = time.perf_counter()  # when the firmware acknowledged OFF
         except Exception as exc:  # noqa: BLE001 - whatever broke, the watchdog is the fallback
             res["host_error"] = f"{type(exc).__name__}: {exc}"
         finally:

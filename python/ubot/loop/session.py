@@ -5,7 +5,8 @@ frame's row to the run log (flushed at once, fsync'd at least every second) and 
 the next frame.  Latency, per frame, is from the moment the frame reached the host
 (``capture``) to the moment its command was written to the serial port (``sent``): it
 covers tracking, the link check, the controller and the write, and is logged as
-``latency_ms``; ``t_host_s`` is the host's clock (Unix time, s) at capture.
+``latency_ms``; ``t_host_s`` is the host's clock (Unix time, s) at capture, ``t_camera_s`` the camera's own
+timestamp of the frame (s) and ``camera_frame`` its frame counter (-1 where the source has none).
 
 A frame in which the tracker does not have the bot (lost, or a jump its gate refused)
 sends no command computed from a position: the coils go off (``OFF``) until the bot is
@@ -32,10 +33,14 @@ class TrackingLost(RuntimeError):
     """The tracker has not seen the bot for too many frames."""
 
 
+class StopRequested(Exception):
+    """The user asked the run to stop (the dashboard's Stop button)."""
+
+
 class Session:
     def __init__(self, source, tracker: Tracker, calibration: Calibration, commander: Commander,
                  log: runlog.RunLogAppender, gamma_rad: float, lost_frames_max: int, on_frame=None, view=None,
-                 a0_um: float = 0.0, lost_total_max: int = -1):
+                 a0_um: float = 0.0, lost_total_max: int = -1, dashboard=None, stop=None):
         self.source = source
         self.tracker = tracker
         self.calibration = calibration
@@ -45,6 +50,8 @@ class Session:
         self.lost_frames_max = int(lost_frames_max)
         self.on_frame = on_frame  # called with each new frame (fault injection, progress)
         self.view = view
+        self.dashboard = dashboard  # ubot.loop.dashboard.Dashboard: shown every frame
+        self.stop = stop  # a threading.Event: set, the run ends at the next frame
         self.has_truth = "x_true" in log.columns
         self.latency_ms: list[float] = []
         self.lost_frames = 0
@@ -69,6 +76,7 @@ class Session:
         and a ``lost`` row is logged."""
         missed = 0
         while True:
+            self._check_stop()
             frame = self.source.next()
             self.t_capture = time.perf_counter()
             self.t_host = time.time()
@@ -98,13 +106,19 @@ class Session:
         row = {"t": frame.t_s, "x": self.position_um[0], "y": self.position_um[1], "alpha": 0.0, "f": 0.0,
                "gamma": self.gamma_rad, "phase": "lost", "latency_ms": 1e3 * (time.perf_counter() - self.t_capture),
                "t_host_s": self.t_host, "trial": -1, "vx_des": 0.0, "vy_des": 0.0, "x_ref": 0.0, "y_ref": 0.0,
-               "tracked": 0.0, "track_status": float(self.tracker.status()[0])}
+               "tracked": 0.0, "track_status": float(self.tracker.status()[0]), "t_camera_s": _camera_time(frame),
+               "camera_frame": _camera_frame(frame)}
         if self.has_truth:
             row["x_true"], row["y_true"] = frame.truth_um
         self.log.append(**row)
 
+    def _check_stop(self) -> None:
+        if self.stop is not None and self.stop.is_set():
+            raise StopRequested("stopped by the user")
+
     def act(self, phase: str, alpha_rad: float, f_hz: float, **extra) -> None:
         """Command the frame in hand, log its row, take the next frame."""
+        self._check_stop()
         fr = self.frame
         self.commander.check(fr.t_s)
         self.commander.field(fr.t_s, alpha_rad, self.gamma_rad, f_hz)
@@ -113,7 +127,8 @@ class Session:
         latency = 1e3 * (time.perf_counter() - self.t_capture)
         row = {"t": fr.t_s, "x": self.position_um[0], "y": self.position_um[1], "alpha": alpha_rad, "f": f_hz,
                "gamma": self.gamma_rad, "phase": phase, "latency_ms": latency,
-               "t_host_s": self.t_host}
+               "t_host_s": self.t_host, "t_camera_s": _camera_time(fr),
+               "camera_frame": _camera_frame(fr)}
         row.update({"trial": -1, "vx_des": 0.0, "vy_des": 0.0, "x_ref": 0.0, "y_ref": 0.0, "tracked": 1.0,
                     "track_status": 1.0})
         row.update(extra)
@@ -123,6 +138,8 @@ class Session:
         self.latency_ms.append(latency)
         if self.view is not None:
             self.view.show(fr, self.position_um, row)
+        if self.dashboard is not None:
+            self.dashboard.show(fr, self.position_um, row)
         self.grab()
 
     def latency_summary(self, frame_budget_ms: float) -> dict:
@@ -140,5 +157,18 @@ class Session:
         }
 
 
-EXTRA_COLUMNS = ("trial", "vx_des", "vy_des", "x_ref", "y_ref", "latency_ms", "t_host_s", "tracked", "track_status")
+def _camera_time(frame) -> float:
+    """The camera's own timestamp of the frame (s); -1 where it has none (log cells are finite)."""
+    t = getattr(frame, "t_camera_s", None)
+    return -1.0 if t is None else float(t)
+
+
+def _camera_frame(frame) -> float:
+    """The camera's frame counter (a gap: a frame the loop never saw); -1 where it has none."""
+    n = getattr(frame, "camera_frame", None)
+    return -1.0 if n is None else float(n)
+
+
+EXTRA_COLUMNS = ("trial", "vx_des", "vy_des", "x_ref", "y_ref", "latency_ms", "t_host_s", "tracked", "track_status",
+                 "t_camera_s", "camera_frame")
 TRUTH_COLUMNS = ("x_true", "y_true")

@@ -18,7 +18,7 @@ class LiveView:
             cv2.namedWindow("ubot run", cv2.WINDOW_NORMAL)
         except cv2.error as exc:
             raise ViewUnavailable("--view needs OpenCV with GUI support (pip install opencv-python); "
-                                  "this build is headless") from exc
+                                  "this build is headless; --dashboard shows the run in a browser instead") from exc
         self.track, self.ref = [], []
 
     def show(self, frame, p_um, row) -> None:
