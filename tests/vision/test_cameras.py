@@ -124,3 +124,15 @@ def test_pylon_serves_a_folder_of_images_and_names_bad_features(tmp_path):
         open_camera("pylon:9999-9999")
     with pytest.raises(CameraError, match="ExposureTime .* outside the camera's range"):
         open_camera(f"pylon:{EMULATED}", CameraSettings(exposure_us=1e9))
+
+
+def test_run_settings_refuse_bad_cameras_before_anything_starts():
+    from ubot.loop.config import ConfigError, resolve
+
+    for over, needle in (({"camera": "basler:0"}, "unknown backend 'basler'"),
+                         ({"camera": "0", "camera_roi": "1,2"}, "camera_roi"),
+                         ({"camera": "0", "camera_exposure_us": -5.0}, "camera_exposure_us")):
+        with pytest.raises(ConfigError, match=needle):
+            resolve(None, {"port": "/dev/nonexistent-ubot-port", **over})
+    with pytest.raises(ConfigError, match="camera_roi"):  # the twin too: a typo is a typo
+        resolve(None, {"twin": True, "camera_roi": "0,0,0,0"})

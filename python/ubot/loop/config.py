@@ -218,6 +218,12 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
         bad("lost_total_max", "must be >= -1 (-1: no limit)")
     if cfg.feedback_gain_per_s < 0:
         bad("feedback_gain_per_s", "must be >= 0")
+    try:
+        parse_roi(cfg.camera_roi)
+    except CameraError as e:
+        raise ConfigError(f"{where}: 'camera_roi' {e}") from None
+    if cfg.camera_exposure_us < 0:
+        bad("camera_exposure_us", "must be >= 0 (0: the camera's own)")
     if cfg.dashboard:
         try:
             host, _ = parse_address(cfg.dashboard)
@@ -237,7 +243,6 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
             bad("camera", "is needed without --twin (BACKEND:ID, e.g. opencv:0 or pylon:0; `ubot cameras` lists them)")
         try:
             parse_spec(cfg.camera)
-            parse_roi(cfg.camera_roi)
         except CameraError as e:
             raise ConfigError(f"{where}: {e}") from None
     if cfg.mode == "follow" and cfg.path not in PATH_SHAPES:

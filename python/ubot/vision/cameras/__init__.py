@@ -128,6 +128,9 @@ def list_cameras():
             continue
         for ident, description in found:
             yield name, f"{name}:{ident}", description
+        if not found:
+            yield name, None, f"{name}: " + ("recordings are not listed (file:PATH)" if name == "file"
+                                             else "none found")
 
 
 __all__ = ["CameraError", "CameraSettings", "available", "backend_class", "list_cameras", "open_camera",

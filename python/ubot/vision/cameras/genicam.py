@@ -92,7 +92,12 @@ class GenicamCamera:
 
     @staticmethod
     def list():
-        return []  # needs a producer file: `ubot cameras --cti FILE` lists through it
+        try:
+            import harvesters.core  # noqa: F401
+        except ImportError:
+            raise CameraError(f"genicam: {INSTALL}") from None
+        raise CameraError("genicam: cannot look without the camera's GenTL producer: "
+                          "give it as --camera genicam:CTI_PATH")
 
     def next(self) -> Frame:
         try:
