@@ -37,13 +37,19 @@ function(ubot_tune target)
 endfunction()
 ubot_tune(ubot_core)
 
-# The controller binary speaks the firmware's protocol: it reuses the firmware's own
-# framing sources (plain C++14, no avr/ includes) and its one protocol table.
-set(UBOT_FIRMWARE_SRC ${PROJECT_SOURCE_DIR}/firmware/src)
-add_executable(ubot-controller apps/ubot_controller.cpp ${UBOT_FIRMWARE_SRC}/cobs.cpp ${UBOT_FIRMWARE_SRC}/crc16.cpp)
-target_include_directories(ubot-controller PRIVATE ${UBOT_FIRMWARE_SRC})
-target_link_libraries(ubot-controller PRIVATE ubot_core)
+# The controller binary speaks the firmware's protocol through the firmware's own wire
+# library (firmware/wire: COBS, CRC-16, frames, protocol_defs.h), the one the firmware,
+# its host tests and its fuzzer link too. --version prints the project's version.
+add_subdirectory(${PROJECT_SOURCE_DIR}/firmware/wire ${CMAKE_CURRENT_BINARY_DIR}/ubot_wire)
+add_executable(ubot-controller apps/ubot_controller.cpp apps/controller/args.cpp apps/controller/command_log.cpp
+               apps/controller/link.cpp apps/controller/reference.cpp)
+target_include_directories(ubot-controller PRIVATE apps)
+target_link_libraries(ubot-controller PRIVATE ubot_core ubot_wire)
+target_compile_options(ubot-controller PRIVATE -Wall -Wextra)
 ubot_tune(ubot-controller)
+if(PROJECT_VERSION)
+  target_compile_definitions(ubot-controller PRIVATE UBOT_VERSION="${PROJECT_VERSION}")
+endif()
 if(UBOT_BUILD_PYTHON AND DEFINED SKBUILD_SCRIPTS_DIR)
   install(TARGETS ubot-controller RUNTIME DESTINATION ${SKBUILD_SCRIPTS_DIR})
 endif()

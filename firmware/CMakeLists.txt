@@ -12,18 +12,19 @@ set(COMMON_FLAGS -mmcu=${UBOT_MCU} -DF_CPU=${UBOT_F_CPU} -Os -g -Wall -Wextra
     -ffunction-sections -fdata-sections)
 set(CXX_ONLY_FLAGS -std=gnu++14 -fno-exceptions -fno-rtti -fno-threadsafe-statics)
 
+# --- the wire library (COBS, CRC, frames, protocol_defs.h), for the AVR -----
+add_subdirectory(wire)
+target_compile_options(ubot_wire PRIVATE ${COMMON_FLAGS} -Werror ${CXX_ONLY_FLAGS})
+
 # --- firmware ---------------------------------------------------------------
-set(FW_SOURCES
-  src/app.cpp src/cobs.cpp src/command.cpp src/crc16.cpp src/frame.cpp
-  src/hal_avr.cpp src/main.cpp src/safety.cpp src/settings.cpp
-  src/sine_table.cpp src/synth.cpp src/synth_isr.S)
-add_executable(ubot_fw ${FW_SOURCES})
+include(src/sources.cmake)
+add_executable(ubot_fw ${UBOT_FW_LOGIC_SOURCES} src/hal_avr.cpp src/main.cpp src/synth_isr.S)
 target_include_directories(ubot_fw PRIVATE src)
 target_compile_options(ubot_fw PRIVATE ${COMMON_FLAGS} -Werror
   $<$<COMPILE_LANGUAGE:CXX>:${CXX_ONLY_FLAGS}>
   $<$<COMPILE_LANGUAGE:ASM>:-x assembler-with-cpp>)
 target_link_options(ubot_fw PRIVATE -mmcu=${UBOT_MCU} -Wl,--gc-sections -Wl,-Map=ubot_fw.map)
-target_link_libraries(ubot_fw PRIVATE m)
+target_link_libraries(ubot_fw PRIVATE ubot_wire m)
 
 add_custom_command(TARGET ubot_fw POST_BUILD
   COMMAND ${AVR_OBJCOPY} -O ihex -R .eeprom ubot_fw.elf ubot_fw.hex

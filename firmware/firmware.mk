@@ -3,8 +3,8 @@
 # also usable alone: make -f firmware/firmware.mk PY=.venv/bin/python firmware-test
 #
 # firmware-build  AVR firmware (.elf/.hex) and float reference via CMake + the
-#                 AVR toolchain file, host unit tests, libFuzzer target and the
-#                 simavr-based emulator, all under build/firmware/
+#                 AVR toolchain file, host unit tests and libFuzzer target via
+#                 CMake, and the simavr-based emulator, all under build/firmware/
 # firmware-test   host unit tests, fuzzer (FW_FUZZ_RUNS inputs), pytest tests/firmware
 # firmware-bench  cycle/latency/size table (bench/firmware/run_bench.py)
 # firmware-clean  remove build/firmware
@@ -24,51 +24,46 @@ FW_HOST_CC ?= gcc
 FW_FUZZ_CXX ?= clang++
 FW_FUZZ_RUNS ?= 1000000
 FW_JOBS ?= 2
+# avr-libc's headers: the emulator reads the chip's register map from them
+# (-idirafter, so the host's own headers win everywhere else).
+FW_AVR_INCLUDE ?= /usr/lib/avr/include
 
 FW_BUILD := build/firmware
-FW_SRC := firmware/src
-FW_HOST_DIR := tests/firmware/host
-FW_LOGIC := app.cpp cobs.cpp command.cpp crc16.cpp frame.cpp safety.cpp settings.cpp sine_table.cpp synth.cpp
-FW_LOGIC_SRC := $(addprefix $(FW_SRC)/,$(FW_LOGIC))
-FW_HEADERS := $(wildcard $(FW_SRC)/*.h) $(wildcard $(FW_HOST_DIR)/*.h)
-FW_HOST_FLAGS := -std=c++14 -O1 -g -Wall -Wextra -Werror -I$(FW_SRC) -I$(FW_HOST_DIR)
-
 FW_ELF := $(FW_BUILD)/avr/ubot_fw.elf
 FW_FLOAT_ELF := $(FW_BUILD)/avr/float_ref.elf
 FW_TESTS := $(FW_BUILD)/host/ubot_fw_tests
-FW_FUZZ := $(FW_BUILD)/host/ubot_fw_fuzz
+FW_FUZZ := $(FW_BUILD)/fuzz/ubot_fw_fuzz
 FW_EMU := $(FW_BUILD)/ubot_emu
+FW_EMU_SRC := $(wildcard firmware/emu/*.c)
+FW_EMU_DEPS := $(FW_EMU_SRC) $(wildcard firmware/emu/*.h) firmware/src/pins.h
 
-.PHONY: firmware-build firmware-test firmware-bench firmware-clean firmware-avr
+.PHONY: firmware-build firmware-test firmware-bench firmware-clean firmware-avr firmware-host firmware-fuzz
 
-firmware-build: firmware-avr $(FW_TESTS) $(FW_FUZZ) $(FW_EMU)
+firmware-build: firmware-avr firmware-host firmware-fuzz $(FW_EMU)
 
+# One CMake configure per build tree (the cache decides on later runs).
+# $(1) = build dir, $(2) = source dir, $(3) = extra configure arguments.
+define fw_cmake
+	@mkdir -p $(1)
+	@test -f $(1)/CMakeCache.txt || $(FW_CMAKE) -S $(2) -B $(1) $(3) > $(1)/configure.log 2>&1 || (cat $(1)/configure.log; false)
+	$(FW_CMAKE) --build $(1) -j$(FW_JOBS)
+endef
+
+# AVR firmware and the float reference (firmware/CMakeLists.txt, avr-gcc toolchain).
 firmware-avr:
-	@mkdir -p $(FW_BUILD)/avr
-	$(FW_CMAKE) -S firmware -B $(FW_BUILD)/avr -DCMAKE_TOOLCHAIN_FILE=$(abspath firmware/cmake/avr-gcc.cmake) \
-	  -DCMAKE_BUILD_TYPE=MinSizeRel > $(FW_BUILD)/avr/configure.log || (cat $(FW_BUILD)/avr/configure.log; false)
-	$(FW_CMAKE) --build $(FW_BUILD)/avr -j$(FW_JOBS)
+	$(call fw_cmake,$(FW_BUILD)/avr,firmware,-DCMAKE_TOOLCHAIN_FILE=$(abspath firmware/cmake/avr-gcc.cmake) -DCMAKE_BUILD_TYPE=MinSizeRel)
 
-$(FW_TESTS): $(FW_LOGIC_SRC) $(FW_HOST_DIR)/hal_host.cpp $(FW_HOST_DIR)/test_firmware.cpp $(FW_HEADERS)
+# Host unit tests and the libFuzzer target (tests/firmware/host/CMakeLists.txt).
+firmware-host:
+	$(call fw_cmake,$(FW_BUILD)/host,tests/firmware/host,-DCMAKE_CXX_COMPILER=$(FW_HOST_CXX))
+
+firmware-fuzz:
+	$(call fw_cmake,$(FW_BUILD)/fuzz,tests/firmware/host,-DCMAKE_CXX_COMPILER=$(FW_FUZZ_CXX) -DUBOT_FW_FUZZ=ON)
+
+$(FW_EMU): $(FW_EMU_DEPS)
 	@mkdir -p $(dir $@)
-	$(FW_HOST_CXX) $(FW_HOST_FLAGS) $(FW_LOGIC_SRC) $(FW_HOST_DIR)/hal_host.cpp $(FW_HOST_DIR)/test_firmware.cpp \
-	  -o $@ -lgtest -lgtest_main -lpthread
-
-# Coverage (and its costly compare tracing) only on the firmware logic; the
-# harness and hal_host get the sanitizers but no coverage instrumentation.
-FW_FUZZ_FLAGS := -std=c++14 -O2 -g -I$(FW_SRC) -I$(FW_HOST_DIR) -fsanitize=address,undefined -fno-sanitize-recover=undefined
-$(FW_FUZZ): $(FW_LOGIC_SRC) $(FW_HOST_DIR)/hal_host.cpp $(FW_HOST_DIR)/fuzz_frames.cpp $(FW_HEADERS)
-	@mkdir -p $(FW_BUILD)/host/fuzz-obj
-	set -e; for f in $(FW_LOGIC); do \
-	  $(FW_FUZZ_CXX) $(FW_FUZZ_FLAGS) -fsanitize=fuzzer-no-link -fno-sanitize-coverage=trace-cmp -c $(FW_SRC)/$$f -o $(FW_BUILD)/host/fuzz-obj/$$f.o; done
-	$(FW_FUZZ_CXX) $(FW_FUZZ_FLAGS) -c $(FW_HOST_DIR)/hal_host.cpp -o $(FW_BUILD)/host/fuzz-obj/hal_host.o
-	$(FW_FUZZ_CXX) $(FW_FUZZ_FLAGS) -c $(FW_HOST_DIR)/fuzz_frames.cpp -o $(FW_BUILD)/host/fuzz-obj/fuzz_frames.o
-	$(FW_FUZZ_CXX) $(FW_FUZZ_FLAGS) -fsanitize=fuzzer $(FW_BUILD)/host/fuzz-obj/*.o -o $@
-
-$(FW_EMU): firmware/emu/ubot_emu.c
-	@mkdir -p $(dir $@)
-	$(FW_HOST_CC) -std=gnu11 -O2 -Wall -Wextra -Werror -I/usr/include/simavr $< -o $@ \
-	  -lsimavr -lutil -lpthread
+	$(FW_HOST_CC) -std=gnu11 -O2 -Wall -Wextra -Werror -I/usr/include/simavr -Ifirmware/src -idirafter $(FW_AVR_INCLUDE) \
+	  $(FW_EMU_SRC) -o $@ -lsimavr -lutil -lpthread
 
 firmware-test: firmware-build
 	$(FW_TESTS) --gtest_brief=1

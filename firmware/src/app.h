@@ -1,15 +1,10 @@
-/* app.h - the main loop, host-testable: bytes in, time, safety, slew. */
+/* app.h - start-up and the main loop, host-testable (no avr/ includes). */
 #ifndef UBOT_APP_H
 #define UBOT_APP_H
-#include <stdint.h>
 
 /* Initialise all logic modules (after hal_init) and start synthesis. */
 void app_init(void);
-/* One main-loop iteration. */
+/* One main-loop pass: received bytes, clock, command watchdog, slew. */
 void app_poll(void);
-/* Milliseconds since boot, derived from the synthesis tick counter. */
-uint32_t app_now_ms(void);
-/* Apply settings to synth (defined in command.cpp). */
-void command_apply_settings(void);
 
 #endif

@@ -17,10 +17,13 @@ bool hal_coils_enabled(void);
 void hal_synth_start(void);
 /* Next received byte, or -1 when the receive buffer is empty. */
 int16_t hal_uart_read(void);
-/* Blocking write of n bytes. */
+/* Queue n bytes for sending; waits only while the transmit buffer is full. */
 void hal_uart_write(const uint8_t *data, uint8_t n);
-/* Bytes lost because the receive buffer was full (wraps). */
+/* Bytes queued by hal_uart_write that the UART has not taken yet. */
+uint8_t hal_uart_tx_pending(void);
+/* Bytes lost because the receive buffer was full (wraps), and its reset. */
 uint16_t hal_uart_overruns(void);
+void hal_uart_clear_overruns(void);
 /* Number of synthesis ticks since boot (wraps at 2^16). Call at least every
  * 25 ms (the ISR keeps only 8 bits). */
 uint16_t hal_ticks(void);

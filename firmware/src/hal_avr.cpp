@@ -17,6 +17,9 @@ static volatile uint8_t rx_buf[UBOT_RX_BUFFER_SIZE];
 static volatile uint8_t rx_head;
 static volatile uint8_t rx_tail;
 static volatile uint16_t rx_overruns;
+static volatile uint8_t tx_buf[UBOT_TX_BUFFER_SIZE];
+static volatile uint8_t tx_head; /* written by the main loop */
+static volatile uint8_t tx_tail; /* written by the UDRE interrupt */
 static uint8_t reset_flags __attribute__((section(".noinit")));
 
 /* Runs before main and before .data init: save and clear the reset cause
@@ -87,6 +90,7 @@ void hal_init(void)
   UCSR0B = (1 << RXEN0) | (1 << TXEN0) | (1 << RXCIE0);
   rx_head = rx_tail = 0;
   rx_overruns = 0;
+  tx_head = tx_tail = 0;
   GPIOR0 = 0; /* last sign per axis, owned by synth_isr.S */
   GPIOR1 = 0; /* tick counter, incremented by synth_isr.S */
   ticks_ext = 0;
@@ -128,10 +132,35 @@ int16_t hal_uart_read(void)
 void hal_uart_write(const uint8_t *data, uint8_t n)
 {
   for (uint8_t i = 0; i < n; i++) {
-    while (!(UCSR0A & (1 << UDRE0))) {
+    uint8_t h = tx_head;
+    uint8_t next = (uint8_t)((h + 1) & (UBOT_TX_BUFFER_SIZE - 1));
+    while (next == tx_tail) {
+      /* full: the UDRE interrupt makes room within a byte time */
     }
-    UDR0 = data[i];
+    tx_buf[h] = data[i];
+    tx_head = next;
+    /* Only the interrupt clears UDRIE0, and only when the buffer is empty, so
+     * setting it after the byte is in cannot lose the byte. */
+    UCSR0B |= (1 << UDRIE0);
   }
+}
+
+uint8_t hal_uart_tx_pending(void)
+{
+  return (uint8_t)((tx_head - tx_tail) & (UBOT_TX_BUFFER_SIZE - 1));
+}
+
+ISR(USART0_UDRE_vect)
+{
+  uint8_t t = tx_tail;
+  if (t == tx_head) {
+    UCSR0B &= (uint8_t)~(1 << UDRIE0);
+    return;
+  }
+  UDR0 = tx_buf[t];
+  t = (uint8_t)((t + 1) & (UBOT_TX_BUFFER_SIZE - 1));
+  tx_tail = t;
+  if (t == tx_head) UCSR0B &= (uint8_t)~(1 << UDRIE0);
 }
 
 uint16_t hal_uart_overruns(void)
@@ -140,6 +169,13 @@ uint16_t hal_uart_overruns(void)
   uint16_t v = rx_overruns;
   hal_irq_restore(s);
   return v;
+}
+
+void hal_uart_clear_overruns(void)
+{
+  uint8_t s = hal_irq_save();
+  rx_overruns = 0;
+  hal_irq_restore(s);
 }
 
 ISR(USART0_RX_vect)

@@ -1,5 +1,6 @@
 /* safety.cpp - see safety.h. */
 #include "safety.h"
+#include "config.h"
 #include "hal.h"
 #include "synth.h"
 #include "settings.h"
@@ -10,7 +11,7 @@ static struct {
   bool tripped;
   uint16_t trips;
   uint8_t reset_cause;
-  uint32_t last_frame_ms;
+  uint32_t fed_tick;
 } sf;
 
 void safety_init(uint8_t reset_cause)
@@ -19,15 +20,14 @@ void safety_init(uint8_t reset_cause)
   sf.tripped = false;
   sf.trips = 0;
   sf.reset_cause = reset_cause;
-  sf.last_frame_ms = 0;
+  sf.fed_tick = 0;
   hal_coils_enable(false);
 }
 
-void safety_frame_ok(uint32_t now_ms) { sf.last_frame_ms = now_ms; }
+void safety_feed(uint32_t tick) { sf.fed_tick = tick; }
 
-void safety_run(uint32_t now_ms)
+void safety_run(void)
 {
-  sf.last_frame_ms = now_ms;
   sf.tripped = false;
   sf.state = UBOT_STATE_RUNNING;
   hal_coils_enable(true);
@@ -40,9 +40,12 @@ void safety_off(void)
   sf.state = UBOT_STATE_OFF;
 }
 
-void safety_poll(uint32_t now_ms)
+void safety_poll(uint32_t tick)
 {
-  if (sf.state == UBOT_STATE_RUNNING && (uint32_t)(now_ms - sf.last_frame_ms) > settings.watchdog_ms) {
+  /* Off on the tick that completes watchdog_ms since the feed (plus the time
+   * from that tick to this check, a fraction of a tick in an idle loop). */
+  if (sf.state == UBOT_STATE_RUNNING &&
+      (uint32_t)(tick - sf.fed_tick) >= (uint32_t)settings.watchdog_ms * UBOT_TICKS_PER_MS) {
     safety_off();
     sf.tripped = true;
     sf.trips++;

@@ -6,14 +6,15 @@
 #include <stdbool.h>
 
 void safety_init(uint8_t reset_cause);
-/* A valid frame arrived at now_ms: feeds the command watchdog. */
-void safety_frame_ok(uint32_t now_ms);
+/* An accepted request ended at clock tick `tick` (or later): feeds the command watchdog. */
+void safety_feed(uint32_t tick);
 /* Enable the bridges (state RUNNING); the field follows synth. */
-void safety_run(uint32_t now_ms);
+void safety_run(void);
 /* Coils off now: amplitude 0, duties 0, bridges disabled, state OFF. */
 void safety_off(void);
-/* Check the command watchdog; call every main-loop iteration. */
-void safety_poll(uint32_t now_ms);
+/* Check the command watchdog at clock tick `tick`: RUNNING and watchdog_ms of
+ * ticks since the last feed turns the coils off. Every main-loop pass. */
+void safety_poll(uint32_t tick);
 uint8_t safety_state(void);
 uint8_t safety_flags(void);
 uint16_t safety_watchdog_trips(void);

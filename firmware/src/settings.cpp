@@ -81,4 +81,11 @@ bool settings_save(void)
   return ok;
 }
 
+void settings_apply(void)
+{
+  synth_set_limit(settings.duty_limit_q15);
+  synth_set_slew(settings.slew_q15_per_ms);
+  (void)synth_set_gains(settings.gain_q15, settings.polarity);
+}
+
 uint8_t settings_source(void) { return source; }

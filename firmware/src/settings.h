@@ -23,6 +23,8 @@ bool settings_valid(const settings_t *s);
 bool settings_load(void);
 /* Write the current settings to EEPROM and read them back. */
 bool settings_save(void);
+/* Hand the current limits and calibration to the synthesis. */
+void settings_apply(void);
 /* 0 = loaded from EEPROM, 1 = defaults (no valid record). */
 uint8_t settings_source(void);
 

@@ -1,15 +1,20 @@
 /* hal_host.cpp - see hal_host.h. */
 #include <string.h>
+#include "config.h"
 #include "hal.h"
 #include "hal_host.h"
 #include "pins.h"
+#include "protocol_defs.h"
 #include "synth.h"
 
 /* Fixed buffers (no allocation: keeps the fuzzer fast under ASan). */
 static uint8_t rx[1 << 16];
 static size_t rx_head, rx_tail;
+static uint16_t overruns;
 static uint8_t tx[1 << 18];
 static size_t tx_len;
+static size_t tx_pending;
+static uint32_t baud_acc; /* line bytes owed, in units of 1/UBOT_SYNTH_RATE_HZ */
 static uint8_t eeprom[4096];
 static bool eeprom_fail;
 static bool enabled;
@@ -22,7 +27,10 @@ static int16_t max_enabled;
 void hal_host_reset(bool keep_eeprom, uint8_t reset_cause)
 {
   rx_head = rx_tail = 0;
+  overruns = 0;
   tx_len = 0;
+  tx_pending = 0;
+  baud_acc = 0;
   if (!keep_eeprom) memset(eeprom, 0xFF, sizeof eeprom);
   eeprom_fail = false;
   enabled = false;
@@ -37,7 +45,10 @@ void hal_host_rx(const uint8_t *data, size_t n)
 {
   for (size_t i = 0; i < n; i++) {
     size_t h = (rx_head + 1) & (sizeof rx - 1);
-    if (h == rx_tail) return; /* full: drop, like an overrun */
+    if (h == rx_tail) {
+      overruns++;
+      continue;
+    }
     rx[rx_head] = data[i];
     rx_head = h;
   }
@@ -55,23 +66,36 @@ size_t hal_host_tx_take(uint8_t *dst, size_t max)
 size_t hal_host_tx_size(void) { return tx_len; }
 const uint8_t *hal_host_tx_data(void) { return tx; }
 
+/* One tick of line time: the UART sends UBOT_BAUD / 10 bytes per second. */
+static void line_tick(void)
+{
+  baud_acc += UBOT_BAUD / 10;
+  while (baud_acc >= UBOT_SYNTH_RATE_HZ) {
+    baud_acc -= UBOT_SYNTH_RATE_HZ;
+    if (tx_pending) tx_pending--;
+  }
+}
+
 void hal_host_ticks(uint32_t n)
 {
-  if (!started) {
-    ticks = (uint16_t)(ticks + n);
-    return;
-  }
   for (uint32_t i = 0; i < n; i++) {
-    synth_tick(axis_out);
-    for (int a = 0; a < 3; a++) {
-      int16_t m = axis_out[a] < 0 ? (int16_t)-axis_out[a] : axis_out[a];
-      if (enabled && m > max_enabled) max_enabled = m;
+    if (started) {
+      synth_tick(axis_out);
+      for (int a = 0; a < 3; a++) {
+        int16_t m = axis_out[a] < 0 ? (int16_t)-axis_out[a] : axis_out[a];
+        if (enabled && m > max_enabled) max_enabled = m;
+      }
     }
+    line_tick();
     ticks++;
   }
 }
 
-void hal_host_skip(uint32_t n) { ticks = (uint16_t)(ticks + n); }
+void hal_host_skip(uint32_t n)
+{
+  ticks = (uint16_t)(ticks + n);
+  tx_pending = 0;
+}
 int16_t hal_host_axis(uint8_t axis) { return axis_out[axis]; }
 int16_t hal_host_max_enabled(void) { return max_enabled; }
 uint8_t *hal_host_eeprom(void) { return eeprom; }
@@ -96,8 +120,13 @@ void hal_uart_write(const uint8_t *data, uint8_t n)
   size_t m = n < room ? n : room;
   memcpy(tx + tx_len, data, m);
   tx_len += m;
+  /* A full queue waits on the chip until the line has taken enough. */
+  tx_pending += n;
+  if (tx_pending > UBOT_TX_BUFFER_SIZE - 1) tx_pending = UBOT_TX_BUFFER_SIZE - 1;
 }
-uint16_t hal_uart_overruns(void) { return 0; }
+uint8_t hal_uart_tx_pending(void) { return (uint8_t)tx_pending; }
+uint16_t hal_uart_overruns(void) { return overruns; }
+void hal_uart_clear_overruns(void) { overruns = 0; }
 uint16_t hal_ticks(void) { return ticks; }
 
 int16_t hal_coil_duty_q15(uint8_t coil)

@@ -5,8 +5,9 @@
 
 /* Encode n bytes of src into dst (room for n + n/254 + 1). Returns length. */
 uint8_t cobs_encode(const uint8_t *src, uint8_t n, uint8_t *dst);
-/* Decode n bytes (without the 0x00 delimiter) of src into dst (room for n).
- * Returns the decoded length, or -1 if the input is not valid COBS. */
+/* Decode n bytes (without the 0x00 delimiter) of src into dst (room for n;
+ * dst may be src: the output never overtakes the input). Returns the decoded
+ * length, or -1 if the input is not valid COBS. */
 int16_t cobs_decode(const uint8_t *src, uint8_t n, uint8_t *dst);
 
 #endif

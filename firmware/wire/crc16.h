@@ -1,4 +1,5 @@
-/* crc16.h - CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF). */
+/* crc16.h - CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no
+ * final XOR; check value of "123456789" is 0x29B1). */
 #ifndef UBOT_CRC16_H
 #define UBOT_CRC16_H
 #include <stdint.h>
