@@ -38,9 +38,9 @@ endfunction()
 ubot_tune(ubot_core)
 
 # The controller binary speaks the firmware's protocol through the firmware's own wire
-# library (firmware/wire: COBS, CRC-16, frames, protocol_defs.h), the one the firmware,
-# its host tests and its fuzzer link too. --version prints the project's version.
-add_subdirectory(${PROJECT_SOURCE_DIR}/firmware/wire ${CMAKE_CURRENT_BINARY_DIR}/ubot_wire)
+# library (firmware/ubot_fw/src/wire: COBS, CRC-16, frames, protocol_defs.h), the one the
+# firmware, its host tests and its fuzzer link too. --version prints the project's version.
+add_subdirectory(${PROJECT_SOURCE_DIR}/firmware/ubot_fw/src/wire ${CMAKE_CURRENT_BINARY_DIR}/ubot_wire)
 add_executable(ubot-controller apps/ubot_controller.cpp apps/controller/args.cpp apps/controller/command_log.cpp
                apps/controller/link.cpp apps/controller/reference.cpp)
 target_include_directories(ubot-controller PRIVATE apps)

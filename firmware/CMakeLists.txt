@@ -13,13 +13,14 @@ set(COMMON_FLAGS -mmcu=${UBOT_MCU} -DF_CPU=${UBOT_F_CPU} -Os -g -Wall -Wextra
 set(CXX_ONLY_FLAGS -std=gnu++14 -fno-exceptions -fno-rtti -fno-threadsafe-statics)
 
 # --- the wire library (COBS, CRC, frames, protocol_defs.h), for the AVR -----
-add_subdirectory(wire)
+add_subdirectory(ubot_fw/src/wire)
 target_compile_options(ubot_wire PRIVATE ${COMMON_FLAGS} -Werror ${CXX_ONLY_FLAGS})
 
 # --- firmware ---------------------------------------------------------------
-include(src/sources.cmake)
-add_executable(ubot_fw ${UBOT_FW_LOGIC_SOURCES} src/hal_avr.cpp src/main.cpp src/synth_isr.S)
-target_include_directories(ubot_fw PRIVATE src)
+include(ubot_fw/src/sources.cmake)
+add_executable(ubot_fw ${UBOT_FW_LOGIC_SOURCES} ${UBOT_FW_SRC_DIR}/hal_avr.cpp ${UBOT_FW_SRC_DIR}/main.cpp
+               ${UBOT_FW_SRC_DIR}/synth_isr.S)
+target_include_directories(ubot_fw PRIVATE ${UBOT_FW_SRC_DIR})
 target_compile_options(ubot_fw PRIVATE ${COMMON_FLAGS} -Werror
   $<$<COMPILE_LANGUAGE:CXX>:${CXX_ONLY_FLAGS}>
   $<$<COMPILE_LANGUAGE:ASM>:-x assembler-with-cpp>)

@@ -8,6 +8,7 @@
 # firmware-test   host unit tests, fuzzer (FW_FUZZ_RUNS inputs), pytest tests/firmware
 # firmware-bench  cycle/latency/size table (bench/firmware/run_bench.py)
 # firmware-clean  remove build/firmware
+# flash           PORT=/dev/ttyACM0: write the built .hex with avrdude (DRY_RUN=1: print only)
 #
 # Needs (Debian): gcc-avr avr-libc arduino-core-avr simavr libsimavr-dev clang
 # libclang-rt-14-dev libgtest-dev cmake make g++.
@@ -35,11 +36,13 @@ FW_TESTS := $(FW_BUILD)/host/ubot_fw_tests
 FW_FUZZ := $(FW_BUILD)/fuzz/ubot_fw_fuzz
 FW_EMU := $(FW_BUILD)/ubot_emu
 FW_EMU_SRC := $(wildcard firmware/emu/*.c)
-FW_EMU_DEPS := $(FW_EMU_SRC) $(wildcard firmware/emu/*.h) firmware/src/pins.h
+FW_SRC := firmware/ubot_fw/src
+FW_EMU_DEPS := $(FW_EMU_SRC) $(wildcard firmware/emu/*.h) $(FW_SRC)/pins.h
 
-.PHONY: firmware-build firmware-test firmware-bench firmware-clean firmware-avr firmware-host firmware-fuzz
+.PHONY: firmware-build firmware-test firmware-bench firmware-clean firmware-avr firmware-host firmware-fuzz \
+        firmware-sketch flash
 
-firmware-build: firmware-avr firmware-host firmware-fuzz $(FW_EMU)
+firmware-build: firmware-avr firmware-sketch firmware-host firmware-fuzz $(FW_EMU)
 
 # One CMake configure per build tree (the cache decides on later runs).
 # $(1) = build dir, $(2) = source dir, $(3) = extra configure arguments.
@@ -53,6 +56,16 @@ endef
 firmware-avr:
 	$(call fw_cmake,$(FW_BUILD)/avr,firmware,-DCMAKE_TOOLCHAIN_FILE=$(abspath firmware/cmake/avr-gcc.cmake) -DCMAKE_BUILD_TYPE=MinSizeRel)
 
+# The Arduino sketch firmware/ubot_fw built the way the Arduino IDE 2 builds it (the
+# recipes of Debian's Arduino AVR core; arduino-cli is not used): build/firmware/sketch.
+# The core needs DECIMAL_DIG, which Debian's gcc-avr 5.4 lacks in C++ (the IDE's 7.3 has it).
+FW_ARDUINO_AVR ?= /usr/share/arduino/hardware/arduino/avr
+firmware-sketch:
+	@python3 firmware/tools/arduino_build.py firmware/ubot_fw $(FW_BUILD)/sketch --hardware $(FW_ARDUINO_AVR) \
+	  --build-property compiler.cpp.extra_flags=-DDECIMAL_DIG=__DECIMAL_DIG__ > $(FW_BUILD)/sketch.log 2>&1 \
+	  || (cat $(FW_BUILD)/sketch.log; false)
+	@grep -E "^Sketch uses|^Global variables" $(FW_BUILD)/sketch.log
+
 # Host unit tests and the libFuzzer target (tests/firmware/host/CMakeLists.txt).
 firmware-host:
 	$(call fw_cmake,$(FW_BUILD)/host,tests/firmware/host,-DCMAKE_CXX_COMPILER=$(FW_HOST_CXX))
@@ -62,7 +75,7 @@ firmware-fuzz:
 
 $(FW_EMU): $(FW_EMU_DEPS)
 	@mkdir -p $(dir $@)
-	$(FW_HOST_CC) -std=gnu11 -O2 -Wall -Wextra -Werror -I/usr/include/simavr -Ifirmware/src -idirafter $(FW_AVR_INCLUDE) \
+	$(FW_HOST_CC) -std=gnu11 -O2 -Wall -Wextra -Werror -I/usr/include/simavr -I$(FW_SRC) -idirafter $(FW_AVR_INCLUDE) \
 	  $(FW_EMU_SRC) -o $@ -lsimavr -lutil -lpthread
 
 firmware-test: firmware-build
@@ -79,6 +92,22 @@ firmware-bench: firmware-build
 
 firmware-clean:
 	rm -rf $(FW_BUILD)
+
+# Flash the built firmware over the Mega's USB port with avrdude (the bootloader's
+# protocol and speed, as the Arduino IDE uploads it):  make flash PORT=/dev/ttyACM0
+# DRY_RUN=1 only prints the command; FLASH_HEX picks another image (e.g. the sketch build,
+# $(FW_BUILD)/sketch/ubot_fw.ino.hex).
+AVRDUDE ?= avrdude
+FLASH_HEX ?= $(FW_BUILD)/avr/ubot_fw.hex
+FLASH_CMD = $(AVRDUDE) -p atmega2560 -c wiring -P $(PORT) -b 115200 -D -U flash:w:$(FLASH_HEX):i
+flash:
+	@if [ -z "$(PORT)" ]; then echo "make flash: error: give the serial port, e.g. make flash PORT=/dev/ttyACM0" >&2; exit 2; fi
+	@if [ -z "$(DRY_RUN)" ]; then $(MAKE) --no-print-directory -f $(firstword $(MAKEFILE_LIST)) firmware-avr >/dev/null; fi
+	@echo "$(FLASH_CMD)"
+	@if [ -n "$(DRY_RUN)" ]; then exit 0; fi; \
+	if ! command -v $(AVRDUDE) >/dev/null 2>&1; then \
+	  echo "make flash: error: $(AVRDUDE) not found (Debian: apt-get install avrdude); run the command above" >&2; exit 2; fi; \
+	$(FLASH_CMD)
 
 ifneq ($(words $(MAKEFILE_LIST)),1)
 .DEFAULT_GOAL := $(FW_SAVED_DEFAULT_GOAL)

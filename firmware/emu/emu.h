@@ -2,7 +2,7 @@
  * emu.h - ubot_emu: the real ubot firmware .elf on libsimavr (ATmega2560).
  * Shared state and the interface between its modules:
  *   main.c      options, set-up, the run loop (time, lockstep, resets)
- *   pins.c      the coil channel map (channels.h), from firmware/src/pins.h + avr-libc
+ *   pins.c      the coil channel map (channels.h), from firmware/ubot_fw/src/pins.h + avr-libc
  *   coils.c     coil outputs decoded from the timer and port registers
  *   bridge.c    UART0 <-> pty (and the unplugged line)
  *   probes.c    interrupt timing, latency, trace and drive stream recording

@@ -1,6 +1,6 @@
 /*
  * pins.c - the coil channel map of the emulator, taken from the firmware's own
- * pin map (firmware/src/pins.h) and avr-libc's register map of the chip
+ * pin map (firmware/ubot_fw/src/pins.h) and avr-libc's register map of the chip
  * (<avr/iom2560.h>, found through -idirafter so that the host's libc headers
  * win). This file includes no simavr header: avr-libc's register macros stay
  * out of the rest of the emulator.

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Generate python/ubot/firmware/protocol_defs.py from firmware/wire/protocol_defs.h.
+"""Generate python/ubot/firmware/protocol_defs.py from firmware/ubot_fw/src/wire/protocol_defs.h.
 
     python3 firmware/tools/gen_protocol_py.py [--check] [HEADER [OUT]]
 
@@ -26,7 +26,7 @@ import textwrap
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-HEADER = REPO / "firmware" / "wire" / "protocol_defs.h"
+HEADER = REPO / "firmware" / "ubot_fw" / "src" / "wire" / "protocol_defs.h"
 OUT = REPO / "python" / "ubot" / "firmware" / "protocol_defs.py"
 
 # table macro -> (Python name, column names); the first column is the entry's name.

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Regenerate firmware/src/sine_table.cpp (run from the repo root).
+"""Regenerate firmware/ubot_fw/src/sine_table.cpp (run from the repo root).
 
 Entry i holds round(32767 * sin(2*pi*(i + 0.5) / N)) in Q15: centred on its
 phase interval so that truncating the phase accumulator is unbiased.
@@ -30,7 +30,7 @@ const int16_t sine_table[UBOT_SINE_TABLE_ENTRIES] HAL_PROGMEM = {
 def main() -> int:
     vals = [round(32767 * math.sin(2 * math.pi * (i + 0.5) / N)) for i in range(ENTRIES)]
     rows = ["  " + ", ".join("%d" % v for v in vals[k:k + 12]) + "," for k in range(0, ENTRIES, 12)]
-    out = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else "firmware/src/sine_table.cpp")
+    out = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else "firmware/ubot_fw/src/sine_table.cpp")
     out.write_text(HEADER % (N, "\n".join(rows)))
     return 0
 

@@ -6,7 +6,7 @@
  * eq. 1 with float sin/cos (six calls: wt, alpha, gamma), and write each coil with analogWrite() on the
  * active side and digitalWrite(LOW) on the other. Pin PB0 (D53) is high
  * during one update so the emulator can time it (ubot_emu --probe B0).
- * Same coil pins as firmware/src/pins.h.
+ * Same coil pins as firmware/ubot_fw/src/pins.h.
  */
 #include <Arduino.h>
 #include <math.h>

@@ -1,5 +1,5 @@
 // ubot-controller: where the commands go. The firmware link speaks the protocol of
-// docs/protocol.md through the ubot_wire library (firmware/wire): one request, one
+// docs/protocol.md through the ubot_wire library (firmware/ubot_fw/src/wire): one request, one
 // reply, retries on damaged frames and timeouts, replies to other seqs ignored.
 #pragma once
 

@@ -81,7 +81,7 @@ static void advance(uint8_t b)
   }
 }
 
-/* ---- the harness's own view of the wire (independent of firmware/wire) ---- */
+/* ---- the harness's own view of the wire (independent of the wire library) ---- */
 
 /* CRC-16/CCITT-FALSE, table-driven and uninstrumented, so that the fuzzer
  * spends its time in the firmware, not in checking it. */

@@ -1,4 +1,4 @@
-/* test_wire.cpp - the wire library (firmware/wire): CRC-16, COBS, frames. */
+/* test_wire.cpp - the wire library (firmware/ubot_fw/src/wire): CRC-16, COBS, frames. */
 #include <gtest/gtest.h>
 #include <string.h>
 #include <random>

@@ -6,9 +6,9 @@
 #include "command.h"
 #include "config.h"
 #include "errors.h"
-#include "frame.h"
+#include "wire/frame.h"
 #include "hal.h"
-#include "protocol_defs.h"
+#include "wire/protocol_defs.h"
 #include "report.h"
 #include "safety.h"
 

@@ -1,8 +1,8 @@
 /* command.cpp - see command.h and docs/protocol.md ("Requests"). */
 #include "command.h"
-#include "bytes.h"
+#include "wire/bytes.h"
 #include "errors.h"
-#include "protocol_defs.h"
+#include "wire/protocol_defs.h"
 #include "safety.h"
 #include "settings.h"
 #include "synth.h"

@@ -9,7 +9,7 @@
 #include "config.h"
 #include "hal.h"
 #include "pins.h"
-#include "protocol_defs.h"
+#include "wire/protocol_defs.h"
 
 static uint16_t ticks_ext;
 static uint8_t ticks_last;
@@ -76,6 +76,10 @@ void hal_init(void)
   HAL_TIMER_START(3);
   HAL_TIMER_START(4);
   HAL_TIMER_START(5);
+  /* Timer 0 is not used. Built as an Arduino sketch, the core's init() has
+   * started its millis() overflow interrupt before setup(): stop it, so that
+   * the same three interrupts run in both builds (synthesis, UART RX and TX). */
+  TIMSK0 = 0;
   /* Synthesis tick: timer 2 CTC, clk/8; interrupt enabled by hal_synth_start. */
   TCCR2A = (1 << WGM21);
   TCCR2B = 0;

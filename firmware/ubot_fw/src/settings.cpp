@@ -4,9 +4,9 @@
 #include <string.h>
 #include "settings.h"
 #include "config.h"
-#include "crc16.h"
+#include "wire/crc16.h"
 #include "hal.h"
-#include "protocol_defs.h"
+#include "wire/protocol_defs.h"
 #include "synth.h"
 
 settings_t settings;

@@ -7,7 +7,7 @@
 #include <stddef.h>
 #include "config.h"
 #include "pins.h"
-#include "protocol_defs.h"
+#include "wire/protocol_defs.h"
 #include "synth.h"
 #include "settings.h"
 

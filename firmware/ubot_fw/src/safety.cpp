@@ -4,7 +4,7 @@
 #include "hal.h"
 #include "synth.h"
 #include "settings.h"
-#include "protocol_defs.h"
+#include "wire/protocol_defs.h"
 
 static struct {
   uint8_t state;

@@ -2,7 +2,7 @@
 #include <math.h>
 #include "synth.h"
 #include "hal.h"
-#include "protocol_defs.h"
+#include "wire/protocol_defs.h"
 #include "hal_pgm.h"
 
 extern "C" {

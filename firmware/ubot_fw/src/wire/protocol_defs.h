@@ -11,7 +11,7 @@
  * the ubot_wire library. docs/protocol.md explains every entry.
  *
  * Layout strings are Python struct formats (little endian, '<'); the C side
- * only uses the byte sizes, which are checked in firmware/src/static_checks.h.
+ * only uses the byte sizes, which are checked in static_checks.h.
  * Keep the X-macro lines one per entry and every value a plain integer or an
  * expression of earlier UBOT_ names: the generator parses them.
  */

@@ -1,7 +1,8 @@
-# The firmware's logic modules: plain C++14 with no avr/ includes, built for the
+# The firmware's logic modules: plain C++ with no avr/ includes, built for the
 # AVR (firmware/CMakeLists.txt, with hal_avr.cpp, synth_isr.S and main.cpp) and
 # for the host (tests/firmware/host/CMakeLists.txt, with hal_host.cpp). The wire
-# format is the separate ubot_wire library (firmware/wire).
+# format is the separate ubot_wire library (wire/). The Arduino IDE compiles the
+# same files: everything in the sketch folder's src/.
 set(UBOT_FW_SRC_DIR ${CMAKE_CURRENT_LIST_DIR})
 set(UBOT_FW_LOGIC_SOURCES
   ${UBOT_FW_SRC_DIR}/app.cpp

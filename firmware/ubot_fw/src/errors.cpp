@@ -1,7 +1,7 @@
 /* errors.cpp - see errors.h. */
 #include "errors.h"
 #include "hal.h"
-#include "protocol_defs.h"
+#include "wire/protocol_defs.h"
 
 static errors_t counts;
 
