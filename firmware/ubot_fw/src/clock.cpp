@@ -12,8 +12,8 @@ static uint32_t now_ms;
 void clock_init(void)
 {
   hal_last = hal_ticks();
-  ticks = 0;
-  poll_ticks = 0;
+  ticks = hal_last; /* the low bits stay those of hal_ticks() (arrival stamps) */
+  poll_ticks = ticks;
   tick_rem = 0;
   now_ms = 0;
 }

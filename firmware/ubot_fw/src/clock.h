@@ -6,7 +6,8 @@
 #include <stdint.h>
 
 void clock_init(void);
-/* Ticks since boot, now. Call at least every 6.5 s (the HAL count is 16 bits). */
+/* Ticks since boot, now; its low 16 bits are hal_ticks(). Call at least every
+ * 6.5 s (the HAL count is 16 bits). */
 uint32_t clock_ticks(void);
 /* Advance the millisecond count; returns the whole milliseconds elapsed since
  * the last call. Once per main-loop pass. */

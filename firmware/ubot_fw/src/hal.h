@@ -15,8 +15,9 @@ void hal_coils_enable(bool on);
 bool hal_coils_enabled(void);
 /* Start the synthesis interrupt (after the logic has initialised). */
 void hal_synth_start(void);
-/* Next received byte, or -1 when the receive buffer is empty. */
-int16_t hal_uart_read(void);
+/* Next received byte, or -1 when the receive buffer is empty; *tick = the low
+ * 8 bits of hal_ticks() when the byte arrived (its receive interrupt). */
+int16_t hal_uart_read(uint8_t *tick);
 /* Queue n bytes for sending; waits only while the transmit buffer is full. */
 void hal_uart_write(const uint8_t *data, uint8_t n);
 /* Bytes queued by hal_uart_write that the UART has not taken yet. */

@@ -14,6 +14,7 @@
 static uint16_t ticks_ext;
 static uint8_t ticks_last;
 static volatile uint8_t rx_buf[UBOT_RX_BUFFER_SIZE];
+static volatile uint8_t rx_tick[UBOT_RX_BUFFER_SIZE]; /* GPIOR1 at arrival */
 static volatile uint8_t rx_head;
 static volatile uint8_t rx_tail;
 static volatile uint16_t rx_overruns;
@@ -124,11 +125,12 @@ void hal_coils_enable(bool on)
 
 bool hal_coils_enabled(void) { return (UBOT_EN_R_PORT & UBOT_EN_MASK) != 0; }
 
-int16_t hal_uart_read(void)
+int16_t hal_uart_read(uint8_t *tick)
 {
   uint8_t t = rx_tail;
   if (t == rx_head) return -1;
   uint8_t b = rx_buf[t];
+  *tick = rx_tick[t];
   rx_tail = (uint8_t)((t + 1) & (UBOT_RX_BUFFER_SIZE - 1));
   return b;
 }
@@ -192,6 +194,7 @@ ISR(USART0_RX_vect)
     rx_overruns++;
   } else {
     rx_buf[rx_head] = b;
+    rx_tick[rx_head] = GPIOR1;
     rx_head = h;
   }
 }

@@ -42,8 +42,9 @@ void safety_off(void)
 
 void safety_poll(uint32_t tick)
 {
-  /* Off on the tick that completes watchdog_ms since the feed (plus the time
-   * from that tick to this check, a fraction of a tick in an idle loop). */
+  /* Off on the tick that completes watchdog_ms since the request's arrival
+   * tick (plus the time from that tick to this check, a fraction of a tick
+   * in an idle loop): between watchdog_ms - 1 tick and watchdog_ms after it. */
   if (sf.state == UBOT_STATE_RUNNING &&
       (uint32_t)(tick - sf.fed_tick) >= (uint32_t)settings.watchdog_ms * UBOT_TICKS_PER_MS) {
     safety_off();

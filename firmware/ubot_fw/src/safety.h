@@ -6,7 +6,7 @@
 #include <stdbool.h>
 
 void safety_init(uint8_t reset_cause);
-/* An accepted request ended at clock tick `tick` (or later): feeds the command watchdog. */
+/* An accepted request's last byte arrived at clock tick `tick`: feeds the command watchdog. */
 void safety_feed(uint32_t tick);
 /* Enable the bridges (state RUNNING); the field follows synth. */
 void safety_run(void);

@@ -9,6 +9,7 @@
 
 /* Fixed buffers (no allocation: keeps the fuzzer fast under ASan). */
 static uint8_t rx[1 << 16];
+static uint8_t rx_tick[1 << 16];
 static size_t rx_head, rx_tail;
 static uint16_t overruns;
 static uint8_t tx[1 << 18];
@@ -50,6 +51,7 @@ void hal_host_rx(const uint8_t *data, size_t n)
       continue;
     }
     rx[rx_head] = data[i];
+    rx_tick[rx_head] = (uint8_t)ticks;
     rx_head = h;
   }
 }
@@ -106,10 +108,11 @@ void hal_coils_enable(bool on) { enabled = on; }
 bool hal_coils_enabled(void) { return enabled; }
 void hal_synth_start(void) { started = true; }
 
-int16_t hal_uart_read(void)
+int16_t hal_uart_read(uint8_t *tick)
 {
   if (rx_head == rx_tail) return -1;
   uint8_t b = rx[rx_tail];
+  *tick = rx_tick[rx_tail];
   rx_tail = (rx_tail + 1) & (sizeof rx - 1);
   return b;
 }

@@ -8,7 +8,8 @@
 
 /* Reset the fake hardware (EEPROM erased to 0xFF unless keep_eeprom). */
 void hal_host_reset(bool keep_eeprom, uint8_t reset_cause);
-/* Bytes arriving at the UART receiver. The receive buffer holds 64 KiB (tests
+/* Bytes arriving at the UART receiver now (stamped with the current tick).
+ * The receive buffer holds 64 KiB (tests
  * may hand over whole streams at once); bytes that find it full are lost and
  * counted as overruns, as on the chip. */
 void hal_host_rx(const uint8_t *data, size_t n);

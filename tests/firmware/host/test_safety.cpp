@@ -114,23 +114,28 @@ TEST(Safety, PingIsAHeartbeat)
   EXPECT_EQ(safety_watchdog_trips(), 0);
 }
 
-/* issue 13, item 11: the coils go off no later than watchdog_ms after the
- * request arrived, and at most two ticks earlier (was: 501 ms and more). The
- * request arrives just after the tick count that reads it here. */
+/* issue 13, item 11: the coils go off watchdog_ms after the request arrived,
+ * on the tick (was: 501 ms and more), also when the main loop reads it late. */
 TEST(Safety, WatchdogTripsOnTheTickOfItsDeadline)
 {
   const uint16_t wd_ms[] = {20, 500, 1234};
   for (uint16_t wd : wd_ms) {
     Device d;
     ASSERT_TRUE(is_ack(d.set_limits(UBOT_DUTY_LIMIT_DEFAULT_Q15, wd, 1000, 50000, 0)));
-    d.run_ticks(3); /* request between ticks */
-    std::vector<uint8_t> f = wire_frame(UBOT_MSG_SET_FIELD, 7, Device::field_payload(0.2, 0.1, 5.0, 0.5));
-    d.send_now(f); /* read now */
-    ASSERT_TRUE(hal_coils_enabled());
+    d.run_ticks(3);
     const uint32_t w = (uint32_t)wd * UBOT_TICKS_PER_MS;
-    d.run_ticks(w - 2);
-    EXPECT_TRUE(hal_coils_enabled()) << wd;
-    d.run_ticks(1);
-    EXPECT_FALSE(hal_coils_enabled()) << wd;
+    for (uint32_t late : {0u, 7u, 300u}) { /* ticks between arrival and the main loop reading it */
+      if (late + 1 >= w) continue;
+      std::vector<uint8_t> f = wire_frame(UBOT_MSG_SET_FIELD, 7, Device::field_payload(0.2, 0.1, 5.0, 0.5));
+      hal_host_rx(f.data(), f.size()); /* arrives now */
+      hal_host_ticks(late);
+      app_poll();
+      ASSERT_TRUE(hal_coils_enabled());
+      d.run_ticks(w - late - 1);
+      EXPECT_TRUE(hal_coils_enabled()) << wd << " " << late;
+      d.run_ticks(1);
+      EXPECT_FALSE(hal_coils_enabled()) << wd << " " << late;
+      d.replies();
+    }
   }
 }
