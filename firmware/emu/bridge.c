@@ -89,6 +89,7 @@ static void out_notify(avr_irq_t *irq, uint32_t value, void *param)
     out_len = sizeof out_buf / 2;
   }
   out_buf[out_len++] = (uint8_t)value;
+  probes_uart_out();
 }
 
 static void in_notify(avr_irq_t *irq, uint32_t value, void *param)

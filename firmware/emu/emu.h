@@ -45,7 +45,8 @@ typedef struct {
 } emu_stat_t;
 typedef struct {
   emu_stat_t isr, probe;
-  uint64_t since, rx_bytes, last_rx_cycle, last_rx_isr_cycle, coils_on_cycle, coils_off_cycle, resets;
+  uint64_t since, rx_bytes, tx_bytes, last_rx_cycle, last_rx_isr_cycle, last_tx_cycle, coils_on_cycle,
+      coils_off_cycle, resets;
   double max_channel_duty, max_abs_drive;
   int isr_running;
 } emu_probes_t;
@@ -54,6 +55,7 @@ void probes_attach(int isr_vector, int rx_vector, char probe_port, int probe_bit
 void probes_reset_stats(void);
 uint64_t probes_median(const emu_stat_t *s);
 void probes_uart_byte(uint8_t b); /* a byte went into UART0 */
+void probes_uart_out(void);       /* a byte came out of UART0 */
 /* latency_arm, trace N K [ADDR LEN], stream K: 0 on success. */
 void probes_latency_arm(void);
 int probes_trace_start(int n, int k, unsigned addr, unsigned len);

@@ -165,6 +165,12 @@ void probes_uart_byte(uint8_t b)
   }
 }
 
+void probes_uart_out(void)
+{
+  probes.tx_bytes++;
+  probes.last_tx_cycle = avr->cycle;
+}
+
 static void rx_vector_notify(avr_irq_t *irq, uint32_t value, void *param)
 {
   (void)irq; (void)param;

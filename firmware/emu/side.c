@@ -72,11 +72,12 @@ static void cmd_stats(void)
   print_stat("probe", &probes.probe);
   fprintf(emu_side,
           ", \"isr_cpu\": %.6f, \"max_channel_duty\": %.6f, \"max_abs_drive\": %.6f, \"rx_bytes\": %llu, "
-          "\"last_rx_cycle\": %llu, \"last_rx_isr_cycle\": %llu, \"coils_on_cycle\": %llu, \"coils_off_cycle\": %llu, "
-          "\"resets\": %llu, \"hang_active\": %s}\n",
+          "\"tx_bytes\": %llu, \"last_rx_cycle\": %llu, \"last_rx_isr_cycle\": %llu, \"last_tx_cycle\": %llu, "
+          "\"coils_on_cycle\": %llu, \"coils_off_cycle\": %llu, \"resets\": %llu, \"hang_active\": %s}\n",
           elapsed ? (double)probes.isr.sum / (double)elapsed : 0.0, probes.max_channel_duty, probes.max_abs_drive,
-          (unsigned long long)probes.rx_bytes, (unsigned long long)probes.last_rx_cycle,
-          (unsigned long long)probes.last_rx_isr_cycle, (unsigned long long)probes.coils_on_cycle,
+          (unsigned long long)probes.rx_bytes, (unsigned long long)probes.tx_bytes,
+          (unsigned long long)probes.last_rx_cycle, (unsigned long long)probes.last_rx_isr_cycle,
+          (unsigned long long)probes.last_tx_cycle, (unsigned long long)probes.coils_on_cycle,
           (unsigned long long)probes.coils_off_cycle, (unsigned long long)probes.resets,
           side_hang_active ? "true" : "false");
 }
