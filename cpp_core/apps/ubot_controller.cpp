@@ -68,6 +68,7 @@ std::string show(double v) {
 int run(const ctl::Args& a) {
   // Everything that can be refused is checked before anything is written or sent.
   if (!a.to_stdout && !a.bench) ctl::check_port(a.port);
+  if (!a.bench) ctl::CommandLog::check(a.log, a.force);
   ubot::MismatchModel model = ubot::load_model_file(a.model);
   ctl::Reference ref = ctl::read_reference(a.reference);
   const auto path = a.path == "fast" ? ubot::HeadingSolver::Path::kFast : ubot::HeadingSolver::Path::kExact;

@@ -19,6 +19,12 @@ double now_s() {
 }
 }  // namespace
 
+void CommandLog::check(const std::string& path, bool force) {
+  if (!path.empty() && !force && ::access(path.c_str(), F_OK) == 0) {
+    throw UsageError("--log " + path + ": exists (give --force to replace it)");
+  }
+}
+
 CommandLog::CommandLog(const std::string& path, bool force) {
   if (path.empty()) return;
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_CLOEXEC | (force ? O_TRUNC : O_EXCL), 0644);

@@ -10,6 +10,9 @@ namespace ctl {
 // the last second. An existing file is refused (UsageError) unless `force`.
 class CommandLog {
  public:
+  // Refuses (UsageError) an existing `path` unless `force`, creating nothing: for checking
+  // before any other work. The constructor checks again when it creates the file.
+  static void check(const std::string& path, bool force);
   CommandLog(const std::string& path, bool force);
   ~CommandLog();
   CommandLog(const CommandLog&) = delete;
