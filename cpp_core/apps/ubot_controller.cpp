@@ -94,8 +94,9 @@ int run(const ctl::Args& a) {
   const double free_reach = a.free_f ? reach_um_s(model, f_lo, f_hi) : 0.0;
   auto f_of = [&](size_t i) { return a.f_hz > 0 ? a.f_hz : (ref.has_f ? ref.f[i] : model.f_fixed_hz()); };
 
-  // A desired speed beyond the model's reach is clipped to it, with one warning.
-  bool warned = false;
+  // A desired speed beyond the model's reach is clipped to it, with one warning (printed
+  // once the port is open: a refused port stays a one-line error).
+  std::string warning;
   std::vector<bool> clipped(ref.t.size(), false);
   for (size_t i = 0; i < ref.t.size(); ++i) {
     const double reach = a.free_f ? free_reach : solver_for(f_of(i)).reach;
@@ -105,13 +106,10 @@ int run(const ctl::Args& a) {
     ref.vx[i] *= k;
     ref.vy[i] *= k;
     clipped[i] = true;
-    if (!warned) {
-      std::fprintf(stderr,
-                   "ubot-controller: warning: %s: row %d: desired speed %s um/s is beyond the model's reach (%s um/s%s): "
-                   "clipped to it there and at every such row\n",
-                   a.reference.c_str(), ref.row[i], show(speed).c_str(), show(reach).c_str(),
-                   a.free_f ? "" : (" at " + show(f_of(i)) + " Hz").c_str());
-      warned = true;
+    if (warning.empty()) {
+      warning = a.reference + ": row " + std::to_string(ref.row[i]) + ": desired speed " + show(speed) +
+                " um/s is beyond the model's reach (" + show(reach) + " um/s" +
+                (a.free_f ? std::string() : " at " + show(f_of(i)) + " Hz") + "): clipped to it there and at every such row";
     }
   }
   auto solve = [&](size_t i) {
@@ -119,7 +117,11 @@ int run(const ctl::Args& a) {
                        : solver_for(f_of(i)).solver->solve(ref.vx[i], ref.vy[i]);
   };
 
+  auto warn = [&]() {
+    if (!warning.empty()) std::fprintf(stderr, "ubot-controller: warning: %s\n", warning.c_str());
+  };
   if (a.bench) {
+    warn();
     for (size_t i = 0; i < ref.t.size(); ++i) solve(i);  // build solvers, warm caches
     std::vector<double> us;
     const int reps = std::max<int>(1, static_cast<int>(20000 / ref.t.size()));
@@ -138,9 +140,10 @@ int run(const ctl::Args& a) {
     return 0;
   }
 
-  ctl::CommandLog log(a.log, a.force);
   const double t_start = now_s();
   std::unique_ptr<ctl::Link> link = a.to_stdout ? ctl::make_stdout_link(now_s, t_start) : ctl::make_firmware_link(a.port, a.baud);
+  ctl::CommandLog log(a.log, a.force);  // after the port: a refused port leaves no log behind
+  warn();
   try {
     for (size_t i = 0; i < ref.t.size() && !g_stop; ++i) {
       const double t_rel = a.rate_hz > 0 ? static_cast<double>(i) / a.rate_hz : ref.t[i] - ref.t[0];

@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <sstream>
 #include <stdexcept>
 
 #include "args.hpp"
@@ -82,11 +83,24 @@ speed_t baud_constant(int baud) {
   }
 }
 
-// "socket://HOST:PORT" -> host, port; false if not that scheme.
+// "socket://HOST:PORT[?logging=LEVEL]" (pyserial's form; logging is pyserial's own and is
+// ignored here) -> host, port; false if not that scheme.
 bool socket_url(const std::string& url, std::string& host, std::string& port) {
   const std::string scheme = "socket://";
   if (url.compare(0, scheme.size(), scheme) != 0) return false;
-  const std::string rest = url.substr(scheme.size());
+  std::string rest = url.substr(scheme.size());
+  const size_t q = rest.find('?');
+  if (q != std::string::npos) {
+    const std::string opts = rest.substr(q + 1);
+    rest.erase(q);
+    std::stringstream ss(opts);
+    std::string opt;
+    while (std::getline(ss, opt, '&')) {
+      if (opt.compare(0, 8, "logging=") != 0) {
+        throw UsageError("--port " + url + ": unknown socket:// option '" + opt + "' (pyserial knows logging=)");
+      }
+    }
+  }
   const size_t colon = rest.rfind(':');
   if (colon == std::string::npos || colon == 0 || colon + 1 == rest.size()) {
     throw UsageError("--port " + url + ": want socket://HOST:PORT");
