@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from ubot.firmware import protocol as P
+from ubot.firmware.emulator import Emulator
 from ubot.firmware.link import Link, NakError
 
 RATE_HZ = 10000          # UBOT_SYNTH_RATE_HZ
@@ -369,3 +370,116 @@ def test_isr_assembly_is_bit_exact_with_the_c_model(link, emu, fw_build):
         assert ocr == _model_ocr(phase, params)
         checked += 1
     assert checked == 3000
+
+
+# ---- issue 13: the host regains control right after line noise; the watchdog's promise
+
+def _noise(n_bytes, seed, kind):
+    """Seeded line noise: uniform random bytes (a 0x00 every 256 on average, so mostly
+    overlong runs), or short damaged frames (a 0x00 every ~3 bytes: the most NAK traffic)."""
+    rng = random.Random(seed)
+    if kind == "uniform":
+        return bytes(rng.randrange(256) for _ in range(n_bytes))
+    return bytes(0 if rng.random() < 0.3 else rng.randrange(1, 256) for _ in range(n_bytes))
+
+
+def _send_storm(emu, ser, data):
+    """Write the storm and keep the replies drained until the emulated UART has taken it all."""
+    before = emu.stats()["rx_bytes"]
+    for i in range(0, len(data), 256):
+        ser.write(data[i:i + 256])
+        ser.read(4096)
+    t_end = time.monotonic() + 300.0
+    while emu.stats()["rx_bytes"] - before < len(data):
+        assert time.monotonic() < t_end, "emulated UART stopped taking bytes"
+        ser.read(4096)
+
+
+@pytest.fixture
+def fast_emu(fw_build):
+    """The emulator unthrottled: a 64 KB storm is 12 s of emulated UART time."""
+    e = Emulator.start(elf=fw_build / "avr" / "ubot_fw.elf", emulator=fw_build / "ubot_emu", speed=0)
+    yield e
+    e.close()
+
+
+@pytest.mark.parametrize("kind", ["uniform", "short_frames"])
+def test_ping_after_a_64k_storm_is_answered_within_half_a_second(fast_emu, kind):
+    """One PING, no retry, right behind 64 KB of noise: answered, and its ACK has left the
+    UART within 0.5 s (emulated) of the PING's last byte arriving. Before transport NAKs
+    were coalesced, the short-frame storm kept the firmware blocked on NAKs and the PING
+    was lost to receive overruns."""
+    import serial
+
+    emu = fast_emu
+    with serial.Serial(emu.port, 115200, timeout=0.02) as s:
+        _send_storm(emu, s, _noise(65536, 21, kind))
+        s.write(b"\x00" + P.encode_frame(P.MSG["PING"], 77))
+        reader, answered = P.FrameReader(), False
+        t_end = time.monotonic() + 60.0
+        while not answered and time.monotonic() < t_end:
+            for f in reader.feed(s.read(4096)):
+                try:
+                    t, seq, payload = P.decode_frame(f)
+                except P.ProtocolError:
+                    continue
+                answered = answered or (seq == 77 and t == P.ACK)
+        assert answered, "the PING after the storm got no reply"
+        st = emu.stats()
+        answer_s = (st["last_tx_cycle"] - st["last_rx_isr_cycle"]) / emu.freq_hz
+        assert 0 < answer_s < 0.5, answer_s
+
+
+def test_link_ping_succeeds_on_the_first_call_after_a_storm(fast_emu):
+    """NAKs for other sequence numbers (the noise's, still coming out of the firmware) no
+    longer count against the request: one attempt is enough."""
+    import serial
+
+    emu = fast_emu
+    with serial.Serial(emu.port, 115200, timeout=0.02) as s:
+        _send_storm(emu, s, _noise(16384, 22, "short_frames"))
+        with Link(emu.port, timeout_s=5.0, retries=0, off_on_close=False) as lk:
+            v = lk.ping()
+            assert v["protocol_version"] == P.PROTOCOL_VERSION
+            assert lk.stats["retries"] == 0
+
+
+def _wait_watchdog_off(emu, timeout_s=120.0):
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        s = emu.stats()
+        if s["coils_off_cycle"] > max(s["coils_on_cycle"], s["last_rx_isr_cycle"]):
+            return s
+        time.sleep(0.01)
+    raise AssertionError("coils still on")
+
+
+@pytest.mark.parametrize("watchdog_ms", [20, 500])
+def test_command_watchdog_turns_coils_off_within_one_tick_of_its_time(link, emu, watchdog_ms):
+    """Off between watchdog_ms - 1 tick and watchdog_ms + 1 tick (0.1 ms) after the receive
+    interrupt of the last accepted request's last byte (was up to 0.8 ms late here)."""
+    link.set_limits(duty_limit=0.8, watchdog_ms=watchdog_ms, slew_per_s=1000.0)
+    tick = emu.freq_hz // RATE_HZ
+    for alpha in (0.3, -1.2, 2.0):
+        link.set_field(alpha, 0.2, 2.0, 0.5)
+        s = _wait_watchdog_off(emu)
+        off = s["coils_off_cycle"] - s["last_rx_isr_cycle"]
+        want = watchdog_ms * emu.freq_hz // 1000
+        assert want - tick <= off <= want + tick, (off - want) / tick
+
+
+def test_refused_requests_do_not_feed_the_command_watchdog(link, emu):
+    """A host stuck resending an out-of-range SET_FIELD loses the field after watchdog_ms."""
+    link.set_limits(duty_limit=0.8, watchdog_ms=500, slew_per_s=1000.0, f_max_hz=50.0)
+    link.set_field(0.3, 0.2, 2.0, 0.5)
+    accepted = emu.stats()["last_rx_isr_cycle"]
+    t_end = time.monotonic() + 120
+    while any(k["en_r"] for k in emu.coils()["coils"]):
+        assert time.monotonic() < t_end
+        with pytest.raises(NakError):
+            link.set_field(0.3, 0.2, 80.0, 0.5)      # above f_max: refused
+    s = emu.stats()
+    off_s = (s["coils_off_cycle"] - accepted) / emu.freq_hz
+    assert 0.4999 <= off_s <= 0.5001, off_s
+    st = link.status()
+    assert st["watchdog_trips"] == 1 and st["err_bad_request"] >= 1

@@ -11,6 +11,21 @@ def test_crc_check_value():
     assert P.crc16(b"123456789") == 0x29B1
 
 
+def test_crc_is_the_bitwise_definition():
+    """binascii.crc_hqx (C, issue 15) against CRC-16/CCITT-FALSE bit by bit."""
+    def bitwise(data, crc=P.CRC16_INIT):
+        for b in data:
+            crc ^= b << 8
+            for _ in range(8):
+                crc = ((crc << 1) ^ P.CRC16_POLY) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+        return crc
+
+    rng = random.Random(3)
+    for n in list(range(0, 60)) + [300, 1000]:
+        data = bytes(rng.randrange(256) for _ in range(n))
+        assert P.crc16(data) == bitwise(data)
+
+
 def test_cobs_round_trip():
     rng = random.Random(7)
     for _ in range(500):

@@ -5,6 +5,7 @@ import json
 import signal
 import time
 
+from ..firmware.protocol_defs import BAUD
 from .common import CommandFailed, OneLineParser, UsageError, say
 
 
@@ -71,7 +72,7 @@ def add_commands(subparsers) -> None:
     pg = sub.add_parser("ping", help="ping the firmware on a port and print version or status",
                         description="Send PING (or STATUS) over a serial port, pty or pyserial URL.")
     pg.add_argument("port", help="serial port, pty path or pyserial URL")
-    pg.add_argument("--baud", type=int, default=115200)
+    pg.add_argument("--baud", type=int, default=BAUD, help="line rate (default: the firmware's, %(default)s)")
     pg.add_argument("--timeout-s", dest="timeout_s", type=float, default=0.5)
     pg.add_argument("--status", action="store_true", help="print telemetry instead of the version")
     pg.add_argument("--ready-s", dest="ready_s", type=float, default=3.0,

@@ -2,10 +2,11 @@
 
 Works on a real port (``/dev/ttyACM0``), the emulator's pty (see
 ``ubot firmware emulate``) and pyserial URLs (``socket://host:port``,
-``rfc2217://...``, ``loop://``). Every request gets exactly one reply; the
-link retries on timeouts and on NAKs that say the frame was damaged in
-transit (CRC, framing, length), reconnects if the port drops, and turns the
-coils off when closed::
+``rfc2217://...``, ``loop://``). Every intact request gets exactly one reply; the
+link retries on timeouts and on NAKs for its own request that say the frame was
+damaged in transit (CRC, framing, length), ignores replies to other sequence
+numbers (a burst of line noise leaves transport NAKs for frames it never sent),
+reconnects if the port drops, and turns the coils off when closed::
 
     from ubot.firmware.link import Link
     with Link("/dev/ttyACM0") as link:
@@ -31,7 +32,7 @@ __all__ = ["Link", "LinkError", "LinkTimeout", "NakError"]
 # termios.error, which is neither an OSError nor a SerialException.
 PORT_ERRORS = (serial.SerialException, OSError, termios.error)
 
-TRANSPORT_ERRORS = {P.ERRORS[n] for n in ("CRC", "FRAMING", "TOO_SHORT", "TOO_LONG")}
+TRANSPORT_ERRORS = P.TRANSPORT_ERROR_CODES
 
 
 class LinkError(Exception):
@@ -68,7 +69,7 @@ class Link:
     the emulated firmware there, and gives its emulated time as ``clock``).
     """
 
-    def __init__(self, port: Optional[str] = None, *, baud: int = 115200, timeout_s: float = 0.5,
+    def __init__(self, port: Optional[str] = None, *, baud: int = P.BAUD, timeout_s: float = 0.5,
                  retries: int = 3, serial_port: Any = None, off_on_close: bool = True,
                  clock: Optional[Callable[[], float]] = None, pump: Optional[Callable[[], None]] = None) -> None:
         if port is None and serial_port is None:
@@ -131,7 +132,8 @@ class Link:
                 self.stats["bad_frames"] += 1
 
     def _read_reply(self, seq: int, deadline: float):
-        """Return (kind, reply): kind 'ok' (matching seq), 'damaged' (transport NAK) or None on timeout."""
+        """Return (kind, reply): kind 'ok' (matching seq), 'damaged' (transport NAK for
+        this seq) or None on timeout. Replies to other seqs are counted as stray."""
         while True:
             now = self.clock()
             if now >= deadline:
@@ -142,14 +144,14 @@ class Link:
                 continue
             data = self._ser.read(n if n > 0 else 1)
             for rseq, reply in self._replies(data):
-                if rseq == seq:
-                    if not reply.ok and reply.error in TRANSPORT_ERRORS:
-                        return "damaged", reply
-                    return "ok", reply
+                if rseq != seq:
+                    # Line noise, an old request's late reply, or this request with a damaged
+                    # seq: the timeout covers the last.
+                    self.stats["stray"] += 1
+                    continue
                 if not reply.ok and reply.error in TRANSPORT_ERRORS:
-                    # A damaged request may carry a damaged seq: retry.
                     return "damaged", reply
-                self.stats["stray"] += 1
+                return "ok", reply
 
     def request(self, name: str, payload: bytes = b"") -> P.Reply:
         """Send one request and return its reply; raises NakError or LinkTimeout."""

@@ -1,98 +1,36 @@
 """Wire protocol of the ubot coil-driver firmware (host side).
 
-Mirrors ``firmware/src/protocol_defs.h``; ``tests/firmware/test_fw_protocol_defs.py``
-parses that header and fails if the tables here diverge from it. See
-``docs/protocol.md`` for the frame layout, every message and every error code.
+The tables and constants come from ``protocol_defs`` (generated from the firmware's
+``firmware/ubot_fw/src/wire/protocol_defs.h`` by ``firmware/tools/gen_protocol_py.py``;
+a test fails if it is stale). This module adds the framing (COBS, CRC, frames) and the
+packing of values. See ``docs/protocol.md`` for the frame layout, every message and every
+error code.
 
 Frame before COBS: ``type u8 | seq u8 | payload | crc16 u16 LE``; CRC-16/CCITT-FALSE
 over type, seq and payload; on the wire ``COBS(frame) + b"\\x00"``.
 """
 from __future__ import annotations
 
+import binascii
 import math
 import struct
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Tuple
+from typing import List, Optional, Tuple
 
-PROTOCOL_VERSION = 1
-FRAME_DELIMITER = 0x00
-PAYLOAD_MAX = 48
-FRAME_HEADER_BYTES = 2
-FRAME_CRC_BYTES = 2
-FRAME_MAX = FRAME_HEADER_BYTES + PAYLOAD_MAX + FRAME_CRC_BYTES
-FRAME_ENCODED_MAX = FRAME_MAX + FRAME_MAX // 254 + 1
-CRC16_INIT = 0xFFFF
-CRC16_POLY = 0x1021
-
-# name -> (code, request payload struct layout, bytes)
-REQUESTS: Dict[str, Tuple[int, str, int]] = {
-    "PING": (0x01, "<", 0),
-    "SET_FIELD": (0x02, "<iiiH", 14),
-    "OFF": (0x03, "<", 0),
-    "STATUS": (0x04, "<", 0),
-    "SET_LIMITS": (0x05, "<HHHIB", 11),
-    "GET_CONFIG": (0x06, "<", 0),
-    "SET_CALIBRATION": (0x07, "<HHHBB", 8),
-    "LOAD_DEFAULTS": (0x08, "<B", 1),
-    "CLEAR_ERRORS": (0x09, "<", 0),
-}
-REPLIES: Dict[str, Tuple[int, str, int]] = {
-    "ACK": (0x80, "<BBB", 3),
-    "NAK": (0x81, "<BBBB", 4),
-}
-BODIES: Dict[str, Tuple[str, int]] = {
-    "EMPTY": ("<", 0),
-    "VERSION": ("<BBBBII", 12),
-    "TELEMETRY": ("<IIhhhhhhHHHHHHHHiB", 41),
-    "CONFIG": ("<HHHIHHHBHHHB", 24),
-}
-ERRORS: Dict[str, int] = {
-    "NONE": 0,
-    "CRC": 1,
-    "FRAMING": 2,
-    "TOO_LONG": 3,
-    "TOO_SHORT": 4,
-    "UNKNOWN_MSG": 5,
-    "BAD_LENGTH": 6,
-    "RANGE": 7,
-    "EEPROM": 8,
-}
-STATES: Dict[str, int] = {"OFF": 0, "RUNNING": 1}
-FLAGS: Dict[str, int] = {
-    "SETTINGS_DEFAULTS": 0,
-    "WATCHDOG_TRIPPED": 1,
-    "SLEWING": 2,
-    "DUTY_LIMITED": 3,
-    "HW_WATCHDOG_RESET": 4,
-}
-RESET_CAUSES: Dict[str, int] = {"POWER_ON": 0, "EXTERNAL": 1, "BROWN_OUT": 2, "WATCHDOG": 3, "UNKNOWN": 4}
-
-ANGLE_MAX_URAD = 100000000
-AMPLITUDE_MAX_Q15 = 32768
-WATCHDOG_MIN_MS = 20
-WATCHDOG_MAX_MS = 10000
-SLEW_MIN_Q15_PER_MS = 1
-GAIN_MAX_Q15 = 32768
-
-# Which ACK body follows which request.
-ACK_BODY = {
-    "PING": "VERSION",
-    "SET_FIELD": "EMPTY",
-    "OFF": "EMPTY",
-    "STATUS": "TELEMETRY",
-    "SET_LIMITS": "CONFIG",
-    "GET_CONFIG": "CONFIG",
-    "SET_CALIBRATION": "CONFIG",
-    "LOAD_DEFAULTS": "CONFIG",
-    "CLEAR_ERRORS": "EMPTY",
-}
+from .protocol_defs import (  # noqa: F401  (re-exported: the protocol's names live here)
+    ACK_BODY, AMPLITUDE_MAX_Q15, ANGLE_MAX_URAD, BAUD, BODIES, BODY_FIELDS, COIL_COUNT, CRC16_INIT, CRC16_POLY,
+    DUTY_ABS_MAX_Q15, ERRORS, F_MAX_ABS_MHZ, FLAGS, FRAME_CRC_BYTES, FRAME_DELIMITER, FRAME_ENCODED_MAX,
+    FRAME_HEADER_BYTES, FRAME_MAX, GAIN_MAX_Q15, MHZ_PER_HZ, MS_PER_S, PAYLOAD_MAX, PHASE_BITS, PROTOCOL_VERSION,
+    Q15_ONE, REPLIES, REPLY_FIELDS, REQUEST_FIELDS, REQUESTS, RESET_CAUSES, SLEW_MIN_Q15_PER_MS, STATES,
+    TRANSPORT_ERRORS, URAD_PER_RAD, WATCHDOG_MAX_MS, WATCHDOG_MIN_MS)
 
 MSG = {name: v[0] for name, v in REQUESTS.items()}
 MSG_NAME = {v[0]: name for name, v in REQUESTS.items()}
 ERROR_NAME = {v: k for k, v in ERRORS.items()}
 ACK = REPLIES["ACK"][0]
 NAK = REPLIES["NAK"][0]
-Q15 = 32768
+Q15 = Q15_ONE
+TRANSPORT_ERROR_CODES = frozenset(ERRORS[n] for n in TRANSPORT_ERRORS)
 
 
 class ProtocolError(Exception):
@@ -100,13 +38,8 @@ class ProtocolError(Exception):
 
 
 def crc16(data: bytes, crc: int = CRC16_INIT) -> int:
-    """CRC-16/CCITT-FALSE."""
-    for b in data:
-        crc ^= b << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ CRC16_POLY) if crc & 0x8000 else (crc << 1)
-            crc &= 0xFFFF
-    return crc
+    """CRC-16/CCITT-FALSE (poly 0x1021, the standard library's CRC-CCITT: binascii.crc_hqx)."""
+    return binascii.crc_hqx(data, crc)
 
 
 def cobs_encode(data: bytes) -> bytes:
@@ -196,11 +129,11 @@ class FrameReader:
 # ---------------------------------------------------------------- scalings
 
 def rad_to_urad(angle_rad: float) -> int:
-    return int(round(angle_rad * 1e6))
+    return int(round(angle_rad * URAD_PER_RAD))
 
 
 def hz_to_mhz(f_hz: float) -> int:
-    return int(round(f_hz * 1000.0))
+    return int(round(f_hz * MHZ_PER_HZ))
 
 
 def fraction_to_q15(x: float, limit: int = Q15) -> int:
@@ -240,17 +173,6 @@ class Reply:
         return bool(self.flags & (1 << FLAGS[name]))
 
 
-_BODY_FIELDS = {
-    "EMPTY": [],
-    "VERSION": ["fw_major", "fw_minor", "fw_patch", "protocol_version", "uptime_ms", "baud"],
-    "TELEMETRY": ["uptime_ms", "phase"] + ["duty%d_q15" % i for i in range(6)] + [
-        "err_crc", "err_framing", "err_too_long", "err_rx_overrun", "err_bad_request", "watchdog_trips",
-        "amplitude_now_q15", "amplitude_target_q15", "f_mhz", "reset_cause"],
-    "CONFIG": ["duty_limit_q15", "watchdog_ms", "slew_q15_per_ms", "f_max_mhz", "gain_x_q15", "gain_y_q15",
-               "gain_z_q15", "polarity", "duty_abs_max_q15", "synth_rate_hz", "pwm_top", "settings_source"],
-}
-
-
 def parse_reply(msg_type: int, payload: bytes) -> Reply:
     """Interpret a decoded reply frame."""
     if msg_type == NAK:
@@ -271,8 +193,8 @@ def parse_reply(msg_type: int, payload: bytes) -> Reply:
     if len(rest) != size:
         raise ProtocolError("ACK body for %s has %d bytes, expected %d" % (name, len(rest), size))
     values = struct.unpack(layout, rest) if size else ()
-    body = dict(zip(_BODY_FIELDS[kind], values))
+    body = dict(zip(BODY_FIELDS[kind], values))
     if kind == "TELEMETRY":
-        body["duties"] = [body["duty%d_q15" % i] / Q15 for i in range(6)]
-        body["phase_rad"] = body["phase"] / 2**32 * 2 * math.pi
+        body["duties"] = [body["duty%d_q15" % i] / Q15 for i in range(COIL_COUNT)]
+        body["phase_rad"] = body["phase"] / 2**PHASE_BITS * 2 * math.pi
     return Reply(True, req, state, flags, 0, body)

@@ -15,10 +15,12 @@ from pathlib import Path
 from ..control.references import HEADING_REFERENCES, PATH_SHAPES, from_csv
 from ..experiment.schedules import ExperimentSettings
 from ..firmware.ports import PortError, check_port
+from ..firmware.protocol_defs import BAUD, DUTY_ABS_MAX_Q15, Q15_ONE
 from ..sim.physics import RIG_KINDS
 
 MODES = ("experiment", "follow")
 F_LIMIT_HZ = 50.0  # the frequency limit ubot run sets in the firmware (SET_LIMITS f_max)
+DUTY_CEILING = DUTY_ABS_MAX_Q15 / Q15_ONE  # the firmware's duty ceiling (0.95): ubot run's duty limit
 METHODS = ("corrected", "baseline")
 
 
@@ -37,7 +39,7 @@ class RunConfig(ExperimentSettings):
     view: bool = False  # live window (needs an OpenCV build with GUI support)
     # -- rig: serial port and camera
     port: str = ""
-    baud: int = 115200
+    baud: int = BAUD
     camera: str = ""  # OpenCV camera index ("0") or a video file / stream URL
     um_per_px: float = 0.0  # 0: from objective
     objective: float = 4.0  # the twin films at 4x too: 1670 x 1263 um holds the learning sweep
@@ -81,7 +83,7 @@ HELP = {
     "objective": "objective magnification; scale 0.28985 px/µm per ×",
     "bot_diameter_um": "bot diameter, µm (the tracker's expected size)",
     "fps": "loop frame rate, Hz (the twin's camera; a video file's if it has none)",
-    "amplitude": "field amplitude, fraction of full duty (≤ 0.95)",
+    "amplitude": f"field amplitude, fraction of full duty (≤ {DUTY_CEILING:.3g}, the firmware's duty ceiling)",
     "gamma_rad": "field attitude γ, rad (π/2: rolling field)",
     "f_hz": "field rotation frequency, Hz",
     "watchdog_ms": "the firmware's command watchdog, ms (coils off without commands)",
@@ -189,8 +191,8 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
             bad(key, "must be > 0")
     if cfg.f_hz * 1.5 > F_LIMIT_HZ:
         bad("f_hz", f"must be <= {F_LIMIT_HZ / 1.5:.1f} Hz (the firmware's {F_LIMIT_HZ:g} Hz limit, with room for vary_f)")
-    if not 0 < cfg.amplitude <= 0.95:
-        bad("amplitude", "must be in (0, 0.95] (the firmware's duty ceiling)")
+    if not 0 < cfg.amplitude <= DUTY_CEILING:
+        bad("amplitude", f"must be in (0, {DUTY_CEILING:.3g}] (the firmware's duty ceiling)")
     if not 100 <= cfg.watchdog_ms <= 10000:
         bad("watchdog_ms", "must be 100..10000")
     if cfg.um_per_px < 0:

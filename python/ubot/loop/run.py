@@ -34,7 +34,7 @@ from ..vision.sources import VideoSource
 from ..vision.tracker import Tracker
 from . import programs
 from .commander import Commander
-from .config import F_LIMIT_HZ, RunConfig, to_json
+from .config import DUTY_CEILING, F_LIMIT_HZ, RunConfig, to_json
 from .session import EXTRA_COLUMNS, TRUTH_COLUMNS, Session
 
 WATCHDOG_GRACE_S = 0.1  # the twin runs this long past the watchdog before judging the coils
@@ -121,7 +121,7 @@ def _progress_bar(cfg: RunConfig):
 def _drive(cfg: RunConfig, rig: _Rig, view, out: Path, log_path: Path, report: dict, say) -> None:
     """Firmware limits, then the program on the loop, one logged row per frame."""
     report["firmware"] = rig.link.wait_ready(3.0)
-    rig.link.set_limits(duty_limit=0.95, watchdog_ms=cfg.watchdog_ms, f_max_hz=F_LIMIT_HZ)
+    rig.link.set_limits(duty_limit=DUTY_CEILING, watchdog_ms=cfg.watchdog_ms, f_max_hz=F_LIMIT_HZ)
     rig.link.off()
     unplugged = {"done": cfg.twin_unplug_at_s < 0}
     debris = {"done": cfg.twin_debris_at_s < 0}
