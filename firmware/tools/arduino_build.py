@@ -139,8 +139,9 @@ class Builder:
             print(shlex.join(cmd))
             return ""
         r = subprocess.run(cmd, capture_output=True, text=True)
+        sys.stderr.write(r.stderr)  # warnings too, as the IDE shows them
         if r.returncode:
-            sys.stderr.write(r.stdout + r.stderr)
+            sys.stderr.write(r.stdout)
             raise BuildError("%s failed for %s" % (recipe, extra.get("source_file", self.name)))
         return r.stdout
 
