@@ -52,7 +52,7 @@ def wait_coils_off(emu, timeout_s=90.0):
 def test_ping_version_and_boot_off(link, emu):
     v = link.ping()
     assert v["protocol_version"] == P.PROTOCOL_VERSION
-    assert v["baud"] == 115200
+    assert v["baud"] == P.BAUD
     assert v["state"] == "OFF"
     c = emu.coils()
     assert all(not k["en_r"] and not k["en_l"] and k["drive"] == 0 for k in c["coils"])
@@ -143,7 +143,7 @@ def _storm(emu, n_bytes, seed):
     rng = random.Random(seed)
     data = bytes(rng.randrange(256) for _ in range(n_bytes))
     before = emu.stats()["rx_bytes"]
-    with serial.Serial(emu.port, 115200, timeout=0.05) as s:
+    with serial.Serial(emu.port, P.BAUD, timeout=0.05) as s:
         for i in range(0, len(data), 256):
             s.write(data[i:i + 256])
             s.read(4096)   # keep the reply stream drained
@@ -196,7 +196,7 @@ def test_nak_codes_through_the_link(link, emu):
     # a damaged frame gets a CRC NAK, and the link retries transparently
     import serial
 
-    with serial.Serial(emu.port, 115200, timeout=0.5) as s:
+    with serial.Serial(emu.port, P.BAUD, timeout=0.5) as s:
         bad = bytearray(P.encode_frame(P.MSG["PING"], 5))
         bad[1] ^= 0x40
         s.write(bytes(bad))
@@ -268,7 +268,7 @@ class _CorruptFirstWrites:
 def test_link_retries_after_damaged_frames(emu):
     import serial
 
-    raw = serial.Serial(emu.port, 115200, timeout=0.02)
+    raw = serial.Serial(emu.port, P.BAUD, timeout=0.02)
     wrapper = _CorruptFirstWrites(raw, 0)
     lk = Link(serial_port=wrapper, timeout_s=1.0, retries=3)
     try:
@@ -412,7 +412,7 @@ def test_ping_after_a_64k_storm_is_answered_within_half_a_second(fast_emu, kind)
     import serial
 
     emu = fast_emu
-    with serial.Serial(emu.port, 115200, timeout=0.02) as s:
+    with serial.Serial(emu.port, P.BAUD, timeout=0.02) as s:
         _send_storm(emu, s, _noise(65536, 21, kind))
         s.write(b"\x00" + P.encode_frame(P.MSG["PING"], 77))
         reader, answered = P.FrameReader(), False
@@ -436,7 +436,7 @@ def test_link_ping_succeeds_on_the_first_call_after_a_storm(fast_emu):
     import serial
 
     emu = fast_emu
-    with serial.Serial(emu.port, 115200, timeout=0.02) as s:
+    with serial.Serial(emu.port, P.BAUD, timeout=0.02) as s:
         _send_storm(emu, s, _noise(16384, 22, "short_frames"))
         with Link(emu.port, timeout_s=5.0, retries=0, off_on_close=False) as lk:
             v = lk.ping()

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from ubot.firmware import protocol as P
 from ubot.firmware.emulator import Emulator
 from ubot.firmware.link import Link
 
@@ -52,7 +53,7 @@ def test_the_arduino_sketch_build_runs_the_firmware(sketch_elf, fw_build):
     with Emulator.start(elf=sketch_elf, emulator=fw_build / "ubot_emu", speed=0) as emu:
         with Link(emu.port, timeout_s=2.0) as lk:
             v = lk.ping()
-            assert v["state"] == "OFF" and v["baud"] == 115200
+            assert v["state"] == "OFF" and v["baud"] == P.BAUD
             lk.set_limits(duty_limit=0.8, watchdog_ms=5000, slew_per_s=1000.0)
             lk.set_field(0.6, 0.3, 5.0, 0.5)
             t_end = time.monotonic() + 60
@@ -97,3 +98,28 @@ def test_arduino_build_dry_run_follows_the_cores_recipes(tmp_path):
     assert any("src/wire/frame.cpp" in c for c in cmds)
     assert any(c.startswith("/usr/bin/avr-gcc-ar") or "avr-gcc-ar" in c for c in cmds)
     assert any("-o" in c and "ubot_fw.ino.elf" in c for c in cmds)
+
+
+def test_platformio_ini_is_in_step_with_the_cmake_build():
+    """PlatformIO cannot fetch its platform here, so platformio.ini is checked against the
+    CMake build instead: the same sources, clock, C++ flags, and avrdude's upload speed."""
+    import configparser
+    import re
+
+    ini = configparser.ConfigParser()
+    ini.read(REPO / "firmware" / "platformio.ini")
+    env = ini["env:" + ini["platformio"]["default_envs"]]
+    assert (REPO / "firmware" / ini["platformio"]["src_dir"] / "main.cpp").is_file()
+    assert env["board"] == "megaatmega2560"
+    toolchain = (REPO / "firmware" / "cmake" / "avr-gcc.cmake").read_text()
+    f_cpu = re.search(r"set\(UBOT_F_CPU (\d+)UL", toolchain).group(1)
+    assert env["board_build.f_cpu"] == f_cpu + "L"
+    cmake = (REPO / "firmware" / "CMakeLists.txt").read_text()
+    flags = set()
+    for name in ("COMMON_FLAGS", "CXX_ONLY_FLAGS"):
+        flags |= set(re.search(r"set\(%s ([^)]*)\)" % name, cmake).group(1).split())
+    # PlatformIO adds -mmcu, F_CPU and the section flags itself; -g only sizes the .elf
+    assert set(env["build_flags"].split()) == flags - {"-mmcu=${UBOT_MCU}", "-DF_CPU=${UBOT_F_CPU}", "-g",
+                                                      "-ffunction-sections", "-fdata-sections"}
+    mk = (REPO / "firmware" / "firmware.mk").read_text()
+    assert env["upload_speed"] == re.search(r"^FLASH_CMD = .* -b (\d+) ", mk, re.M).group(1)
