@@ -1,6 +1,8 @@
 """ubot-controller (the built binary): against the emulated firmware over its pty and over
-socket://, and its refusals of bad input (issue 13 items 1-4, issue 15)."""
+socket://, and its refusals of bad input (issue 13 items 1-4, issue 15), with 200+ generated
+bad references, model files and flags."""
 import json
+import random
 import select
 import shutil
 import socket
@@ -206,3 +208,140 @@ def test_version(model):
     from importlib.metadata import version
 
     assert version("ubot") in r.stdout
+
+
+# ---------------------------------------------------------------- generated bad input
+BAD_NUMBERS = ["", "nan", "inf", "-inf", "x", "1e400", "0x10", "1,5", "--1", "1e", " ", "NaN"]
+
+
+def _csv(header, rows):
+    return ",".join(header) + "\n" + "".join(",".join(r) + "\n" for r in rows)
+
+
+def bad_references(rng, n):
+    out = []
+    for i in range(n):
+        kind = i % 10
+        header = ["t", "vx_des", "vy_des"]
+        rows = [[f"{k * 0.05:g}", f"{3 + k:g}", f"{-k:g}"] for k in range(6)]
+        r = rng.randrange(1, len(rows))
+        if kind == 0:    # time does not increase
+            rows[r][0] = rows[r - 1][0] if rng.random() < 0.5 else "-1"
+        elif kind == 1:  # not a finite number
+            rows[r][rng.randrange(3)] = rng.choice(BAD_NUMBERS)
+        elif kind == 2:  # a column missing or misnamed
+            header[rng.randrange(3)] = rng.choice(["q", "T", "vx", ""])
+        elif kind == 3:  # no data rows
+            rows = []
+        elif kind == 4:  # an absurd speed
+            rows[r][rng.randrange(1, 3)] = rng.choice(["1e300", "-1e12", "5e7"])
+        elif kind == 5:  # a step far beyond any experiment (would hang)
+            rows[r][0] = rng.choice(["1e300", "1e9", "86400"])
+        elif kind == 6:  # a row with too few or too many fields
+            rows[r] = rows[r][: rng.randrange(1, 3)] if rng.random() < 0.5 else rows[r] + ["1"]
+        elif kind == 7:  # an f column with a bad frequency
+            header.append("f")
+            rows = [row + ["10"] for row in rows]
+            rows[r][3] = rng.choice(["0", "-3", "1e9", "nan", "251"])
+        out.append((f"ref-{i}-{kind}", _csv(header, rows).encode()))
+        if kind == 8:    # binary garbage
+            out[-1] = (out[-1][0], bytes(rng.randrange(256) for _ in range(rng.randrange(1, 200))))
+        elif kind == 9:  # a BOM does not hide an error
+            out[-1] = (out[-1][0], b"\xef\xbb\xbf" + _csv(header, rows[:r] + [["0", "1", "1"]] + rows[r:]).encode())
+    return out
+
+
+def _set(d, path, value):
+    for k in path[:-1]:
+        d = d[k]
+    d[path[-1]] = value
+
+
+def _delete(d, path):
+    for k in path[:-1]:
+        d = d[k]
+    del d[path[-1]]
+
+
+MODEL_KEYS = [("schema",), ("version",), ("a0_hat_um",), ("drift_hat_um_s",), ("gamma_rad",), ("f_train_hz",),
+              ("features",), ("features", "names"), ("axes",), ("axes", 0, "kernel"), ("axes", 0, "kernel", "constant"),
+              ("axes", 1, "kernel", "length_scale"), ("axes", 0, "kernel", "noise_level"), ("axes", 0, "y_mean"),
+              ("axes", 1, "y_std"), ("axes", 0, "inputs"), ("axes", 1, "dual_weights")]
+# Values of the wrong type for every key (NaN and Infinity as Python writes them: not JSON).
+BAD_VALUES = [None, "x", {}, "nan", True, float("nan"), float("inf")]
+
+
+def bad_models(rng, n, good):
+    out = []
+    for i in range(n):
+        kind = i % 6
+        m = json.loads(good)
+        key = rng.choice(MODEL_KEYS)
+        if kind == 0:
+            _delete(m, key)
+            text = json.dumps(m)
+        elif kind in (1, 2):
+            _set(m, key, rng.choice(BAD_VALUES))
+            text = json.dumps(m)
+        elif kind == 3:  # lengths that disagree
+            ax = m["axes"][rng.randrange(2)]
+            which = rng.choice(["inputs", "dual_weights"])
+            ax[which] = ax[which][: rng.randrange(len(ax[which]))]
+            text = json.dumps(m)
+        elif kind == 4:  # cut short
+            text = good[: rng.randrange(1, len(good) - 1)]
+        else:            # not a model at all
+            text = rng.choice(["", "nan", "[1, 2]", "{", "\x00\x01", "true", '"model"', "{}", '{"schema": 1}'])
+        out.append((f"model-{i}-{kind}", text.encode()))
+    return out
+
+
+BAD_FLAGS = [["--f", v] for v in ("0", "-3", "nan", "inf", "1e9", "x", "")] + \
+            [["--rate", v] for v in ("0", "-1", "nan", "1e400", "")] + \
+            [["--amplitude", v] for v in ("-0.1", "1.5", "nan")] + \
+            [["--path", "slow"], ["--free-f", "--f-min", "0"], ["--free-f", "--f-min", "5", "--f-max", "4"],
+             ["--f-min", "4"], ["--baud", "12.5"], ["--baud", "0"], ["--bogus"], ["--f"]]
+
+
+@pytest.fixture(scope="module")
+def bad_cases(model, tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad")
+    rng = random.Random(13)
+    good_ref = _reference(d / "good.csv", _circle(4))
+    items = []
+    for name, data in bad_references(rng, 120):
+        p = d / f"{name}.csv"
+        p.write_bytes(data)
+        items.append((name, ["--model", model, "--reference", p]))
+    for name, data in bad_models(rng, 90, Path(model).read_text()):
+        p = d / f"{name}.json"
+        p.write_bytes(data)
+        items.append((name, ["--model", p, "--reference", good_ref]))
+    for i, flags in enumerate(BAD_FLAGS):
+        items.append((f"flags-{i}", ["--model", model, "--reference", good_ref, *flags]))
+    return d, items
+
+
+def test_there_are_over_200_generated_bad_inputs(bad_cases):
+    assert len(bad_cases[1]) >= 200
+
+
+@pytest.mark.slow
+def test_every_bad_input_gives_one_line_and_sends_and_writes_nothing(bad_cases):
+    """Exit 2, one line on stderr, nothing sent (stdout empty), no crash, no --log created."""
+    d, items = bad_cases
+    exe = _controller()
+    failures = []
+    for name, argv in items:
+        log = d / "out" / f"{name}.csv"
+        log.parent.mkdir(exist_ok=True)
+        before = sorted(p.name for p in d.iterdir())
+        r = subprocess.run([exe, *map(str, argv), "--stdout", "--log", str(log)], capture_output=True, text=True,
+                           timeout=60)
+        lines = r.stderr.strip().splitlines()
+        if not (r.returncode == 2 and len(lines) == 1 and lines[0].startswith("ubot-controller: error: ")
+                and r.stdout == "" and not log.exists() and sorted(p.name for p in d.iterdir()) == before):
+            failures.append((name, r.returncode, lines[:3], r.stdout[:80], log.exists()))
+        if log.exists():
+            log.unlink()
+    assert failures == [], failures[:10]

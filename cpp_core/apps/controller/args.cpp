@@ -31,6 +31,15 @@ const char* const kHelp =
     "  --bench       time the solves only (no port), print latency percentiles\n"
     "A desired speed the model cannot reach is clipped to the fastest it can (one warning).\n";
 
+bool parse_decimal(const std::string& s, double* out) {
+  if (s.empty() || s.find_first_not_of("0123456789+-.eE") != std::string::npos) return false;
+  char* end = nullptr;
+  const double v = std::strtod(s.c_str(), &end);
+  if (*end != '\0' || !std::isfinite(v)) return false;
+  *out = v;
+  return true;
+}
+
 namespace {
 
 std::string show(double v) {
@@ -40,9 +49,8 @@ std::string show(double v) {
 }
 
 double parse_number(const std::string& s, const std::string& what) {
-  char* end = nullptr;
-  const double v = std::strtod(s.c_str(), &end);
-  if (s.empty() || *end != '\0' || !std::isfinite(v)) throw UsageError(what + ": not a finite number ('" + s + "')");
+  double v = 0;
+  if (!parse_decimal(s, &v)) throw UsageError(what + ": not a finite number ('" + s + "')");
   return v;
 }
 

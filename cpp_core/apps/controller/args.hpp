@@ -23,6 +23,10 @@ struct Args {
   std::string path = "exact";
 };
 
+// A finite decimal number, the whole of s (as Python's float() reads a CSV cell, so no
+// hexadecimal, no "inf"/"nan", no surrounding text); false otherwise.
+bool parse_decimal(const std::string& s, double* out);
+
 extern const char* const kHelp;
 // Parses and checks argv; --help and --version print and exit 0.
 Args parse_args(int argc, char** argv);

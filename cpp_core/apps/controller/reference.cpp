@@ -9,6 +9,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "args.hpp"
 #include "protocol_defs.h"
 
 namespace ctl {
@@ -65,9 +66,8 @@ Reference read_reference(const std::string& path) {
     }
     auto num = [&](int i, const char* name) {
       const std::string& s = cells[static_cast<size_t>(i)];
-      char* end = nullptr;
-      const double v = std::strtod(s.c_str(), &end);
-      if (s.empty() || *end != '\0' || !std::isfinite(v)) {
+      double v = 0;
+      if (!parse_decimal(s, &v)) {
         throw std::runtime_error(at + "column '" + name + "' is not a finite number ('" + s + "')");
       }
       return v;
