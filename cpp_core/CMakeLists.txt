@@ -39,7 +39,7 @@ ubot_tune(ubot_core)
 
 # The controller binary speaks the firmware's protocol through the firmware's own wire
 # library (firmware/ubot_fw/src/wire: COBS, CRC-16, frames, protocol_defs.h), the one the
-# firmware, its host tests and its fuzzer link too. --version prints the project's version.
+# firmware, its host tests and its fuzzer link too. --version prints the project's version and commit.
 add_subdirectory(${PROJECT_SOURCE_DIR}/firmware/ubot_fw/src/wire ${CMAKE_CURRENT_BINARY_DIR}/ubot_wire)
 add_executable(ubot-controller apps/ubot_controller.cpp apps/controller/args.cpp apps/controller/command_log.cpp
                apps/controller/link.cpp apps/controller/reference.cpp)
@@ -47,9 +47,7 @@ target_include_directories(ubot-controller PRIVATE apps)
 target_link_libraries(ubot-controller PRIVATE ubot_core ubot_wire)
 target_compile_options(ubot-controller PRIVATE -Wall -Wextra)
 ubot_tune(ubot-controller)
-if(PROJECT_VERSION)
-  target_compile_definitions(ubot-controller PRIVATE UBOT_VERSION="${PROJECT_VERSION}")
-endif()
+target_compile_definitions(ubot-controller PRIVATE UBOT_VERSION="${PROJECT_VERSION}" UBOT_GIT_COMMIT="${UBOT_GIT_COMMIT}")
 if(UBOT_BUILD_PYTHON AND DEFINED SKBUILD_SCRIPTS_DIR)
   install(TARGETS ubot-controller RUNTIME DESTINATION ${SKBUILD_SCRIPTS_DIR})
 endif()

@@ -208,6 +208,9 @@ def test_version(model):
     from importlib.metadata import version
 
     assert version("ubot") in r.stdout
+    from ubot import _core  # built by the same CMake run: the same commit
+
+    assert f"(commit {_core.__git_commit__}, protocol " in r.stdout
 
 
 # ---------------------------------------------------------------- generated bad input

@@ -10,6 +10,9 @@
 #ifndef UBOT_VERSION
 #define UBOT_VERSION "unknown"
 #endif
+#ifndef UBOT_GIT_COMMIT
+#define UBOT_GIT_COMMIT "unknown"
+#endif
 
 namespace ctl {
 
@@ -74,7 +77,7 @@ Args parse_args(int argc, char** argv) {
       std::fputs(kHelp, stdout);
       std::exit(0);
     } else if (k == "--version") {
-      std::printf("ubot-controller %s (protocol %d)\n", UBOT_VERSION, UBOT_PROTOCOL_VERSION);
+      std::printf("ubot-controller %s (commit %s, protocol %d)\n", UBOT_VERSION, UBOT_GIT_COMMIT, UBOT_PROTOCOL_VERSION);
       std::exit(0);
     } else if (k == "--model") a.model = val();
     else if (k == "--reference") a.reference = val();
