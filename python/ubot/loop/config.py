@@ -15,12 +15,14 @@ from pathlib import Path
 from ..control.references import HEADING_REFERENCES, PATH_SHAPES, from_csv
 from ..experiment.schedules import ExperimentSettings
 from ..firmware.ports import PortError, check_port
+from ..firmware.protocol_defs import BAUD, DUTY_ABS_MAX_Q15, Q15_ONE
 from ..sim.physics import RIG_KINDS
 from ..vision.cameras import CameraError, parse_roi, parse_spec
 from .dashboard import DashboardError, is_loopback, parse_address
 
 MODES = ("experiment", "follow")
 F_LIMIT_HZ = 50.0  # the frequency limit ubot run sets in the firmware (SET_LIMITS f_max)
+DUTY_CEILING = DUTY_ABS_MAX_Q15 / Q15_ONE  # the firmware's duty ceiling (0.95): ubot run's duty limit
 METHODS = ("corrected", "baseline")
 
 
@@ -41,7 +43,7 @@ class RunConfig(ExperimentSettings):
     dashboard_remote: bool = False  # allow binding beyond loopback (requests then need the printed token)
     # -- rig: serial port and camera
     port: str = ""
-    baud: int = 115200
+    baud: int = BAUD
     camera: str = ""  # BACKEND:ID (opencv:0, file:PATH, pylon:SERIAL, spinnaker:0, genicam:CTI); "0" / a path still work
     camera_exposure_us: float = 0.0  # 0: the camera's own
     camera_gain_db: float = -1.0  # < 0: the camera's own
@@ -94,7 +96,7 @@ HELP = {
     "objective": "objective magnification; scale 0.28985 px/µm per ×",
     "bot_diameter_um": "bot diameter, µm (the tracker's expected size)",
     "fps": "loop frame rate, Hz (the twin's camera; a video file's if it has none)",
-    "amplitude": "field amplitude, fraction of full duty (≤ 0.95)",
+    "amplitude": f"field amplitude, fraction of full duty (≤ {DUTY_CEILING:.3g}, the firmware's duty ceiling)",
     "gamma_rad": "field attitude γ, rad (π/2: rolling field)",
     "f_hz": "field rotation frequency, Hz",
     "watchdog_ms": "the firmware's command watchdog, ms (coils off without commands)",
@@ -202,8 +204,8 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
             bad(key, "must be > 0")
     if cfg.f_hz * 1.5 > F_LIMIT_HZ:
         bad("f_hz", f"must be <= {F_LIMIT_HZ / 1.5:.1f} Hz (the firmware's {F_LIMIT_HZ:g} Hz limit, with room for vary_f)")
-    if not 0 < cfg.amplitude <= 0.95:
-        bad("amplitude", "must be in (0, 0.95] (the firmware's duty ceiling)")
+    if not 0 < cfg.amplitude <= DUTY_CEILING:
+        bad("amplitude", f"must be in (0, {DUTY_CEILING:.3g}] (the firmware's duty ceiling)")
     if not 100 <= cfg.watchdog_ms <= 10000:
         bad("watchdog_ms", "must be 100..10000")
     if cfg.um_per_px < 0:
