@@ -17,6 +17,7 @@ All commands are idempotent, so a retry after a lost reply is safe.
 """
 from __future__ import annotations
 
+import collections
 import termios
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
@@ -87,6 +88,9 @@ class Link:
         self.pump = pump
         self._seq = 0
         self._reader = P.FrameReader()
+        # replies to other seqs that a blocking request read past (a pipelined sender's
+        # answers still in flight): ``poll`` hands them on
+        self._backlog: collections.deque = collections.deque(maxlen=256)
         self.stats = {"sent": 0, "retries": 0, "bad_frames": 0, "reconnects": 0, "stray": 0}
         self._ser = serial_port
         if self._ser is None:
@@ -133,7 +137,8 @@ class Link:
 
     def _read_reply(self, seq: int, deadline: float):
         """Return (kind, reply): kind 'ok' (matching seq), 'damaged' (transport NAK for
-        this seq) or None on timeout. Replies to other seqs are counted as stray."""
+        this seq) or None on timeout. Replies to other seqs are counted as stray and kept
+        for ``poll`` (a pipelined request's late answer is still its answer)."""
         while True:
             now = self.clock()
             if now >= deadline:
@@ -148,6 +153,7 @@ class Link:
                     # Line noise, an old request's late reply, or this request with a damaged
                     # seq: the timeout covers the last.
                     self.stats["stray"] += 1
+                    self._backlog.append((rseq, reply))
                     continue
                 if not reply.ok and reply.error in TRANSPORT_ERRORS:
                     return "damaged", reply
@@ -208,7 +214,8 @@ class Link:
         return seq
 
     def poll(self) -> List[Tuple[int, P.Reply]]:
-        """Replies that have arrived, as (seq, reply), without waiting."""
+        """Replies that have arrived, as (seq, reply), without waiting (first those a
+        blocking request read past)."""
         if self._ser is None:
             raise LinkError("link is closed")
         try:
@@ -216,7 +223,9 @@ class Link:
             data = self._ser.read(n) if n > 0 else b""
         except PORT_ERRORS as exc:
             raise LinkError("port error: %s" % exc) from exc
-        return list(self._replies(data))
+        got = list(self._backlog)
+        self._backlog.clear()
+        return got + list(self._replies(data))
 
     def wait_ready(self, timeout_s: float = 3.0) -> Dict[str, Any]:
         """Ping until the device answers: opening a Mega's USB port resets it and its

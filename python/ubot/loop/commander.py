@@ -43,6 +43,16 @@ class Commander:
         """Send the last command again (keeps the watchdog fed while a frame is skipped)."""
         self._send(t_s, *self.last)
 
+    def collect(self) -> None:
+        """Count the answers that arrived, raising nothing (at the end of a run: the
+        commands still in flight when the coils went off were answered before OFF was)."""
+        for seq, reply in self.link.poll():
+            if self._pending.pop(seq, None) is not None:
+                if reply.ok:
+                    self.acked += 1
+                elif reply.error in TRANSPORT_ERRORS:
+                    self.damaged += 1
+
     def check(self, t_s: float) -> None:
         """Collect the answers that arrived; raise ``LinkLost`` on a refusal or a timeout."""
         for seq, reply in self.link.poll():

@@ -233,7 +233,8 @@ def run(cfg: RunConfig, say=print) -> dict:
         for sig in STOP_SIGNALS:
             signal.signal(sig, signal.SIG_IGN)
         try:
-            report["coils_off"] = _coils_off(rig.link, rig.world, cfg)
+            report["coils_off"] = _coils_off(rig.link, rig.world, cfg,
+                                             rig.session.commander if rig.session is not None else None)
         except Exception as exc:  # noqa: BLE001 - report it, and still close the rest
             report["coils_off"] = {"by": None, "teardown_error": f"{type(exc).__name__}: {exc}"}
         rig.close()
@@ -308,7 +309,7 @@ def format_summary(report: dict) -> str:
 
 
 
-def _coils_off(link, world, cfg: RunConfig) -> dict:
+def _coils_off(link, world, cfg: RunConfig, commander=None) -> dict:
     """Turn the coils off; if the link cannot, rely on (and in the twin, check) the watchdog."""
     res = {"by": None}
     if link is not None:
@@ -316,6 +317,8 @@ def _coils_off(link, world, cfg: RunConfig) -> dict:
             link.off()
             res["by"] = "host"
             res["host_off_perf_s"] = time.perf_counter()  # when the firmware acknowledged OFF
+            if commander is not None:
+                commander.collect()  # the answers OFF's request read past
         except Exception as exc:  # noqa: BLE001 - whatever broke, the watchdog is the fallback
             res["host_error"] = f"{type(exc).__name__}: {exc}"
         finally:
