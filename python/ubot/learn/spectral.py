@@ -1,0 +1,128 @@
+"""The structured kernel in feature space: an RBF on the unit circle as a Bessel series,
+times an RBF in the frequency.
+
+On the features ``(cos α, sin α)`` an isotropic RBF of length scale ℓ is
+
+    k(α, α') = σ² exp((cos Δα − 1) / ℓ²) = σ² Σ_k λ̃_k cos kΔα,
+    λ̃_0 = e^{−κ} I_0(κ),  λ̃_k = 2 e^{−κ} I_k(κ),  κ = 1/ℓ²,
+
+(the generating function of the modified Bessel functions), and ``cos kΔα = cos kα cos kα'
++ sin kα sin kα'``: the kernel is ``φ(α)ᵀ Λ φ(α')`` with ``φ = [1, cos α, sin α, …, cos Kα,
+sin Kα]`` and ``Λ = σ² diag(λ̃_0, λ̃_1, λ̃_1, …)``.  The weights sum to one, so truncating at
+K harmonics drops ``Σ_{k>K} λ̃_k`` of the kernel, uniformly in Δα: K is the smallest with
+that tail ≤ ``TAIL_TOL`` (1e-13, below the 1e-10 the C++ core and the parity tests ask).
+
+With f as an input the kernel is the product with ``exp(−(f − f')² / (2 ℓ_f²))`` on the
+scaled frequency.  Training rows take only the distinct frequencies ``F`` of the sweep, so
+that part is exactly the small Gram matrix ``K_FF``; a query at any f uses ``k_f(F, f)``
+(the exact cross-covariance) — see ``FrequencyBasis``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.special import ive
+
+TAIL_TOL = 1e-13
+ELL_MIN = 0.15  # rad on the unit circle (~9° of heading): below this a GP fits tracking noise
+ELL_MAX = 20.0
+ELL_F_MIN = 0.05  # scaled frequency (the sweep's range is 1)
+ELL_F_MAX = 20.0
+F_EIG_TOL = 1e-13  # eigenvalues of K_FF below this (relative to its trace) are dropped
+
+
+def harmonics_needed(length_scale: float, tol: float = TAIL_TOL) -> int:
+    """Smallest K whose dropped tail ``Σ_{k>K} λ̃_k`` is ≤ ``tol``."""
+    kappa = 1.0 / length_scale**2
+    kcap = int(math.ceil(math.sqrt(2.0 * kappa * 40.0) + 12))  # λ̃_k ~ exp(−k²/2κ): far past 1e-16
+    lam = ive(np.arange(kcap + 2), kappa)
+    tail = 2.0 * np.cumsum(lam[::-1])[::-1]  # tail[k] = 2 Σ_{j≥k} λ̃'_j
+    ok = np.flatnonzero(tail[1:] <= tol)
+    return int(ok[0]) if ok.size else kcap
+
+
+def n_features(n_harmonics: int) -> int:
+    return 2 * n_harmonics + 1
+
+
+def circle_features(alpha_rad, n_harmonics: int) -> np.ndarray:
+    """``[1, cos α, sin α, …, cos Kα, sin Kα]``, shape (N, 2K + 1)."""
+    a = np.atleast_1d(np.asarray(alpha_rad, dtype=float))
+    k = np.arange(1, n_harmonics + 1)
+    out = np.empty((a.size, 2 * n_harmonics + 1))
+    out[:, 0] = 1.0
+    ka = a[:, None] * k[None, :]
+    out[:, 1::2] = np.cos(ka)
+    out[:, 2::2] = np.sin(ka)
+    return out
+
+
+def spectral_weights(length_scale: float, n_harmonics: int, with_derivative: bool = False):
+    """λ̃ per feature (2K + 1,) (weights of unit amplitude), and ``dλ̃/d log ℓ`` if asked."""
+    kappa = 1.0 / length_scale**2
+    k = np.arange(n_harmonics + 2)
+    i = ive(k, kappa)  # e^{−κ} I_k(κ)
+    lam_k = np.concatenate([[i[0]], 2.0 * i[1:n_harmonics + 1]])
+    lam = np.concatenate([[lam_k[0]], np.repeat(lam_k[1:], 2)])
+    if not with_derivative:
+        return lam
+    # d/dκ [e^{−κ} I_k] = e^{−κ} ((I_{k−1} + I_{k+1}) / 2 − I_k), I_{−1} = I_1;  dκ/dlog ℓ = −2κ
+    im1 = np.concatenate([[i[1]], i[:-1]])
+    ip1 = np.concatenate([i[1:], [ive(n_harmonics + 2, kappa)]])
+    di = 0.5 * (im1 + ip1) - i
+    dlam_k = np.concatenate([[di[0]], 2.0 * di[1:n_harmonics + 1]]) * (-2.0 * kappa)
+    dlam = np.concatenate([[dlam_k[0]], np.repeat(dlam_k[1:], 2)])
+    return lam, dlam
+
+
+def dense_circle_kernel(alpha_a, alpha_b, amplitude: float, length_scale: float) -> np.ndarray:
+    """The dense kernel ``σ² exp((cos Δα − 1)/ℓ²)`` (for checks)."""
+    d = np.subtract.outer(np.asarray(alpha_a, float), np.asarray(alpha_b, float))
+    return amplitude * np.exp((np.cos(d) - 1.0) / length_scale**2)
+
+
+def f_gram(f_a, f_b, length_scale_f: float) -> np.ndarray:
+    d = np.subtract.outer(np.asarray(f_a, float), np.asarray(f_b, float))
+    return np.exp(-0.5 * (d / length_scale_f) ** 2)
+
+
+class FrequencyBasis:
+    """The frequency part of the kernel over the distinct training frequencies ``F``.
+
+    ``K_FF = E μ Eᵀ``; the factor ``B = E_r μ_r^{1/2}`` (n_f × r) keeps the eigenvalues
+    above ``F_EIG_TOL``·trace (the rest, ≤ 1e-13 of the kernel, is dropped).  A training
+    row at ``F_g`` has the f-features ``B[g]``; a query at any f has
+    ``b(f) = P ᵀ k_f(F, f)`` with ``P = E_r μ_r^{−1/2}``, which equals ``B[g]`` at ``F_g``
+    and gives the exact cross-covariance with every training row.
+    """
+
+    def __init__(self, f_points, length_scale_f: float | None):
+        self.points = np.atleast_1d(np.asarray(f_points, dtype=float))
+        self.length_scale_f = length_scale_f
+        if self.points.size == 1 or length_scale_f is None:
+            self.gram = np.ones((1, 1))
+            self.factor = np.ones((1, 1))
+            self.projector = np.ones((1, 1))
+            return
+        self.gram = f_gram(self.points, self.points, length_scale_f)
+        mu, e = np.linalg.eigh(self.gram)
+        keep = mu > F_EIG_TOL * mu.sum()
+        mu, e = mu[keep][::-1], e[:, keep][:, ::-1]
+        self.factor = e * np.sqrt(mu)
+        self.projector = e / np.sqrt(mu)
+
+    @property
+    def rank(self) -> int:
+        return self.factor.shape[1]
+
+    def gram_derivative(self) -> np.ndarray:
+        """``dK_FF / d log ℓ_f``."""
+        d2 = np.subtract.outer(self.points, self.points) ** 2
+        return self.gram * d2 / self.length_scale_f**2
+
+    def query(self, f_scaled) -> np.ndarray:
+        """(N, r) f-features of query frequencies (scaled)."""
+        if self.points.size == 1 or self.length_scale_f is None:
+            return np.ones((np.size(f_scaled), 1))
+        return f_gram(np.atleast_1d(f_scaled), self.points, self.length_scale_f) @ self.projector

@@ -1,0 +1,188 @@
+"""Marginal likelihood of the structured GP and its gradient, in O(N·M²).
+
+Data: rows i with harmonic features ``Φ_i`` (``spectral.circle_features`` of the command,
+already mixed for the lag, zero for field-off commands), a frequency group ``g_i`` (the
+index of the row's frequency in ``F``; −1 for no features) and targets ``y_i`` per axis.
+The chain of the noise covariance R (``noise.TridiagNoise``) never links rows of two
+different groups (``lagged.build`` cuts it there), so ``G = Ψᵀ R⁻¹ Ψ`` in the one-hot
+basis ``Ψ_i = Φ_i ⊗ e_{g_i}`` is block-diagonal: one ``G_g`` per frequency.
+
+With ``S = Λ ⊗ K_FF`` (the prior of the feature weights) and a factor ``B = Λ^{1/2} ⊗ B_F``:
+
+    log p(y) = −½ (yᵀR⁻¹y − cᵀA⁻¹c) − ½ log|R| − ½ log|A| − ½ N log 2π,
+    A = I + BᵀGB,  c = Bᵀ Ψᵀ R⁻¹ y,
+
+and for any kernel parameter, with ``z = Ψᵀ R⁻¹ y − G β̂`` (``β̂ = B A⁻¹ c``) and
+``U = G B``: ``∂ log p = ½ zᵀ ∂S z − ½ tr(G ∂S) + ½ tr(A⁻¹ Uᵀ ∂S U)``.  For a noise
+variance θ_j (R = Σ θ_j R_j): ``½ aᵀR_j a − ½ tr(R⁻¹R_j) + ½ tr(A⁻¹ VᵀR_jV)`` with
+``a = R⁻¹(y − Ψβ̂)`` and ``V = R⁻¹ΨB`` — all band or O(N·M²) operations.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import cho_solve, cholesky, solve_triangular
+
+from . import spectral
+from .noise import Factored, TridiagNoise
+
+
+@dataclass
+class Design:
+    """Features of the training rows: ``phi`` (N, 2K_max + 1), ``group`` (N,) in
+    [−1, n_f), ``f_points`` (n_f,) scaled frequencies (one 0 for a fixed-f model)."""
+
+    phi: np.ndarray
+    group: np.ndarray
+    f_points: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.phi.shape[0]
+
+    @property
+    def n_groups(self) -> int:
+        return self.f_points.size
+
+    @property
+    def max_harmonics(self) -> int:
+        return (self.phi.shape[1] - 1) // 2
+
+
+@dataclass
+class NoiseStats:
+    """What the kernel likelihood needs from the data for one noise setting."""
+
+    theta: np.ndarray
+    factor: Factored
+    gram: np.ndarray  # (n_f, M, M): G_g
+    proj: np.ndarray  # (n_f, M, n_axes): Ψ_gᵀ R⁻¹ y
+    yry: np.ndarray  # (n_axes,)
+    ry: np.ndarray  # (N, n_axes): R⁻¹ y
+    n: int
+
+
+def noise_stats(design: Design, noise: TridiagNoise, theta_noise, y: np.ndarray) -> NoiseStats:
+    fac = noise.factor(theta_noise)
+    ry = fac.solve(y)
+    w = fac.solve(design.phi)
+    nf, m = design.n_groups, design.phi.shape[1]
+    gram = np.zeros((nf, m, m))
+    proj = np.zeros((nf, m, y.shape[1]))
+    for g in range(nf):
+        rows = design.group == g
+        gram[g] = design.phi[rows].T @ w[rows]
+        proj[g] = design.phi[rows].T @ ry[rows]
+    gram = 0.5 * (gram + gram.transpose(0, 2, 1))
+    return NoiseStats(np.asarray(theta_noise, float), fac, gram, proj, np.einsum("ij,ij->j", y, ry), ry, design.n)
+
+
+@dataclass
+class AxisPosterior:
+    """The posterior of one axis' feature weights at its kernel parameters."""
+
+    theta: np.ndarray  # log σ², log ℓ[, log ℓ_f]
+    lml: float
+    grad: np.ndarray
+    n_harmonics: int
+    sqrt_lam: np.ndarray  # (m,)
+    fbasis: spectral.FrequencyBasis
+    chol: np.ndarray  # L of A = L Lᵀ, (m r, m r)
+    mean_u: np.ndarray  # A⁻¹ c, (m r,)
+    beta: np.ndarray = field(repr=False, default=None)  # (n_f, m): one-hot posterior mean of the weights
+
+    @property
+    def amplitude(self) -> float:
+        return float(math.exp(self.theta[0]))
+
+    @property
+    def length_scale(self) -> float:
+        return float(math.exp(self.theta[1]))
+
+    @property
+    def length_scale_f(self):
+        return float(math.exp(self.theta[2])) if self.theta.size > 2 else None
+
+    def reduced_features(self, phi: np.ndarray, group: np.ndarray) -> np.ndarray:
+        """(N, m r) rows ``(√λ ∘ Φ_i) ⊗ B_F[g_i]`` (zero for group −1)."""
+        m, r = self.n_harmonics * 2 + 1, self.fbasis.rank
+        a = phi[:, :m] * self.sqrt_lam
+        bf = np.vstack([self.fbasis.factor, np.zeros((1, r))])[np.where(group < 0, -1, group)]
+        return (a[:, :, None] * bf[:, None, :]).reshape(len(phi), m * r)
+
+
+def axis_lml(stats: NoiseStats, axis: int, theta, f_points, grad: bool = True) -> AxisPosterior:
+    """Log marginal likelihood of one axis (and its gradient in ``theta``)."""
+    theta = np.asarray(theta, float)
+    amp, ell = math.exp(theta[0]), math.exp(theta[1])
+    nf = stats.gram.shape[0]
+    kmax = (stats.gram.shape[1] - 1) // 2
+    k = min(spectral.harmonics_needed(ell), kmax)
+    m = 2 * k + 1
+    lam_u, dlam_u = spectral.spectral_weights(ell, k, with_derivative=True)
+    lam = amp * lam_u
+    sq = np.sqrt(lam)
+    fb = spectral.FrequencyBasis(f_points, math.exp(theta[2]) if theta.size > 2 else None)
+    bf = fb.factor  # (n_f, r)
+    r = bf.shape[1]
+    gs = stats.gram[:, :m, :m]
+    ps = stats.proj[:, :m, axis]
+    a4 = np.einsum("ghk,gs,gt->hskt", gs, bf, bf, optimize=True)
+    a4 *= sq[:, None, None, None] * sq[None, None, :, None]
+    amat = a4.reshape(m * r, m * r)
+    amat[np.diag_indices_from(amat)] += 1.0
+    c = (np.einsum("gh,gs->hs", ps, bf) * sq[:, None]).ravel()
+    chol = cholesky(amat, lower=True, check_finite=False)
+    mean_u = cho_solve((chol, True), c, check_finite=False)
+    logdet_a = 2.0 * np.log(np.diag(chol)).sum()
+    lml = -0.5 * (stats.yry[axis] - c @ mean_u) - 0.5 * (stats.factor.logdet + logdet_a) - 0.5 * stats.n * math.log(2 * math.pi)
+    beta = sq[None, :] * np.einsum("gs,hs->gh", bf, mean_u.reshape(m, r))  # (n_f, m)
+    g = np.zeros_like(theta)
+    if grad:
+        z = ps - np.einsum("ghk,gk->gh", gs, beta)
+        u = gs * sq[None, None, :]  # U_g[h, (h', s)] = G_g[h, h'] √λ_h' B_F[g, s]
+        u = (u[:, :, :, None] * bf[:, None, None, :]).reshape(nf, m, m * r)
+        v = solve_triangular(chol, u.reshape(nf * m, m * r).T, lower=True, check_finite=False).T.reshape(nf, m, m * r)
+        t = np.einsum("gh,kh->gkh", z, z) + np.einsum("ghj,khj->gkh", v, v, optimize=True)
+        gd = np.einsum("ghh->gh", gs)
+
+        def contract(d, e):
+            return 0.5 * float(d @ (np.einsum("gk,gkh->h", e, t) - np.einsum("g,gh->h", np.diag(e), gd)))
+
+        g[0] = contract(lam, fb.gram)
+        g[1] = contract(amp * dlam_u, fb.gram)
+        if theta.size > 2:
+            g[2] = contract(lam, fb.gram_derivative())
+    return AxisPosterior(theta, float(lml), g, k, sq, fb, chol, mean_u, beta)
+
+
+def noise_gradient(design: Design, noise: TridiagNoise, stats: NoiseStats, y: np.ndarray, posts) -> np.ndarray:
+    """d log p / d log θ_j of the noise variances, summed over the axes."""
+    fac = stats.factor
+    inv_d, inv_o = fac.inverse_band()
+    out = np.zeros(len(noise.basis))
+    for axis, post in enumerate(posts):
+        m = 2 * post.n_harmonics + 1
+        fit = np.zeros(design.n)
+        on = design.group >= 0
+        fit[on] = np.einsum("ih,ih->i", design.phi[on, :m], post.beta[design.group[on]])
+        a = fac.solve(y[:, axis] - fit)
+        vt = solve_triangular(post.chol, fac.solve(post.reduced_features(design.phi, design.group)).T,
+                              lower=True, check_finite=False).T  # V L⁻ᵀ
+        vv = np.einsum("ij,ij->i", vt, vt)
+        vv1 = np.einsum("ij,ij->i", vt[:-1], vt[1:])
+        for j, (bd, bo) in enumerate(noise.basis):
+            quad = a @ (bd * a) + 2.0 * (a[:-1] @ (bo * a[1:]))
+            tr_r = inv_d @ bd + 2.0 * (inv_o @ bo)
+            tr_v = vv @ bd + 2.0 * (vv1 @ bo)
+            out[j] += stats.theta[j] * 0.5 * (quad - tr_r + tr_v)
+    return out
+
+
+def total_lml(design: Design, noise: TridiagNoise, y: np.ndarray, theta_noise, theta_axes):
+    """Sum over axes of log p, and the gradient ``(d/d log θ_noise, [d/d θ_axis, ...])``."""
+    stats = noise_stats(design, noise, theta_noise, y)
+    posts = [axis_lml(stats, i, th, design.f_points) for i, th in enumerate(theta_axes)]
+    return sum(p.lml for p in posts), noise_gradient(design, noise, stats, y, posts), [p.grad for p in posts]
