@@ -61,10 +61,20 @@ def idle_schedule(n_steps: int = 100, gamma_rad: float = GAMMA_VERTICAL_RAD) -> 
     }
 
 
-def learn_schedule(n_steps: int = 1800, f_hz=10.0, sweeps: int = 3, gamma_rad: float = GAMMA_VERTICAL_RAD) -> dict:
-    """α swept over [−π, π) ``sweeps`` times at frequency ``f_hz`` (a number, or an array per step)."""
+def learn_schedule(n_steps: int = 1800, f_hz=10.0, sweeps: int = 3, gamma_rad: float = GAMMA_VERTICAL_RAD,
+                   alternate: bool = True) -> dict:
+    """α swept over [−π, π) ``sweeps`` times at frequency ``f_hz`` (a number, or an array per step).
+
+    ``alternate``: every other sweep turns the other way (−π → π, then π → −π, …), which
+    makes the command lag identifiable: a lag rotates the heading by +ωτ on one sweep and
+    −ωτ on the next, which no function of α alone explains (docs/learning.md)."""
     k = np.arange(n_steps)
-    alpha = wrap_angle(-np.pi + 2 * np.pi * sweeps * k / n_steps)
+    phase = sweeps * k / n_steps  # sweeps done so far
+    if alternate:
+        j = np.floor(phase)
+        frac = phase - j
+        phase = np.where(j % 2 == 0, frac, 1.0 - frac)
+    alpha = wrap_angle(-np.pi + 2 * np.pi * phase)
     return {
         "alpha": alpha,
         "f": np.broadcast_to(np.asarray(f_hz, dtype=float), (n_steps,)).copy(),
@@ -110,7 +120,7 @@ def rollout(env, schedule: dict, seed: int | None = None, t0_s: float = 0.0, res
     the coils-off command (α = 0, f = 0) that a run ends with, in the last phase.
     """
     if reset:
-        obs, info = env.reset(seed=seed)
+        obs, info = env.reset(seed=seed, options={"t_s": t0_s} if t0_s else None)
     else:
         obs, info = env.unwrapped._observe(), env.unwrapped._info()
     n = len(schedule["alpha"])

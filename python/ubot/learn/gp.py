@@ -77,6 +77,14 @@ class GpAxisParams:
         var = self.constant + (self.noise_level if include_noise else 0.0) - (v * v).sum(0)
         return mean, self.y_std * np.sqrt(np.maximum(var, 0.0))
 
+    def noise_std(self) -> float:
+        """Std of the WhiteKernel noise, µm/s (what scikit-learn adds to the latent std)."""
+        return float(self.y_std * np.sqrt(self.noise_level))
+
+    @property
+    def n_terms(self) -> int:
+        return int(self.inputs.shape[0])
+
     def to_json(self, name: str) -> dict:
         return {
             "name": name,

@@ -16,9 +16,11 @@ from ..io.files import atomic_write_text, strip_bom
 from .errors import ModelFileError
 from .features import FeatureMap
 from .gp import GpAxisParams, _array, _get, _number
+from .posterior import SpectralAxis
 
 SCHEMA = "ubot.mismatch-model"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # what the structured learner writes; the paper's learner writes version 1
+SUPPORTED_VERSIONS = (1, 2)
 
 
 @dataclass
@@ -27,6 +29,10 @@ class MismatchModel:
 
     ``a0_hat_um`` µm per turn, ``drift_hat_um_s`` µm/s, ``gamma_rad`` the attitude the
     learning ran at, ``f_train_hz`` (min, max) of the learn rows' f (equal when fixed).
+    ``axes`` are ``GpAxisParams`` (file version 1, the paper's learner) or ``SpectralAxis``
+    (version 2, the structured learner); ``lag_s`` is the command-to-motion delay (s) the
+    controllers compensate, ``dt_s`` the log's frame interval, ``noise`` the learned noise
+    (``tracking_um`` σ_p, ``process_um2_s`` q = 2D, ``white_um2_s2``; version 2 only).
     """
 
     a0_hat_um: float
@@ -36,11 +42,22 @@ class MismatchModel:
     features: FeatureMap
     axes: list  # [GpAxisParams x, GpAxisParams y]
     training: dict = field(default_factory=dict)
+    lag_s: float = 0.0
+    dt_s: float = 0.0
+    noise: dict = field(default_factory=dict)
     _core_model: object = field(default=None, repr=False, compare=False)
 
     @property
     def f_is_input(self) -> bool:
         return self.features.use_f
+
+    @property
+    def version(self) -> int:
+        return 2 if self.axes and isinstance(self.axes[0], SpectralAxis) else 1
+
+    @property
+    def lag_frames(self) -> float:
+        return self.lag_s / self.dt_s if self.dt_s > 0 else 0.0
 
     @property
     def f_fixed_hz(self) -> float:
@@ -67,7 +84,7 @@ class MismatchModel:
         mean = np.where(on, np.column_stack([o[0] for o in outs]), 0.0)
         sd = np.column_stack([o[1] for o in outs])
         if include_noise:
-            noise = np.array([ax.y_std * np.sqrt(ax.noise_level) for ax in self.axes])
+            noise = np.array([ax.noise_std() for ax in self.axes])
             sd = np.where(on, sd, noise)
         else:
             sd = np.where(on, sd, 0.0)
@@ -89,9 +106,9 @@ class MismatchModel:
 
     # ---------------------------------------------------------------- file format
     def to_json(self) -> dict:
-        return {
+        d = {
             "schema": SCHEMA,
-            "version": SCHEMA_VERSION,
+            "version": self.version,
             "created_by": f"ubot {__version__}",
             "a0_hat_um": self.a0_hat_um,
             "drift_hat_um_s": [float(v) for v in self.drift_hat_um_s],
@@ -105,6 +122,11 @@ class MismatchModel:
             "axes": [self.axes[0].to_json("x"), self.axes[1].to_json("y")],
             "training": self.training,
         }
+        if self.version == 2:
+            d["lag_s"] = self.lag_s
+            d["dt_s"] = self.dt_s
+            d["noise"] = self.noise
+        return d
 
     def save(self, path) -> None:
         """Write the model file atomically (never half-written)."""
@@ -117,8 +139,9 @@ class MismatchModel:
         if d.get("schema") != SCHEMA:
             raise ModelFileError(f"{where}: not a ubot model file (schema {d.get('schema')!r}, expected {SCHEMA!r})")
         ver = d.get("version")
-        if ver != SCHEMA_VERSION:
-            raise ModelFileError(f"{where}: model schema version {ver!r} is not supported (this ubot reads {SCHEMA_VERSION})")
+        if isinstance(ver, bool) or ver not in SUPPORTED_VERSIONS:
+            raise ModelFileError(f"{where}: model schema version {ver!r} is not supported "
+                                 f"(this ubot reads {', '.join(map(str, SUPPORTED_VERSIONS))})")
         a0 = _number(d, "a0_hat_um", where)
         if a0 <= 0:
             raise ModelFileError(f"{where}.a0_hat_um: must be positive, got {a0}")
@@ -142,7 +165,16 @@ class MismatchModel:
         axes = d.get("axes")
         if not isinstance(axes, list) or len(axes) != 2:
             raise ModelFileError(f"{where}.axes: expected a list of 2 GP axes")
-        gps = [GpAxisParams.from_json(a, f"{where}.axes[{i}]", len(names)) for i, a in enumerate(axes)]
+        if ver == 1:
+            gps = [GpAxisParams.from_json(a, f"{where}.axes[{i}]", len(names)) for i, a in enumerate(axes)]
+            extra = {}
+        else:
+            gps = [SpectralAxis.from_json(a, f"{where}.axes[{i}]", fmap.use_f) for i, a in enumerate(axes)]
+            lag, dt = _number(d, "lag_s", where), _number(d, "dt_s", where)
+            if lag < 0 or dt <= 0:
+                raise ModelFileError(f"{where}: lag_s must be >= 0 and dt_s > 0")
+            noise = d.get("noise", {})
+            extra = {"lag_s": lag, "dt_s": dt, "noise": noise if isinstance(noise, dict) else {}}
         return cls(
             a0_hat_um=a0,
             drift_hat_um_s=drift,
@@ -151,6 +183,7 @@ class MismatchModel:
             features=fmap,
             axes=gps,
             training=d.get("training", {}) if isinstance(d.get("training", {}), dict) else {},
+            **extra,
         )
 
     @classmethod

@@ -16,7 +16,9 @@ position: ``adjacent[i]`` says whether rows i and i+1 do.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import cho_solve_banded, cholesky_banded, solve_banded
+from scipy.linalg import solve_banded
+
+from . import lapack
 
 TERMS = ("white", "tracking", "process")
 
@@ -67,7 +69,7 @@ class Factored:
         ab = np.zeros((2, self.n))
         ab[0] = diag
         ab[1, :-1] = off
-        self.chol = cholesky_banded(ab, lower=True, check_finite=False)  # [L_ii; L_{i+1,i}]
+        self.chol = lapack.band_chol(ab)  # [L_ii; L_{i+1,i}]
 
     @property
     def logdet(self) -> float:
@@ -75,11 +77,11 @@ class Factored:
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """R⁻¹ b (b (N,) or (N, k))."""
-        return cho_solve_banded((self.chol, True), b, check_finite=False)
+        return lapack.band_solve(self.chol, b.reshape(self.n, -1)).reshape(b.shape)
 
     def whiten(self, b: np.ndarray) -> np.ndarray:
         """L⁻¹ b with R = L Lᵀ."""
-        return solve_banded((1, 0), self.chol, b, check_finite=False)
+        return lapack.band_whiten(self.chol, b.reshape(self.n, -1)).reshape(b.shape)
 
     def inverse_band(self) -> tuple[np.ndarray, np.ndarray]:
         """Diagonal and first off-diagonal of R⁻¹ in O(N) (selected inversion).

@@ -32,14 +32,31 @@ ELL_F_MAX = 20.0
 F_EIG_TOL = 1e-13  # eigenvalues of K_FF below this (relative to its trace) are dropped
 
 
+_K_TABLE: dict = {}
+
+
+def _k_table(tol: float, kappa_max: float) -> np.ndarray:
+    """``table[K]``: the largest κ (on a fine geometric grid, rounded down) whose tail
+    ``Σ_{k>K} λ̃_k(κ)`` is ≤ ``tol`` (the tail grows with κ)."""
+    kcap = int(math.ceil(math.sqrt(2.0 * kappa_max * 40.0) + 12))
+    kappa = np.geomspace(1e-4, kappa_max * 1.05, 4000)
+    lam = ive(np.arange(kcap + 2)[None, :], kappa[:, None])
+    tail = 2.0 * np.cumsum(lam[:, ::-1], axis=1)[:, ::-1]  # tail[:, k] = 2 Σ_{j≥k} λ̃'_j
+    table = np.zeros(kcap + 1)
+    for k in range(kcap + 1):
+        ok = np.flatnonzero(tail[:, k + 1] <= tol)
+        table[k] = kappa[ok[-1]] if ok.size and ok[0] == 0 else 0.0
+    return np.maximum.accumulate(table)
+
+
 def harmonics_needed(length_scale: float, tol: float = TAIL_TOL) -> int:
-    """Smallest K whose dropped tail ``Σ_{k>K} λ̃_k`` is ≤ ``tol``."""
+    """Smallest K whose dropped tail ``Σ_{k>K} λ̃_k`` is ≤ ``tol`` (a table look-up)."""
     kappa = 1.0 / length_scale**2
-    kcap = int(math.ceil(math.sqrt(2.0 * kappa * 40.0) + 12))  # λ̃_k ~ exp(−k²/2κ): far past 1e-16
-    lam = ive(np.arange(kcap + 2), kappa)
-    tail = 2.0 * np.cumsum(lam[::-1])[::-1]  # tail[k] = 2 Σ_{j≥k} λ̃'_j
-    ok = np.flatnonzero(tail[1:] <= tol)
-    return int(ok[0]) if ok.size else kcap
+    table = _K_TABLE.get(tol)
+    if table is None or kappa > table[-1]:
+        table = _k_table(tol, max(kappa, 1.0 / ELL_MIN**2))
+        _K_TABLE[tol] = table
+    return int(np.searchsorted(table, kappa, side="left"))
 
 
 def n_features(n_harmonics: int) -> int:
@@ -58,20 +75,33 @@ def circle_features(alpha_rad, n_harmonics: int) -> np.ndarray:
     return out
 
 
+def _scaled_bessel(n_max: int, kappa: float) -> np.ndarray:
+    """``e^{−κ} I_k(κ)`` for k = 0 … n_max by Miller's backward recurrence
+    ``I_{k−1} = I_{k+1} + (2k/κ) I_k``, normalised by ``e^{−κ}(I_0 + 2 Σ I_k) = 1``."""
+    start = n_max + 16 + int(math.sqrt(40.0 * kappa))
+    vals = [0.0] * (start + 2)
+    vals[start] = 1e-300
+    two_over = 2.0 / kappa
+    for k in range(start, 0, -1):
+        vals[k - 1] = vals[k + 1] + k * two_over * vals[k]
+        if vals[k - 1] > 1e250:  # rescale before overflow
+            vals[k - 1:] = [x * 1e-250 for x in vals[k - 1:]]
+    out = np.array(vals[: n_max + 1])
+    return out / (vals[0] + 2.0 * math.fsum(vals[1:]))
+
+
 def spectral_weights(length_scale: float, n_harmonics: int, with_derivative: bool = False):
     """λ̃ per feature (2K + 1,) (weights of unit amplitude), and ``dλ̃/d log ℓ`` if asked."""
     kappa = 1.0 / length_scale**2
-    k = np.arange(n_harmonics + 2)
-    i = ive(k, kappa)  # e^{−κ} I_k(κ)
+    i = _scaled_bessel(n_harmonics + 1, kappa) if kappa > 1e-3 else ive(np.arange(n_harmonics + 2), kappa)
     lam_k = np.concatenate([[i[0]], 2.0 * i[1:n_harmonics + 1]])
     lam = np.concatenate([[lam_k[0]], np.repeat(lam_k[1:], 2)])
     if not with_derivative:
         return lam
     # d/dκ [e^{−κ} I_k] = e^{−κ} ((I_{k−1} + I_{k+1}) / 2 − I_k), I_{−1} = I_1;  dκ/dlog ℓ = −2κ
-    im1 = np.concatenate([[i[1]], i[:-1]])
-    ip1 = np.concatenate([i[1:], [ive(n_harmonics + 2, kappa)]])
-    di = 0.5 * (im1 + ip1) - i
-    dlam_k = np.concatenate([[di[0]], 2.0 * di[1:n_harmonics + 1]]) * (-2.0 * kappa)
+    im1 = np.concatenate([[i[1]], i[:n_harmonics]])
+    di = 0.5 * (im1 + i[1:n_harmonics + 2]) - i[:n_harmonics + 1]
+    dlam_k = np.concatenate([[di[0]], 2.0 * di[1:]]) * (-2.0 * kappa)
     dlam = np.concatenate([[dlam_k[0]], np.repeat(dlam_k[1:], 2)])
     return lam, dlam
 

@@ -23,20 +23,27 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import cho_solve, cholesky, solve_triangular
-
-from . import spectral
+from . import lapack, spectral
 from .noise import Factored, TridiagNoise
 
 
 @dataclass
 class Design:
     """Features of the training rows: ``phi`` (N, 2K_max + 1), ``group`` (N,) in
-    [−1, n_f), ``f_points`` (n_f,) scaled frequencies (one 0 for a fixed-f model)."""
+    [−1, n_f), ``f_points`` (n_f,) scaled frequencies (one 0 for a fixed-f model), and
+    ``chain_group`` (N,): the group of the noise chain each row is on (−1: no features on
+    it), so that whitened rows can be summed per group."""
 
     phi: np.ndarray
     group: np.ndarray
     f_points: np.ndarray
+    chain_group: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.chain_group is None:
+            self.chain_group = self.group.copy() if self.n_groups > 1 else np.where(self.group >= 0, 0, -1)
+            if self.n_groups == 1:
+                self.chain_group[:] = 0
 
     @property
     def n(self) -> int:
@@ -51,6 +58,16 @@ class Design:
         return (self.phi.shape[1] - 1) // 2
 
 
+def chain_groups(group: np.ndarray, adjacent: np.ndarray) -> np.ndarray:
+    """The feature group of each row's noise chain (runs of adjacent rows), −1 if none."""
+    starts = np.concatenate([[0], np.flatnonzero(~adjacent) + 1])
+    chain = np.repeat(np.arange(starts.size), np.diff(np.concatenate([starts, [group.size]])))
+    cg = np.full(starts.size, -1)
+    on = group >= 0
+    cg[chain[on]] = group[on]
+    return cg[chain]
+
+
 @dataclass
 class NoiseStats:
     """What the kernel likelihood needs from the data for one noise setting."""
@@ -60,23 +77,25 @@ class NoiseStats:
     gram: np.ndarray  # (n_f, M, M): G_g
     proj: np.ndarray  # (n_f, M, n_axes): Ψ_gᵀ R⁻¹ y
     yry: np.ndarray  # (n_axes,)
-    ry: np.ndarray  # (N, n_axes): R⁻¹ y
+    ry: object  # unused
     n: int
 
 
 def noise_stats(design: Design, noise: TridiagNoise, theta_noise, y: np.ndarray) -> NoiseStats:
+    """G_g, Ψ_gᵀR⁻¹y and yᵀR⁻¹y by one whitening pass (``L⁻¹[Φ | y]``, R = L Lᵀ)."""
     fac = noise.factor(theta_noise)
-    ry = fac.solve(y)
-    w = fac.solve(design.phi)
-    nf, m = design.n_groups, design.phi.shape[1]
-    gram = np.zeros((nf, m, m))
-    proj = np.zeros((nf, m, y.shape[1]))
+    m = design.phi.shape[1]
+    zw = fac.whiten(np.hstack([design.phi, y]))
+    z, zy = zw[:, :m], zw[:, m:]
+    nf = design.n_groups
+    gram = np.empty((nf, m, m))
+    proj = np.empty((nf, m, y.shape[1]))
     for g in range(nf):
-        rows = design.group == g
-        gram[g] = design.phi[rows].T @ w[rows]
-        proj[g] = design.phi[rows].T @ ry[rows]
-    gram = 0.5 * (gram + gram.transpose(0, 2, 1))
-    return NoiseStats(np.asarray(theta_noise, float), fac, gram, proj, np.einsum("ij,ij->j", y, ry), ry, design.n)
+        rows = design.chain_group == g
+        zg = z[rows] if nf > 1 else z
+        gram[g] = zg.T @ zg
+        proj[g] = zg.T @ (zy[rows] if nf > 1 else zy)
+    return NoiseStats(np.asarray(theta_noise, float), fac, gram, proj, np.einsum("ij,ij->j", zy, zy), None, design.n)
 
 
 @dataclass
@@ -129,27 +148,33 @@ def axis_lml(stats: NoiseStats, axis: int, theta, f_points, grad: bool = True) -
     r = bf.shape[1]
     gs = stats.gram[:, :m, :m]
     ps = stats.proj[:, :m, axis]
-    a4 = np.einsum("ghk,gs,gt->hskt", gs, bf, bf, optimize=True)
-    a4 *= sq[:, None, None, None] * sq[None, None, :, None]
-    amat = a4.reshape(m * r, m * r)
+    sgs = gs * sq[None, :, None] * sq[None, None, :]  # D G_g D
+    if r == 1 and nf == 1:
+        amat = sgs[0] * (bf[0, 0] ** 2)
+    else:
+        amat = sum(np.kron(sgs[g], np.outer(bf[g], bf[g])) for g in range(nf))
     amat[np.diag_indices_from(amat)] += 1.0
-    c = (np.einsum("gh,gs->hs", ps, bf) * sq[:, None]).ravel()
-    chol = cholesky(amat, lower=True, check_finite=False)
-    mean_u = cho_solve((chol, True), c, check_finite=False)
+    c = ((ps * sq[None, :]).T @ bf).ravel()  # c[(h, s)] = √λ_h Σ_g p_g[h] B_F[g, s]
+    chol = lapack.chol(amat)
+    mean_u = lapack.chol_solve(chol, c)
     logdet_a = 2.0 * np.log(np.diag(chol)).sum()
     lml = -0.5 * (stats.yry[axis] - c @ mean_u) - 0.5 * (stats.factor.logdet + logdet_a) - 0.5 * stats.n * math.log(2 * math.pi)
-    beta = sq[None, :] * np.einsum("gs,hs->gh", bf, mean_u.reshape(m, r))  # (n_f, m)
+    beta = sq[None, :] * (bf @ mean_u.reshape(m, r).T)  # (n_f, m): one-hot posterior mean
     g = np.zeros_like(theta)
     if grad:
-        z = ps - np.einsum("ghk,gk->gh", gs, beta)
-        u = gs * sq[None, None, :]  # U_g[h, (h', s)] = G_g[h, h'] √λ_h' B_F[g, s]
-        u = (u[:, :, :, None] * bf[:, None, None, :]).reshape(nf, m, m * r)
-        v = solve_triangular(chol, u.reshape(nf * m, m * r).T, lower=True, check_finite=False).T.reshape(nf, m, m * r)
-        t = np.einsum("gh,kh->gkh", z, z) + np.einsum("ghj,khj->gkh", v, v, optimize=True)
-        gd = np.einsum("ghh->gh", gs)
+        z = ps - np.matmul(gs, beta[:, :, None])[:, :, 0]
+        gsd = gs * sq[None, None, :]
+        u = (gsd[:, :, :, None] * bf[:, None, None, :]).reshape(nf * m, m * r)  # U_g = G_g D ⊗ b_gᵀ
+        v = lapack.tri_solve(chol, u.T).T.reshape(nf, m, m * r)
+        if nf == 1:
+            t = (z[0] ** 2 + (v[0] ** 2).sum(1))[None, None, :]
+        else:
+            t = z[:, None, :] * z[None, :, :] + np.einsum("ghj,khj->gkh", v, v)
+        gd = np.diagonal(gs, axis1=1, axis2=2)
 
         def contract(d, e):
-            return 0.5 * float(d @ (np.einsum("gk,gkh->h", e, t) - np.einsum("g,gh->h", np.diag(e), gd)))
+            te = (e[:, :, None] * t).sum((0, 1)) if nf > 1 else e[0, 0] * t[0, 0]
+            return 0.5 * float(d @ (te - np.diag(e) @ gd))
 
         g[0] = contract(lam, fb.gram)
         g[1] = contract(amp * dlam_u, fb.gram)
@@ -169,8 +194,7 @@ def noise_gradient(design: Design, noise: TridiagNoise, stats: NoiseStats, y: np
         on = design.group >= 0
         fit[on] = np.einsum("ih,ih->i", design.phi[on, :m], post.beta[design.group[on]])
         a = fac.solve(y[:, axis] - fit)
-        vt = solve_triangular(post.chol, fac.solve(post.reduced_features(design.phi, design.group)).T,
-                              lower=True, check_finite=False).T  # V L⁻ᵀ
+        vt = lapack.tri_solve(post.chol, fac.solve(post.reduced_features(design.phi, design.group)).T).T  # V L⁻ᵀ
         vv = np.einsum("ij,ij->i", vt, vt)
         vv1 = np.einsum("ij,ij->i", vt[:-1], vt[1:])
         for j, (bd, bo) in enumerate(noise.basis):

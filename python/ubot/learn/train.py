@@ -86,9 +86,27 @@ def prepare_training(log: runlog.RunLog, span: int = 1) -> TrainingData:
     return TrainingData(drift, a0, alpha, f, log.gamma[learn], v[learn], v[learn] - v_model, int(idle.sum()))
 
 
-def fit_from_log(log: runlog.RunLog, span: int = 1, length_scale=0.5, n_restarts_optimizer=0,
-                 random_state=0, max_points=2000, hyperparameter_points=600) -> MismatchModel:
-    """Train a ``MismatchModel`` on the ``idle`` and ``learn`` rows of a run log."""
+LEARNERS = ("structured", "paper")
+
+
+def fit_from_log(log: runlog.RunLog, learner: str = "structured", span: int = 1, length_scale=0.5,
+                 n_restarts_optimizer=0, random_state=0, max_points=2000, hyperparameter_points=600,
+                 lag="auto", restarts: bool = True, noise_terms=("tracking", "process"), warn: bool = True,
+                 threads: int | None = None) -> MismatchModel:
+    """Train a ``MismatchModel`` on the ``idle`` and ``learn`` rows of a run log.
+
+    ``learner="structured"`` (``learner.fit_structured``): the exact structured GP on every
+    row, tracking + process noise, the lag (``lag="auto"`` or frames), restarts; file
+    version 2.  ``learner="paper"``: the paper's method as published — one scikit-learn GP
+    per axis, ``C·RBF + White`` on thinned points (``span``, ``length_scale``, …); file
+    version 1.
+    """
+    if learner == "structured":
+        from .learner import fit_structured
+
+        return fit_structured(log, lag=lag, terms=tuple(noise_terms), restarts=restarts, warn=warn, threads=threads)
+    if learner != "paper":
+        raise ValueError(f"unknown learner {learner!r}: choose one of {', '.join(LEARNERS)}")
     from .estimator import MismatchGP  # scikit-learn, imported only when training
 
     data = prepare_training(log, span=span)
@@ -111,6 +129,7 @@ def fit_from_log(log: runlog.RunLog, span: int = 1, length_scale=0.5, n_restarts
             "n_idle": data.n_idle,
             "n_learn": int(len(data.alpha_rad)),
             "n_gp_points": int(est.axes_[0].inputs.shape[0]),
+            "learner": "paper",
             "velocity_estimator": "interval difference",
             "span": span,
         },

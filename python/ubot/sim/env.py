@@ -7,7 +7,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .physics import RigParams, make_rig, nominal_velocity, true_velocity
+from .physics import RigParams, drift_at, make_rig, nominal_velocity, rolling_velocity
 
 
 class RollingUbotEnv(gym.Env):
@@ -31,8 +31,15 @@ class RollingUbotEnv(gym.Env):
     ``RigParams.mismatched()`` or, with ``rig_seed``, a random ``RigParams.sample``).  The
     rig is fixed for the env's life; ``reset(seed=...)`` seeds only the noise.
 
-    ``info``: ``position_um`` (true), ``velocity_um_s`` (true mean velocity of the
-    command), ``nominal_position_um``, ``t_s``.
+    With a ``command_lag_s`` rig a command moves the bot that long after it is given: the
+    velocity over a frame is the frame-weighted mix of the (lagged) commands in force
+    (fractional frames exactly); before the first command the field is off.  A rig whose
+    drift changes (``drift_change_at_s``) drifts by rig time ``t_s``, which
+    ``reset(options={"t_s": ...})`` sets (default 0) so that separate rollouts share one
+    clock.
+
+    ``info``: ``position_um`` (true), ``velocity_um_s`` (true mean velocity over the frame),
+    ``nominal_position_um``, ``t_s`` (rig time).
     """
 
     metadata = {"render_modes": []}
@@ -62,6 +69,8 @@ class RollingUbotEnv(gym.Env):
         self._pos = self.initial_position_um.copy()
         self._nom = self.initial_position_um.copy()
         self._steps = 0
+        self._t0_s = 0.0
+        self._history = []  # past commands (alpha, gamma, f), newest last, for the lag
 
     @property
     def a0_nominal_um(self) -> float:
@@ -79,7 +88,7 @@ class RollingUbotEnv(gym.Env):
             "position_um": self._pos.copy(),
             "nominal_position_um": self._nom.copy(),
             "velocity_um_s": np.zeros(2) if vel is None else vel,
-            "t_s": self._steps * self.dt_s,
+            "t_s": self._t0_s + self._steps * self.dt_s,
         }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -90,14 +99,33 @@ class RollingUbotEnv(gym.Env):
         self._pos = start.copy()
         self._nom = start.copy()
         self._steps = 0
+        self._t0_s = float(options.get("t_s", 0.0)) if options else 0.0
+        self._history = []
         return self._observe(), self._info()
+
+    def _rolling(self, alpha, gamma, f) -> np.ndarray:
+        """Mean rolling velocity over this frame, with the command lag."""
+        lag = self.rig.command_lag_s / self.dt_s
+        if lag <= 0:
+            return rolling_velocity(alpha, gamma, f, self.rig)
+        self._history.append((alpha, gamma, f))
+        n = int(math.floor(lag + 1e-12))
+        d = lag - n
+        hist = self._history
+        off = (0.0, gamma, 0.0)
+        ca = hist[-1 - n] if n < len(hist) else off
+        cb = hist[-2 - n] if n + 1 < len(hist) else off
+        del hist[: max(0, len(hist) - (n + 2))]
+        v = (1.0 - d) * rolling_velocity(*ca, self.rig)
+        return v + d * rolling_velocity(*cb, self.rig) if d > 0 else v
 
     def step(self, action):
         alpha, gamma, f = (float(v) for v in np.asarray(action, dtype=np.float64))
         if not (math.isfinite(alpha) and math.isfinite(gamma) and math.isfinite(f)):
             raise ValueError(f"RollingUbotEnv.step: action {action!r} is not finite")
         f = min(max(f, 0.0), float(self.action_space.high[2]))
-        vel = true_velocity(alpha, gamma, f, self.rig)
+        t_mid = self._t0_s + (self._steps + 0.5) * self.dt_s
+        vel = self._rolling(alpha, gamma, f) + drift_at(self.rig, t_mid)
         self._pos = self._pos + vel * self.dt_s
         if self.rig.brownian:
             sigma = math.sqrt(2.0 * self.rig.diffusion_um2_s * self.dt_s)

@@ -83,6 +83,12 @@ class RigParams:
     viscosity_pa_s: float = 1.0e-3  # water at ~20 °C
     temperature_k: float = 293.15
     tracking_noise_um: float = 0.0  # std of the camera's position error per axis
+    command_lag_s: float = 0.0  # a command moves the bot this long after it is given (s)
+    # drift that changes during a run: from drift_change_at_s (s, rig time) the drift is
+    # drift_um_s + drift_step_um_s + drift_ramp_um_s2 * (t - drift_change_at_s)
+    drift_change_at_s: float = math.inf
+    drift_step_um_s: tuple = (0.0, 0.0)
+    drift_ramp_um_s2: tuple = (0.0, 0.0)
 
     @staticmethod
     def nominal() -> "RigParams":
@@ -198,6 +204,21 @@ def nominal_velocity(alpha_rad, f_hz, a0_um: float, drift_um_s=(0.0, 0.0)) -> np
     return a0_um * f[..., None] * np.stack([np.cos(alpha), np.sin(alpha)], axis=-1) + np.asarray(drift_um_s, float)
 
 
-def true_velocity(alpha_rad, gamma_rad, f_hz, rig: RigParams) -> np.ndarray:
-    """Expected velocity of the bot (µm/s): rolling plus drift, without Brownian motion."""
-    return rolling_velocity(alpha_rad, gamma_rad, f_hz, rig) + np.asarray(rig.drift_um_s, float)
+def drift_at(rig: RigParams, t_s=0.0) -> np.ndarray:
+    """The rig's drift (µm/s) at rig time ``t_s`` (s): constant, or stepping then ramping
+    from ``drift_change_at_s``; shape (..., 2)."""
+    t = np.asarray(t_s, float)
+    base = np.broadcast_to(np.asarray(rig.drift_um_s, float), t.shape + (2,))
+    if not math.isfinite(rig.drift_change_at_s):
+        return base.copy()
+    after = (t >= rig.drift_change_at_s)[..., None]
+    change = np.asarray(rig.drift_step_um_s, float) + np.asarray(rig.drift_ramp_um_s2, float) * (
+        np.maximum(t - rig.drift_change_at_s, 0.0)[..., None])
+    return base + np.where(after, change, 0.0)
+
+
+def true_velocity(alpha_rad, gamma_rad, f_hz, rig: RigParams, t_s=None) -> np.ndarray:
+    """Expected velocity of the bot (µm/s): rolling plus drift (at rig time ``t_s`` when the
+    drift changes), without Brownian motion and without the command lag."""
+    drift = np.asarray(rig.drift_um_s, float) if t_s is None else drift_at(rig, t_s)
+    return rolling_velocity(alpha_rad, gamma_rad, f_hz, rig) + drift

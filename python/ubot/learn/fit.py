@@ -1,0 +1,184 @@
+"""Maximum marginal likelihood for the structured GP: every row, restarts, bounds.
+
+Nested: the outer problem is the noise (shared by the two axes: tracking σ_p² and process
+q, or one white variance), by L-BFGS-B on their logs with the exact gradient at the inner
+optimum (envelope theorem).  For each noise setting the data enter only through
+``structured.NoiseStats`` (one O(N·M²) pass); the inner problem — each axis' amplitude,
+heading length scale and frequency length scale — then costs O(M³) per evaluation, so its
+restarts (data-driven amplitudes × a spread of length scales) are nearly free.  After the
+outer loop the inner restarts run once more at the final noise; if one beats the warm
+start, the outer loop runs again from there.
+
+Bounds keep the length scales physical (``spectral.ELL_MIN`` … : a heading length scale
+below ~9° fits tracking noise); a fit that ends on a bound says which and what it means.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import minimize
+
+from . import spectral
+from .noise import TridiagNoise
+from .structured import AxisPosterior, Design, axis_lml, noise_gradient, noise_stats
+
+ELL_STARTS = (0.3, 0.7, 1.5, 4.0)
+ELL_F_STARTS = (0.3, 1.5)
+NOISE_BOUNDS = {"white": (1e-10, 1e6), "tracking": (1e-10, 1e2), "process": (1e-10, 1e4)}
+BOUND_TOL = 1e-3  # in log units: closer than this to a bound counts as on it
+AXES = ("x", "y")
+
+
+@dataclass
+class FitResult:
+    noise_terms: tuple
+    noise_theta: np.ndarray  # variances: white (µm/s)², tracking σ_p² (µm²), process q (µm²/s)
+    posts: list  # AxisPosterior per axis
+    lml: float
+    warnings: list = field(default_factory=list)
+    evaluations: int = 0
+    restarts: int = 0
+
+
+def _amplitude_start(stats, axis: int, k0: int = 4) -> float:
+    """Mean square over α of a GLS fit with ``k0`` harmonics: a data-driven σ² start."""
+    m0 = min(2 * k0 + 1, stats.gram.shape[1])
+    ms = []
+    for g in range(stats.gram.shape[0]):
+        gg = stats.gram[g, :m0, :m0]
+        if not np.any(gg):
+            continue
+        beta = np.linalg.solve(gg + 1e-9 * np.trace(gg) / m0 * np.eye(m0), stats.proj[g, :m0, axis])
+        ms.append(beta[0] ** 2 + 0.5 * float(beta[1:] @ beta[1:]))
+    return max(float(np.mean(ms)) if ms else 1.0, 1e-6)
+
+
+def _axis_bounds(stats, axis: int, use_f: bool):
+    s0 = _amplitude_start(stats, axis)
+    b = [(math.log(1e-6 * s0), math.log(1e4 * s0)), (math.log(spectral.ELL_MIN), math.log(spectral.ELL_MAX))]
+    if use_f:
+        b.append((math.log(spectral.ELL_F_MIN), math.log(spectral.ELL_F_MAX)))
+    return b, s0
+
+
+def _fit_axis(stats, axis: int, f_points, starts, bounds, counter):
+    """Best of L-BFGS-B runs from ``starts``; also whether they ended in different optima."""
+    best, ends = None, []
+    for th0 in starts:
+        def fun(th):
+            counter[0] += 1
+            p = axis_lml(stats, axis, th, f_points)
+            return -p.lml, -p.grad
+        res = minimize(fun, np.clip(th0, [b[0] for b in bounds], [b[1] for b in bounds]), jac=True,
+                       method="L-BFGS-B", bounds=bounds, options={"maxiter": 200, "ftol": 1e-12, "gtol": 1e-7})
+        ends.append(-res.fun)
+        if best is None or -res.fun > best[0]:
+            best = (-res.fun, res.x)
+    multimodal = (max(ends) - min(ends)) > 1e-6 * max(1.0, abs(best[0]))
+    return axis_lml(stats, axis, best[1], f_points), multimodal
+
+
+def _starts(s0: float, use_f: bool):
+    out = []
+    for ell in ELL_STARTS:
+        for ellf in (ELL_F_STARTS if use_f else (None,)):
+            th = [math.log(s0), math.log(ell)] + ([math.log(ellf)] if use_f else [])
+            out.append(np.array(th))
+    return out
+
+
+def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bool = True,
+        fixed_noise: bool = False) -> FitResult:
+    """Fit the noise and each axis' kernel parameters by maximum marginal likelihood.
+
+    ``noise0`` are starting variances (one per ``noise.terms``); ``fixed_noise`` keeps them.
+    """
+    use_f = design.n_groups > 1
+    counter = [0]
+    nb = [tuple(math.log(v) for v in NOISE_BOUNDS[t]) for t in noise.terms]
+    log_n0 = np.clip(np.log(np.asarray(noise0, float)), [b[0] for b in nb], [b[1] for b in nb])
+    warm = {}
+    cache = {}
+    multimodal = [False]
+
+    def inner(log_noise, full: bool):
+        key = (tuple(np.round(log_noise, 14)), full)
+        if key in cache:
+            return cache[key]
+        stats = noise_stats(design, noise, np.exp(log_noise), y)
+        posts = []
+        for axis in range(y.shape[1]):
+            bounds, s0 = _axis_bounds(stats, axis, use_f)
+            starts = _starts(s0, use_f) if (full or axis not in warm) else [warm[axis]]
+            if full and axis in warm:
+                starts.append(warm[axis])
+            post, multi = _fit_axis(stats, axis, design.f_points, starts, bounds, counter)
+            multimodal[0] |= multi and full
+            warm[axis] = post.theta
+            posts.append(post)
+        cache.clear()
+        cache[key] = (stats, posts)
+        cache[(key[0], False)] = (stats, posts)
+        return stats, posts
+
+    def outer(log_noise):
+        stats, posts = inner(log_noise, full=False)
+        g = noise_gradient(design, noise, stats, y, posts)
+        return -sum(p.lml for p in posts), -g
+
+    n_restarts = 1
+    log_noise = log_n0
+    stats, posts = inner(log_noise, full=restarts)
+    for _round in range(3):
+        if not fixed_noise:
+            res = minimize(outer, log_noise, jac=True, method="L-BFGS-B", bounds=nb,
+                           options={"maxiter": 100, "ftol": 1e-13, "gtol": 1e-6})
+            log_noise = res.x
+        stats, posts = inner(log_noise, full=False)
+        if not (restarts and multimodal[0]):
+            break
+        # the first restarts found several optima: look again at the final noise
+        lml_warm = sum(p.lml for p in posts)
+        multimodal[0] = False
+        stats, posts = inner(log_noise, full=True)
+        n_restarts += 1
+        if sum(p.lml for p in posts) <= lml_warm + 1e-6 * max(1.0, abs(lml_warm)) or fixed_noise:
+            break
+    result = FitResult(noise.terms, np.exp(log_noise), posts, float(sum(p.lml for p in posts)),
+                       evaluations=counter[0], restarts=n_restarts)
+    result.warnings = bound_warnings(result, stats, nb, use_f)
+    return result
+
+
+def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool) -> list:
+    """One sentence per fitted parameter that ended on a bound, with what it means."""
+    out = []
+    for axis, post in enumerate(result.posts):
+        bounds, _ = _axis_bounds(stats, axis, use_f)
+        lo = [abs(t - b[0]) < BOUND_TOL for t, b in zip(post.theta, bounds)]
+        hi = [abs(t - b[1]) < BOUND_TOL for t, b in zip(post.theta, bounds)]
+        name = AXES[axis] if axis < 2 else str(axis)
+        if lo[1]:
+            out.append(f"{name}-axis heading length scale is on its lower bound {spectral.ELL_MIN:g} (~9° of heading): "
+                       "the data ask for finer structure than a rolling bot's mismatch has: noise the noise model "
+                       "does not explain (outliers, a lag that is not modelled) is being fitted")
+        if hi[1]:
+            out.append(f"{name}-axis heading length scale is on its upper bound {spectral.ELL_MAX:g}: "
+                       "the error does not vary with heading (a constant offset fits it)")
+        if lo[0]:
+            out.append(f"{name}-axis amplitude is on its lower bound: no heading-dependent error is detectable")
+        if hi[0]:
+            out.append(f"{name}-axis amplitude is on its upper bound: the error is far larger than the data's scale")
+        if use_f and lo[2]:
+            out.append(f"{name}-axis frequency length scale is on its lower bound {spectral.ELL_F_MIN:g} (scaled f): "
+                       "the learning frequencies look unrelated to each other")
+        if use_f and hi[2]:
+            out.append(f"{name}-axis frequency length scale is on its upper bound: the error does not change with f")
+    for term, th, (blo, bhi) in zip(result.noise_terms, np.log(result.noise_theta), noise_bounds):
+        if abs(th - blo) < BOUND_TOL:
+            out.append(f"{term} noise is on its lower bound: the data hold no detectable {term} noise")
+        elif abs(th - bhi) < BOUND_TOL:
+            out.append(f"{term} noise is on its upper bound: the velocities are mostly noise")
+    return out

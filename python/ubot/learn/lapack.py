@@ -1,0 +1,48 @@
+"""Thin LAPACK calls for the structured learner's hot loop (scipy's high-level wrappers
+cost ~0.2 ms each in argument checks, more than the work at these sizes)."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import lapack
+
+
+class NotPositiveDefinite(np.linalg.LinAlgError):
+    pass
+
+
+def chol(a: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor of a symmetric positive definite matrix."""
+    c, info = lapack.dpotrf(a, lower=1, clean=1)
+    if info != 0:
+        raise NotPositiveDefinite(f"matrix is not positive definite (dpotrf info {info})")
+    return c
+
+
+def chol_solve(c: np.ndarray, b: np.ndarray) -> np.ndarray:
+    x, info = lapack.dpotrs(c, b, lower=1)
+    return x
+
+
+def tri_solve(c: np.ndarray, b: np.ndarray, trans: int = 0) -> np.ndarray:
+    """L⁻¹ b (``trans=1``: L⁻ᵀ b) for lower triangular L."""
+    x, info = lapack.dtrtrs(c, b, lower=1, trans=trans)
+    return x
+
+
+def band_chol(ab: np.ndarray) -> np.ndarray:
+    """Lower banded Cholesky of an SPD band matrix in LAPACK lower band layout."""
+    c, info = lapack.dpbtrf(ab, lower=1)
+    if info != 0:
+        raise NotPositiveDefinite(f"noise covariance is not positive definite (dpbtrf info {info})")
+    return c
+
+
+def band_solve(c: np.ndarray, b: np.ndarray) -> np.ndarray:
+    x, info = lapack.dpbtrs(c, b, lower=1)
+    return x
+
+
+def band_whiten(c: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """L⁻¹ b for the lower band Cholesky factor."""
+    x, info = lapack.dtbtrs(c, b, uplo="L")
+    return x
