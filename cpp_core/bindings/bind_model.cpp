@@ -19,7 +19,13 @@ void bind_model(py::module_& m) {
       .def_property_readonly("f_train_hz", [](const ubot::MismatchModel& s) { return std::make_pair(s.f_train_min_hz, s.f_train_max_hz); })
       .def_property_readonly("f_is_input", &ubot::MismatchModel::f_is_input)
       .def_property_readonly("f_fixed_hz", &ubot::MismatchModel::f_fixed_hz)
-      .def_property_readonly("n_points", [](const ubot::MismatchModel& s) { return s.axes[0].size(); })
+      .def_property_readonly("n_points", &ubot::MismatchModel::n_terms,
+                             "terms of the x axis' mean: support points (v1) or feature weights (v2)")
+      .def_readonly("version", &ubot::MismatchModel::version)
+      .def_readonly("lag_s", &ubot::MismatchModel::lag_s)
+      .def("set_mean_weights", &ubot::MismatchModel::set_mean_weights, py::arg("axis"), py::arg("weights"),
+           "Version 2: replace an axis' posterior mean weights (online learning), O(M). Solvers built "
+           "before keep their tables: build them again.")
       .def("prepare_std", &ubot::MismatchModel::prepare_std, py::call_guard<py::gil_scoped_release>(),
            "Factorise the GP covariances (O(N^3)) so std is available.")
       .def_property_readonly("has_std", &ubot::MismatchModel::has_std)
@@ -37,7 +43,16 @@ void bind_model(py::module_& m) {
                 mean.row(i) = s.gp_mean(alpha(i), f(i)).transpose();  // zero where f <= 0
                 feats.row(i) = s.features(alpha(i), f(i)).transpose();
               }
-              if (with_std) {
+              if (with_std && s.version == 2) {
+                for (Eigen::Index i = 0; i < alpha.size(); ++i) {
+                  sd.row(i) = (f(i) > 0 ? s.std_latent(alpha(i), f(i)) : Eigen::Vector2d::Zero()).transpose();
+                  if (include_noise) {
+                    sd.row(i) = (sd.row(i).array().square() +
+                                 Eigen::Array2d(s.spectral[0].observation_var, s.spectral[1].observation_var).transpose())
+                                    .sqrt();
+                  }
+                }
+              } else if (with_std) {
                 for (int k = 0; k < 2; ++k) {
                   Eigen::ArrayXd var = s.axes[k].latent_variance_batch(feats).array();
                   var = (f.array() > 0).select(var, 0.0);  // field off: no learned error

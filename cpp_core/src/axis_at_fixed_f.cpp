@@ -69,6 +69,7 @@ AxisAtFixedF::AxisAtFixedF(const GpAxis& gp, const FeatureMap& fm, double f_hz) 
 }
 
 double AxisAtFixedF::value(double alpha) const {
+  if (is_series_) return series_.value(alpha);
   const double c = std::cos(alpha), s = std::sin(alpha);
   const double a = 0.5 * (c * c * p0_ + s * s * p1_);
   return y_mean_ + (sgn_ * (c * u_ + s * w_ + (lz_ - a)).exp()).sum();
@@ -78,6 +79,10 @@ void AxisAtFixedF::eval(double alpha, double& m, double& m1, double& m2) const {
   // k_i W_i = sgn_i exp(g_i), g_i = c u_i + s w_i + lz_i - A(a), A = (c^2 p0 + s^2 p1) / 2.
   // g' = -s u + c w - A',  g'' = -c u - s w - A'';  m' = sum kW g',  m'' = sum kW (g'' + g'^2).
   // Expanded in the sums S0, Su, Sw, Suu, Sww, Suw, one exp per support point.
+  if (is_series_) {
+    series_.eval(alpha, m, m1, m2);
+    return;
+  }
   const double c = std::cos(alpha), s = std::sin(alpha);
   const double a = 0.5 * (c * c * p0_ + s * s * p1_);
   const double a1 = s * c * (p1_ - p0_);

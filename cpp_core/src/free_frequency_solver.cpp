@@ -22,7 +22,7 @@ FreeFrequencySolver::FreeFrequencySolver(const MismatchModel& model, double f_mi
     throw std::invalid_argument("free-f solve: need finite 0 <= f_min < f_max (Hz)");
   }
   ga_ = grid_alpha > 0 ? grid_alpha : std::min(default_grid_size(model), 1024);
-  double lf = std::min(model.axes[0].length_scale(2), model.axes[1].length_scale(2)) * model.features.f_scale_hz;
+  const double lf = model.f_length_scale_hz();
   gf_ = grid_f > 0 ? grid_f : std::min(std::max(static_cast<int>(std::ceil(8.0 * (f_max - f_min) / lf)) + 1, 9), 257);
   px_.resize(ga_ * gf_);
   py_.resize(ga_ * gf_);

@@ -22,8 +22,7 @@ const char* solve_status_name(SolveStatus s) {
 }
 
 int default_grid_size(const MismatchModel& model) {
-  double ls = std::numeric_limits<double>::infinity();
-  for (const auto& ax : model.axes) ls = std::min({ls, ax.length_scale(0), ax.length_scale(1)});
+  const double ls = model.alpha_length_scale();
   // On the unit circle a feature distance l is a heading distance of about l rad.
   const int n = static_cast<int>(std::ceil(10.0 * kTwoPi / std::max(ls, 1e-3)));
   return std::min(std::max(next_pow2(n), 128), 1 << 16);
@@ -34,17 +33,33 @@ HeadingSolver::HeadingSolver(const MismatchModel& model, double f_hz, double kap
   if (!std::isfinite(f_hz) || f_hz <= 0) throw std::invalid_argument("HeadingSolver: f must be a finite frequency > 0 Hz");
   if (!std::isfinite(kappa) || kappa < 0) throw std::invalid_argument("HeadingSolver: kappa must be finite and >= 0");
   if (kappa > 0 && !model.has_std()) throw std::invalid_argument("HeadingSolver: kappa > 0 needs the model's std (prepare_std)");
-  axes_.emplace_back(model.axes[0], model.features, f_hz);
-  axes_.emplace_back(model.axes[1], model.features, f_hz);
-
   const double af = model.a0_hat_um * f_hz;
   auto exact_px = [&](double a) { return af * std::cos(a) + model.drift_hat_um_s(0) + axes_[0].value(a); };
   auto exact_py = [&](double a) { return af * std::sin(a) + model.drift_hat_um_s(1) + axes_[1].value(a); };
   const double scale = std::max(1.0, af + model.drift_hat_um_s.norm());
-  double e1 = 0, e2 = 0;
-  px_ = fit_fourier(exact_px, 1e-11 * scale, e1);
-  py_ = fit_fourier(exact_py, 1e-11 * scale, e2);
-  fast_mean_error_ = std::max(e1, e2);
+  if (model.version == 2) {
+    // The structured GP at a fixed f is a Fourier series: both paths are exact.
+    const double fs = model.f_is_input() ? (f_hz - model.features.f_offset_hz) / model.features.f_scale_hz : 0.0;
+    for (int k = 0; k < 2; ++k) {
+      FourierSeries ser = model.spectral[k].series_at(fs);
+      axes_.emplace_back(ser);
+      if (ser.a.size() == 0) {
+        ser.a = Eigen::VectorXd::Zero(1);
+        ser.b = Eigen::VectorXd::Zero(1);
+      }
+      ser.c0 += model.drift_hat_um_s(k);
+      if (k == 0) ser.a(0) += af; else ser.b(0) += af;
+      (k == 0 ? px_ : py_) = ser;
+    }
+    fast_mean_error_ = 0.0;
+  } else {
+    axes_.emplace_back(model.axes[0], model.features, f_hz);
+    axes_.emplace_back(model.axes[1], model.features, f_hz);
+    double e1 = 0, e2 = 0;
+    px_ = fit_fourier(exact_px, 1e-11 * scale, e1);
+    py_ = fit_fourier(exact_py, 1e-11 * scale, e2);
+    fast_mean_error_ = std::max(e1, e2);
+  }
   if (kappa_ > 0) {
     var_ = fit_fourier([&](double a) { return exact_penalty(a) / kappa_; }, 1e-11 * scale * scale, fast_var_error_);
   }
@@ -86,8 +101,7 @@ HeadingSolver::HeadingSolver(const MismatchModel& model, double f_hz, double kap
 }
 
 double HeadingSolver::exact_penalty(double alpha) const {
-  const Eigen::VectorXd phi = model_->features(alpha, f_hz_);
-  return kappa_ * (model_->axes[0].latent_variance(phi) + model_->axes[1].latent_variance(phi));
+  return kappa_ * model_->latent_variance_sum(alpha, f_hz_);
 }
 
 void HeadingSolver::eval(Path path, double alpha, Eigen::Vector2d& p, Eigen::Vector2d& p1, Eigen::Vector2d& p2,

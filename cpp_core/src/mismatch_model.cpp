@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -94,6 +95,38 @@ GpAxis parse_axis(const json& a, const std::string& where, int dims) {
   return gp;
 }
 
+Eigen::MatrixXd dense(const json& obj, const char* key, const std::string& where) {
+  const json& v = member(obj, key, where);
+  if (!v.is_array() || v.empty() || !v[0].is_array()) fail(where + "." + key, "expected a non-empty array of rows");
+  return matrix(obj, key, where, static_cast<Eigen::Index>(v[0].size()));
+}
+
+SpectralAxis parse_spectral_axis(const json& a, const std::string& where, bool use_f) {
+  SpectralAxis ax;
+  const json& k = member(a, "kernel", where);
+  const json& type = member(k, "type", where + ".kernel");
+  if (!type.is_string() || type.get<std::string>() != "circular-rbf*rbf-f") fail(where + ".kernel.type", "unsupported kernel");
+  ax.amplitude = number(k, "amplitude", where + ".kernel");
+  ax.length_scale_rad = number(k, "length_scale_rad", where + ".kernel");
+  const json& lf = member(k, "length_scale_f", where + ".kernel");
+  if (lf.is_null() == use_f) fail(where + ".kernel.length_scale_f", "must be given exactly when f is an input");
+  ax.length_scale_f = use_f ? number(k, "length_scale_f", where + ".kernel") : 0.0;
+  if (use_f && !(ax.length_scale_f > 0)) fail(where + ".kernel.length_scale_f", "must be positive");
+  ax.y_mean = number(a, "y_mean", where);
+  ax.observation_var = number(a, "observation_var", where);
+  ax.sqrt_weights = vector(a, "sqrt_weights", where);
+  ax.f_points = vector(a, "f_points", where);
+  ax.f_projector = dense(a, "f_projector", where);
+  ax.mean_weights = vector(a, "mean_weights", where);
+  ax.posterior_cov = dense(a, "posterior_cov", where);
+  try {
+    ax.validate();
+  } catch (const std::invalid_argument& e) {
+    fail(where, e.what());
+  }
+  return ax;
+}
+
 }  // namespace
 
 namespace {
@@ -122,10 +155,12 @@ MismatchModel parse_model_impl(const json& d, const std::string& where) {
     fail(where, "not a ubot model file (schema is not ubot.mismatch-model)");
   }
   auto version = d.find("version");
-  if (version == d.end() || !version->is_number_integer() || version->get<long long>() != kModelSchemaVersion) {
-    fail(where, "model schema version is not supported (this ubot reads 1)");
+  if (version == d.end() || !version->is_number_integer() ||
+      (version->get<long long>() != 1 && version->get<long long>() != 2)) {
+    fail(where, "model schema version is not supported (this ubot reads 1, 2)");
   }
   MismatchModel m;
+  m.version = static_cast<int>(version->get<long long>());
   m.a0_hat_um = number(d, "a0_hat_um", where);
   if (!(m.a0_hat_um > 0)) fail(where + ".a0_hat_um", "must be positive");
   const Eigen::VectorXd drift = vector(d, "drift_hat_um_s", where);
@@ -148,7 +183,17 @@ MismatchModel parse_model_impl(const json& d, const std::string& where) {
   const json& axes = member(d, "axes", where);
   if (!axes.is_array() || axes.size() != 2) fail(where + ".axes", "expected a list of 2 GP axes");
   for (size_t i = 0; i < 2; ++i) {
-    m.axes[i] = parse_axis(axes[i], where + ".axes[" + std::to_string(i) + "]", m.features.dims());
+    const std::string w = where + ".axes[" + std::to_string(i) + "]";
+    if (m.version == 1) {
+      m.axes[i] = parse_axis(axes[i], w, m.features.dims());
+    } else {
+      m.spectral[i] = parse_spectral_axis(axes[i], w, m.features.use_f);
+    }
+  }
+  if (m.version == 2) {
+    m.lag_s = number(d, "lag_s", where);
+    m.dt_s = number(d, "dt_s", where);
+    if (m.lag_s < 0 || !(m.dt_s > 0)) fail(where, "lag_s must be >= 0 and dt_s > 0");
   }
   return m;
 }
@@ -163,11 +208,47 @@ MismatchModel load_model_file(const std::string& path) {
 }
 
 void MismatchModel::prepare_std() {
-  for (auto& ax : axes) ax.prepare(true);
+  if (version == 1) {
+    for (auto& ax : axes) ax.prepare(true);
+  }
 }
+
+bool MismatchModel::has_std() const { return version == 2 || (axes[0].has_std() && axes[1].has_std()); }
+
+double MismatchModel::alpha_length_scale() const {
+  if (version == 2) return std::min(spectral[0].length_scale_rad, spectral[1].length_scale_rad);
+  double ls = std::numeric_limits<double>::infinity();
+  for (const auto& ax : axes) ls = std::min({ls, ax.length_scale(0), ax.length_scale(1)});
+  return ls;
+}
+
+double MismatchModel::f_length_scale_hz() const {
+  if (!f_is_input()) return std::numeric_limits<double>::infinity();
+  const double l = version == 2 ? std::min(spectral[0].length_scale_f, spectral[1].length_scale_f)
+                                : std::min(axes[0].length_scale(2), axes[1].length_scale(2));
+  return l * features.f_scale_hz;
+}
+
+void MismatchModel::set_mean_weights(int axis, const Eigen::VectorXd& w) {
+  if (version != 2) throw std::invalid_argument("set_mean_weights: only a version 2 model has feature weights");
+  if (axis < 0 || axis > 1) throw std::invalid_argument("set_mean_weights: axis must be 0 or 1");
+  if (w.size() != spectral[axis].size()) {
+    throw std::invalid_argument("set_mean_weights: expected " + std::to_string(spectral[axis].size()) + " weights");
+  }
+  if (!w.allFinite()) throw std::invalid_argument("set_mean_weights: weights are not finite");
+  spectral[axis].mean_weights = w;
+}
+
+namespace {
+double scaled_f(const FeatureMap& fm, double f) { return fm.use_f ? (f - fm.f_offset_hz) / fm.f_scale_hz : 0.0; }
+}  // namespace
 
 Eigen::Vector2d MismatchModel::gp_mean(double alpha, double f) const {
   if (!(f > 0)) return Eigen::Vector2d::Zero();  // field off: the bot only drifts (D_hat)
+  if (version == 2) {
+    const double fs = scaled_f(features, f);
+    return {spectral[0].mean(alpha, fs), spectral[1].mean(alpha, fs)};
+  }
   const Eigen::VectorXd phi = features(alpha, f);
   return {axes[0].mean(phi), axes[1].mean(phi)};
 }
@@ -177,12 +258,19 @@ Eigen::Vector2d MismatchModel::velocity(double alpha, double f) const {
 }
 
 VelocityDerivs MismatchModel::velocity_derivs(double alpha, double f) const {
-  const Eigen::VectorXd phi = features(alpha, f);
   const double c = std::cos(alpha), s = std::sin(alpha);
   VelocityDerivs out;
   const bool on = f > 0;  // field off: no learned error (it was learned from f > 0 rows)
-  const MeanDerivs mx = on ? axes[0].mean_derivs(alpha, phi, features.f_scale_hz) : MeanDerivs{};
-  const MeanDerivs my = on ? axes[1].mean_derivs(alpha, phi, features.f_scale_hz) : MeanDerivs{};
+  MeanDerivs mx{}, my{};
+  if (on && version == 2) {
+    const double fs = scaled_f(features, f);
+    mx = spectral[0].mean_derivs(alpha, fs, features.f_scale_hz);
+    my = spectral[1].mean_derivs(alpha, fs, features.f_scale_hz);
+  } else if (on) {
+    const Eigen::VectorXd phi = features(alpha, f);
+    mx = axes[0].mean_derivs(alpha, phi, features.f_scale_hz);
+    my = axes[1].mean_derivs(alpha, phi, features.f_scale_hz);
+  }
   const double af = a0_hat_um * f;
   out.v = Eigen::Vector2d(af * c + drift_hat_um_s(0) + mx.value, af * s + drift_hat_um_s(1) + my.value);
   out.dv_da = Eigen::Vector2d(-af * s + mx.d_alpha, af * c + my.d_alpha);
@@ -193,17 +281,35 @@ VelocityDerivs MismatchModel::velocity_derivs(double alpha, double f) const {
   return out;
 }
 
+namespace {
+Eigen::Vector2d latent_var(const MismatchModel& m, double alpha, double f) {
+  if (m.version == 2) {
+    const double fs = scaled_f(m.features, f);
+    return {m.spectral[0].latent_variance(alpha, fs), m.spectral[1].latent_variance(alpha, fs)};
+  }
+  const Eigen::VectorXd phi = m.features(alpha, f);
+  return {m.axes[0].latent_variance(phi), m.axes[1].latent_variance(phi)};
+}
+
+Eigen::Vector2d noise_var(const MismatchModel& m) {
+  if (m.version == 2) return {m.spectral[0].observation_var, m.spectral[1].observation_var};
+  return {m.axes[0].noise_variance(), m.axes[1].noise_variance()};
+}
+}  // namespace
+
+double MismatchModel::latent_variance_sum(double alpha, double f) const {
+  if (!(f > 0)) return 0.0;
+  return latent_var(*this, alpha, f).sum();
+}
+
 Eigen::Vector2d MismatchModel::std_latent(double alpha, double f) const {
   if (!(f > 0)) return Eigen::Vector2d::Zero();
-  const Eigen::VectorXd phi = features(alpha, f);
-  return {std::sqrt(axes[0].latent_variance(phi)), std::sqrt(axes[1].latent_variance(phi))};
+  return latent_var(*this, alpha, f).cwiseSqrt();
 }
 
 Eigen::Vector2d MismatchModel::std_with_noise(double alpha, double f) const {
-  if (!(f > 0)) return {std::sqrt(axes[0].noise_variance()), std::sqrt(axes[1].noise_variance())};
-  const Eigen::VectorXd phi = features(alpha, f);
-  return {std::sqrt(axes[0].latent_variance(phi) + axes[0].noise_variance()),
-          std::sqrt(axes[1].latent_variance(phi) + axes[1].noise_variance())};
+  if (!(f > 0)) return noise_var(*this).cwiseSqrt();
+  return (latent_var(*this, alpha, f) + noise_var(*this)).cwiseSqrt();
 }
 
 }  // namespace ubot

@@ -8,11 +8,12 @@
 #include <string>
 
 #include "ubot/gp_model.hpp"
+#include "ubot/spectral_axis.hpp"
 
 namespace ubot {
 
 inline constexpr const char* kModelSchema = "ubot.mismatch-model";
-inline constexpr int kModelSchemaVersion = 1;
+inline constexpr int kModelSchemaVersion = 2;  // the newest; version 1 files still load
 
 // A model file that cannot be used; what() names the file (or "<model>") and the problem.
 class ModelError : public std::runtime_error {
@@ -40,15 +41,29 @@ class MismatchModel {
   double gamma_rad = 0.0;
   double f_train_min_hz = 0.0, f_train_max_hz = 0.0;
   FeatureMap features;
-  std::array<GpAxis, 2> axes;
+  int version = 1;
+  std::array<GpAxis, 2> axes;          // version 1: exact GP sums over the training points
+  std::array<SpectralAxis, 2> spectral;  // version 2: the structured GP in feature space
+  double lag_s = 0.0;  // command-to-motion delay (s) the controllers compensate (version 2)
+  double dt_s = 0.0;   // frame interval of the training log (version 2)
 
   bool f_is_input() const { return features.use_f; }
+  // The smallest heading length scale of the two axes (rad on the unit circle) and the
+  // smallest frequency length scale (Hz; infinity when f is fixed).
+  double alpha_length_scale() const;
+  double f_length_scale_hz() const;
+  // Terms of the x axis' mean: support points (version 1) or feature weights (version 2).
+  Eigen::Index n_terms() const { return version == 2 ? spectral[0].size() : axes[0].size(); }
+  // Sum over the axes of the latent variance, (µm/s)^2 (prepare_std first for version 1).
+  double latent_variance_sum(double alpha_rad, double f_hz) const;
+  // Version 2: replace an axis' posterior mean weights (online learning); O(M).
+  void set_mean_weights(int axis, const Eigen::VectorXd& w);
   // The frequency of a fixed-f model (the learn rows' f).
   double f_fixed_hz() const { return f_is_input() ? 0.5 * (f_train_min_hz + f_train_max_hz) : f_train_min_hz; }
 
   // Factorise the GPs' covariances so the std is available (O(N^3) per axis).
   void prepare_std();
-  bool has_std() const { return axes[0].has_std() && axes[1].has_std(); }
+  bool has_std() const;
 
   Eigen::Vector2d gp_mean(double alpha_rad, double f_hz) const;
   Eigen::Vector2d velocity(double alpha_rad, double f_hz) const;
