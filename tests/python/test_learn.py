@@ -118,8 +118,11 @@ def test_bad_model_files(tmp_path, content, message):
     assert str(p) in str(e.value)
 
 
-def test_model_file_with_bad_numbers_is_rejected(model_file, tmp_path):
+def test_model_file_v1_with_bad_numbers_is_rejected(trained, tmp_path):
+    model_file = tmp_path / "v1.json"
+    learn.fit_from_log(trained[1], learner="paper").save(model_file)
     d = json.loads(model_file.read_text())
+    assert d["version"] == 1
     d["axes"][1]["kernel"]["length_scale"][0] = -1.0
     p = tmp_path / "neg.json"
     p.write_text(json.dumps(d))
@@ -129,6 +132,26 @@ def test_model_file_with_bad_numbers_is_rejected(model_file, tmp_path):
     d["axes"][0]["dual_weights"] = d["axes"][0]["dual_weights"][:-1]
     p.write_text(json.dumps(d))
     with pytest.raises(learn.ModelFileError, match="dual weights"):
+        learn.MismatchModel.load(p)
+
+
+def test_model_file_v2_with_bad_numbers_is_rejected(model_file, tmp_path):
+    d = json.loads(model_file.read_text())
+    assert d["version"] == 2
+    d["axes"][1]["kernel"]["length_scale_rad"] = -1.0
+    p = tmp_path / "neg.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(learn.ModelFileError, match=r"axes\[1\].kernel: amplitude and length scales must be positive"):
+        learn.MismatchModel.load(p)
+    d = json.loads(model_file.read_text())
+    d["axes"][0]["mean_weights"] = d["axes"][0]["mean_weights"][:-1]
+    p.write_text(json.dumps(d))
+    with pytest.raises(learn.ModelFileError, match=r"axes\[0\]: mean_weights/posterior_cov must have"):
+        learn.MismatchModel.load(p)
+    d = json.loads(model_file.read_text())
+    d["lag_s"] = -0.1
+    p.write_text(json.dumps(d))
+    with pytest.raises(learn.ModelFileError, match="lag_s must be >= 0"):
         learn.MismatchModel.load(p)
 
 

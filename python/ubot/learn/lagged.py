@@ -25,6 +25,7 @@ from .errors import TrainingError
 from .features import FeatureMap
 from .noise import TridiagNoise
 from .structured import Design, chain_groups
+from .velocity import estimate_velocity
 
 F_DISTINCT_TOL_HZ = 1e-6
 
@@ -56,8 +57,6 @@ def lag_sources(n_rows: int, lag_frames: float):
 
 
 def _velocity(log: runlog.RunLog):
-    from .train import estimate_velocity
-
     return estimate_velocity(log, span=1)
 
 
