@@ -10,7 +10,7 @@ On the features ``(cos α, sin α)`` an isotropic RBF of length scale ℓ is
 + sin kα sin kα'``: the kernel is ``φ(α)ᵀ Λ φ(α')`` with ``φ = [1, cos α, sin α, …, cos Kα,
 sin Kα]`` and ``Λ = σ² diag(λ̃_0, λ̃_1, λ̃_1, …)``.  The weights sum to one, so truncating at
 K harmonics drops ``Σ_{k>K} λ̃_k`` of the kernel, uniformly in Δα: K is the smallest with
-that tail ≤ ``TAIL_TOL`` (1e-13, below the 1e-10 the C++ core and the parity tests ask).
+that tail ≤ ``TAIL_TOL`` (1e-15: the kernel is then exact to far below the 1e-10 asked, and its log-ℓ derivative, whose tail is ~100× larger, too).
 
 With f as an input the kernel is the product with ``exp(−(f − f')² / (2 ℓ_f²))`` on the
 scaled frequency.  Training rows take only the distinct frequencies ``F`` of the sweep, so
@@ -24,7 +24,7 @@ import math
 import numpy as np
 from scipy.special import ive
 
-TAIL_TOL = 1e-13
+TAIL_TOL = 1e-15
 ELL_MIN = 0.15  # rad on the unit circle (~9° of heading): below this a GP fits tracking noise
 ELL_MAX = 20.0
 ELL_F_MIN = 0.05  # scaled frequency (the sweep's range is 1)
