@@ -25,7 +25,9 @@ from .noise import TridiagNoise
 from .structured import AxisPosterior, Design, axis_lml, noise_gradient, noise_stats
 
 ELL_STARTS = (0.3, 0.7, 1.5, 4.0)
-ELL_F_STARTS = (0.3, 1.5)
+# with f as an input each evaluation costs O((M_alpha r)^3): fewer starts
+ELL_STARTS_F = (0.5, 1.5)
+ELL_F_STARTS_F = (0.5,)
 NOISE_BOUNDS = {"white": (1e-10, 1e6), "tracking": (1e-10, 1e2), "process": (1e-10, 1e4)}
 BOUND_TOL = 1e-3  # in log units: closer than this to a bound counts as on it
 AXES = ("x", "y")
@@ -55,11 +57,11 @@ def _amplitude_start(stats, axis: int, k0: int = 4) -> float:
     return max(float(np.mean(ms)) if ms else 1.0, 1e-6)
 
 
-def _axis_bounds(stats, axis: int, use_f: bool):
+def _axis_bounds(stats, axis: int, use_f: bool, f_points=None):
     s0 = _amplitude_start(stats, axis)
     b = [(math.log(1e-6 * s0), math.log(1e4 * s0)), (math.log(spectral.ELL_MIN), math.log(spectral.ELL_MAX))]
     if use_f:
-        b.append((math.log(spectral.ELL_F_MIN), math.log(spectral.ELL_F_MAX)))
+        b.append((math.log(spectral.f_length_scale_min(f_points)), math.log(spectral.ELL_F_MAX)))
     return b, s0
 
 
@@ -82,8 +84,8 @@ def _fit_axis(stats, axis: int, f_points, starts, bounds, counter):
 
 def _starts(s0: float, use_f: bool):
     out = []
-    for ell in ELL_STARTS:
-        for ellf in (ELL_F_STARTS if use_f else (None,)):
+    for ell in (ELL_STARTS_F if use_f else ELL_STARTS):
+        for ellf in (ELL_F_STARTS_F if use_f else (None,)):
             th = [math.log(s0), math.log(ell)] + ([math.log(ellf)] if use_f else [])
             out.append(np.array(th))
     return out
@@ -110,7 +112,7 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
         stats = noise_stats(design, noise, np.exp(log_noise), y)
         posts = []
         for axis in range(y.shape[1]):
-            bounds, s0 = _axis_bounds(stats, axis, use_f)
+            bounds, s0 = _axis_bounds(stats, axis, use_f, design.f_points)
             starts = _starts(s0, use_f) if (full or axis not in warm) else [warm[axis]]
             if full and axis in warm:
                 starts.append(warm[axis])
@@ -148,15 +150,15 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
             break
     result = FitResult(noise.terms, np.exp(log_noise), posts, float(sum(p.lml for p in posts)),
                        evaluations=counter[0], restarts=n_restarts)
-    result.warnings = bound_warnings(result, stats, nb, use_f)
+    result.warnings = bound_warnings(result, stats, nb, use_f, design.f_points)
     return result
 
 
-def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool) -> list:
+def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool, f_points=None) -> list:
     """One sentence per fitted parameter that ended on a bound, with what it means."""
     out = []
     for axis, post in enumerate(result.posts):
-        bounds, _ = _axis_bounds(stats, axis, use_f)
+        bounds, _ = _axis_bounds(stats, axis, use_f, f_points)
         lo = [abs(t - b[0]) < BOUND_TOL for t, b in zip(post.theta, bounds)]
         hi = [abs(t - b[1]) < BOUND_TOL for t, b in zip(post.theta, bounds)]
         name = AXES[axis] if axis < 2 else str(axis)
@@ -172,8 +174,11 @@ def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool) -> list:
         if hi[0]:
             out.append(f"{name}-axis amplitude is on its upper bound: the error is far larger than the data's scale")
         if use_f and lo[2]:
-            out.append(f"{name}-axis frequency length scale is on its lower bound {spectral.ELL_F_MIN:g} (scaled f): "
-                       "the learning frequencies look unrelated to each other")
+            capped = np.size(f_points) > spectral.F_RANK_MAX
+            out.append(f"{name}-axis frequency length scale is on its lower bound {math.exp(bounds[2][0]):.3g} (scaled f): "
+                       + (f"the error changes faster with f than {spectral.F_RANK_MAX} exact frequency features of the "
+                          f"{np.size(f_points)} learning frequencies can follow (the bound keeps a fit affordable)"
+                          if capped else "the learning frequencies look unrelated to each other"))
         if use_f and hi[2]:
             out.append(f"{name}-axis frequency length scale is on its upper bound: the error does not change with f")
     for term, th, (blo, bhi) in zip(result.noise_terms, np.log(result.noise_theta), noise_bounds):

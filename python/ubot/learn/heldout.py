@@ -16,6 +16,67 @@ from .train import estimate_velocity, fit_from_log
 
 HELD_OUT_BLOCK_S = 2.0
 FOLDS = (0, 1, 2)
+WINDOW_S = 0.5  # ubot train's held-out error: velocities over 0.5 s windows
+
+
+def interval_velocity(model, log: runlog.RunLog, lag_frames=None) -> np.ndarray:
+    """(N, 2) µm/s the model predicts over each row's interval, with the command lag: the
+    lagged mix of the commands in force (``lagged.lag_sources``); field off before the log."""
+    from .lagged import lag_sources
+
+    lag = model.lag_frames if lag_frames is None else lag_frames
+    v = model.predict_velocity(log.alpha, log.f)
+    ia, ib, wa, wb = lag_sources(len(log), lag)
+    off = np.broadcast_to(model.drift_hat_um_s, v.shape)
+    va = np.where((ia >= 0)[:, None], v[np.clip(ia, 0, None)], off)
+    vb = np.where((ib >= 0)[:, None], v[np.clip(ib, 0, None)], off)
+    return wa * va + wb * vb
+
+
+def window_error(model, log: runlog.RunLog, rows: np.ndarray, window_s: float = WINDOW_S, lag_frames=None,
+                 parametric: bool = False) -> float:
+    """RMS |v̄_pred − v̄_meas| (µm/s) over windows of ``window_s`` starting at the rows in
+    ``rows`` (bool mask) whose whole window lies in ``rows``: position noise telescopes
+    over a window, so this sees model error that a per-frame error hides."""
+    dt = float(np.median(np.diff(log.t)))
+    w = max(1, int(round(window_s / dt)))
+    if parametric:
+        class _P:  # the paper's eq. 2 model with the same lag
+            lag_frames = model.lag_frames if lag_frames is None else lag_frames
+            drift_hat_um_s = model.drift_hat_um_s
+
+            @staticmethod
+            def predict_velocity(a, f):
+                return model.predict_parametric(a, f)
+        pv = interval_velocity(_P, log, _P.lag_frames)
+    else:
+        pv = interval_velocity(model, log, lag_frames)
+    n = len(log)
+    ok = rows.copy()
+    cs = np.concatenate([[0], np.cumsum(ok.astype(int))])
+    start = np.arange(0, n - w, w)
+    full = (cs[start + w] - cs[start]) == w
+    start = start[full]
+    if not start.size:
+        return math.nan
+    meas = (log.positions_um[start + w] - log.positions_um[start]) / (log.t[start + w] - log.t[start])[:, None]
+    cpv = np.concatenate([np.zeros((1, 2)), np.cumsum(pv * np.diff(np.append(log.t, log.t[-1]))[:, None], axis=0)])
+    pred = (cpv[start + w] - cpv[start]) / (log.t[start + w] - log.t[start])[:, None]
+    return float(np.sqrt(((pred - meas) ** 2).sum(1).mean()))
+
+
+def train_heldout(log: runlog.RunLog, model, fold: int = 2) -> dict:
+    """``ubot train``'s held-out check: ``model``'s hyperparameters conditioned on the other
+    blocks only (``learner.condition``), scored on the held-out blocks' learn rows by
+    ``window_error``, beside the paper's eq. 2 model from the same rows."""
+    from .learner import condition
+
+    held = heldout_split(log.t, fold)
+    train_rows = ~held
+    m = condition(log, model, train_rows)
+    rows = held & log.phase_mask("learn") & (log.f > 0)
+    return {"window_s": WINDOW_S, "fold": fold, "learned_um_s": window_error(m, log, rows),
+            "parametric_um_s": window_error(m, log, rows, parametric=True)}
 
 
 def heldout_split(t: np.ndarray, fold: int, block_s: float = HELD_OUT_BLOCK_S, every: int = 3) -> np.ndarray:

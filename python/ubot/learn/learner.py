@@ -49,24 +49,46 @@ def _profile(log, rows, theta_noise, thetas, lag, window, terms, kmax, prep):
     return sum(axis_lml(st, i, th, tr.design.f_points, grad=False).lml for i, th in enumerate(thetas))
 
 
+class _NoBar:
+    def update(self, n=1):
+        pass
+
+    def set_postfix_str(self, s):
+        pass
+
+
+PROGRESS_STEPS = int(LAG_MAX_FRAMES / LAG_GRID_STEP) + 1 + 3  # lag grid, refinement, two fits
+
+
 def estimate_lag(log: runlog.RunLog, terms=("tracking", "process"), max_frames: float = LAG_MAX_FRAMES,
-                 first=None, prep=None) -> dict:
-    """Lag (frames) maximising the marginal likelihood; also the profile on the grid."""
+                 first=None, prep=None, bar=None) -> dict:
+    """Lag (frames) maximising the marginal likelihood; also the profile on the grid.
+
+    ``bar``: a progress bar (``update``, ``set_postfix_str``, as tqdm's) or None."""
+    bar = _NoBar() if bar is None else bar
     rows = lagged.candidate_rows(log, max_frames)
     prep = lagged.Prepared(log) if prep is None else prep
     if first is None:
         tr0 = lagged.build(log, 0.0, rows=rows, window_frames=max_frames, terms=terms, prep=prep)
+        bar.set_postfix_str("first fit")
         first = fitmod.fit(tr0.design, tr0.noise, tr0.y, initial_noise(tr0.y, tr0.noise.dt, tr0.noise.adjacent),
                            restarts=False)
+    bar.update()
+    bar.set_postfix_str("lag profile")
     thetas = [p.theta for p in first.posts]
     kmax = max(p.n_harmonics for p in first.posts)
     grid = np.arange(0.0, max_frames + 1e-9, LAG_GRID_STEP)
-    prof = np.array([_profile(log, rows, first.noise_theta, thetas, g, max_frames, terms, kmax, prep) for g in grid])
+    prof = []
+    for g in grid:
+        prof.append(_profile(log, rows, first.noise_theta, thetas, g, max_frames, terms, kmax, prep))
+        bar.update()
+    prof = np.array(prof)
     i = int(np.argmax(prof))
     lo, hi = max(0.0, grid[i] - LAG_GRID_STEP), min(max_frames, grid[i] + LAG_GRID_STEP)
     res = minimize_scalar(lambda s: -_profile(log, rows, first.noise_theta, thetas, s, max_frames, terms, kmax, prep),
                           bounds=(lo, hi), method="bounded", options={"xatol": 0.01})
     lag = float(res.x) if -res.fun >= prof[i] else float(grid[i])
+    bar.update()
     return {"lag_frames": lag, "grid_frames": grid, "profile": prof, "rows": rows}
 
 
@@ -85,15 +107,17 @@ def blas_threads(threads: int | None):
 
 
 def fit_structured(log: runlog.RunLog, lag="auto", terms=("tracking", "process"), restarts: bool = True,
-                   max_lag_frames: float = LAG_MAX_FRAMES, warn: bool = True, threads: int | None = None):
+                   max_lag_frames: float = LAG_MAX_FRAMES, warn: bool = True, threads: int | None = None,
+                   bar=None):
     """Train a ``MismatchModel`` (file version 2) by the structured learner.
 
-    ``threads``: BLAS threads (None: 1, fastest for these matrix sizes)."""
+    ``threads``: BLAS threads (None: 1, fastest for these matrix sizes); ``bar``: a progress
+    bar advanced by ``PROGRESS_STEPS`` in all (tqdm's interface)."""
     with blas_threads(threads):
-        return _fit_structured(log, lag, terms, restarts, max_lag_frames, warn)
+        return _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, _NoBar() if bar is None else bar)
 
 
-def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn):
+def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar):
     from .model import MismatchModel
 
     dt = _dt(log)
@@ -101,18 +125,21 @@ def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn):
     rows = None
     prep = lagged.Prepared(log)
     if lag == "auto":
-        est = estimate_lag(log, terms, max_lag_frames, prep=prep)
+        est = estimate_lag(log, terms, max_lag_frames, prep=prep, bar=bar)
         lag_frames, rows = est["lag_frames"], est["rows"]
         info["lag_profile"] = {"grid_frames": est["grid_frames"].tolist(),
                                "log_likelihood": [float(v) for v in est["profile"] - est["profile"].max()]}
     else:
         lag_frames = float(lag)
+        bar.update(PROGRESS_STEPS - 1)
+    bar.set_postfix_str(f"fit at lag {lag_frames:.2f} frames")
     tr = lagged.build(log, lag_frames, rows=rows, window_frames=max_lag_frames if rows is not None else None,
                       terms=terms, prep=prep)
     n0 = initial_noise(tr.y, tr.noise.dt, tr.noise.adjacent)
     if terms == ("white",):
         n0 = (float(np.var(tr.y)),)
     res = fitmod.fit(tr.design, tr.noise, tr.y, n0, restarts=restarts)
+    bar.update()
     if warn:
         for w in res.warnings:
             warnings.warn(f"{log.source}: {w}", FitWarning, stacklevel=3)
@@ -149,3 +176,33 @@ def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn):
                "white_um2_s2": noise.get("white")},
     )
     return model
+
+
+def condition(log: runlog.RunLog, model, rows_mask=None):
+    """The posterior of ``model``'s hyperparameters (noise, kernels, lag) given only the
+    idle/learn rows in ``rows_mask`` of ``log``: D̂, â0 and the weights are estimated again,
+    nothing is optimised (one O(N·M²) pass)."""
+    from .model import MismatchModel
+
+    phase = log.phase.copy()
+    if rows_mask is not None:
+        phase[~rows_mask] = "heldout"
+    sub = runlog.RunLog(t=log.t, x=log.x, y=log.y, alpha=log.alpha, f=log.f, gamma=log.gamma, phase=phase,
+                        extra={}, source=log.source)
+    terms = tuple(model.noise.get("terms", ("tracking", "process")))
+    kmax = max(ax.n_harmonics for ax in model.axes)
+    with blas_threads(None):
+        tr = lagged.build(sub, model.lag_frames, terms=terms, max_harmonics=kmax, fmap=model.features)
+        th_noise = [{"white": model.noise.get("white_um2_s2"),
+                     "tracking": (model.noise.get("tracking_um") or 0.0) ** 2,
+                     "process": model.noise.get("process_um2_s")}[t] for t in terms]
+        st = noise_stats(tr.design, tr.noise, th_noise, tr.y)
+        axes = []
+        for i, ax in enumerate(model.axes):
+            th = [math.log(ax.amplitude), math.log(ax.length_scale_rad)]
+            if ax.length_scale_f:
+                th.append(math.log(ax.length_scale_f))
+            post = axis_lml(st, i, np.array(th), tr.design.f_points, grad=False)
+            axes.append(SpectralAxis.from_posterior(post, ax.observation_var, tr.y_mean[i]))
+    return MismatchModel(tr.a0_hat_um, tr.drift_hat_um_s, model.gamma_rad, model.f_train_hz, model.features, axes,
+                         training={}, lag_s=model.lag_s, dt_s=model.dt_s, noise=model.noise)

@@ -27,9 +27,22 @@ from scipy.special import ive
 TAIL_TOL = 1e-15
 ELL_MIN = 0.15  # rad on the unit circle (~9° of heading): below this a GP fits tracking noise
 ELL_MAX = 20.0
-ELL_F_MIN = 0.05  # scaled frequency (the sweep's range is 1)
+ELL_F_MIN = 0.1  # scaled frequency (the sweep's range is 1): ~2 Hz on a 1-22 Hz sweep
 ELL_F_MAX = 20.0
-F_EIG_TOL = 1e-13  # eigenvalues of K_FF below this (relative to its trace) are dropped
+F_EIG_TOL = 1e-11  # the smallest eigenvalues of K_FF are dropped while they sum to at most this
+F_RANK_MAX = 8  # at most this many f-features: each evaluation costs O((M_alpha r)^3)
+
+
+def f_length_scale_min(f_points) -> float:
+    """Lower bound of ℓ_f: ``ELL_F_MIN``, raised until the f-basis of ``f_points`` has at
+    most ``F_RANK_MAX`` terms (only a sweep over more than ``F_RANK_MAX`` frequencies)."""
+    pts = np.atleast_1d(np.asarray(f_points, float))
+    if pts.size <= F_RANK_MAX:
+        return ELL_F_MIN
+    for ell in np.geomspace(ELL_F_MIN, ELL_F_MAX, 200):
+        if FrequencyBasis(pts, ell).rank <= F_RANK_MAX:
+            return float(ell)
+    return ELL_F_MAX
 
 
 _K_TABLE: dict = {}
@@ -120,8 +133,9 @@ def f_gram(f_a, f_b, length_scale_f: float) -> np.ndarray:
 class FrequencyBasis:
     """The frequency part of the kernel over the distinct training frequencies ``F``.
 
-    ``K_FF = E μ Eᵀ``; the factor ``B = E_r μ_r^{1/2}`` (n_f × r) keeps the eigenvalues
-    above ``F_EIG_TOL``·trace (the rest, ≤ 1e-13 of the kernel, is dropped).  A training
+    ``K_FF = E μ Eᵀ``; the factor ``B = E_r μ_r^{1/2}`` (n_f × r) drops the smallest
+    eigenvalues while they sum to at most ``F_EIG_TOL`` (the kernel's diagonal is 1, so no
+    entry changes by more than that: exact to 1e-11).  A training
     row at ``F_g`` has the f-features ``B[g]``; a query at any f has
     ``b(f) = P ᵀ k_f(F, f)`` with ``P = E_r μ_r^{−1/2}``, which equals ``B[g]`` at ``F_g``
     and gives the exact cross-covariance with every training row.
@@ -136,8 +150,8 @@ class FrequencyBasis:
             self.projector = np.ones((1, 1))
             return
         self.gram = f_gram(self.points, self.points, length_scale_f)
-        mu, e = np.linalg.eigh(self.gram)
-        keep = mu > F_EIG_TOL * mu.sum()
+        mu, e = np.linalg.eigh(self.gram)  # ascending
+        keep = np.cumsum(np.maximum(mu, 0.0)) > F_EIG_TOL
         mu, e = mu[keep][::-1], e[:, keep][:, ::-1]
         self.factor = e * np.sqrt(mu)
         self.projector = e / np.sqrt(mu)

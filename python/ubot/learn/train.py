@@ -73,7 +73,7 @@ LEARNERS = ("structured", "paper")
 def fit_from_log(log: runlog.RunLog, learner: str = "structured", span: int = 1, length_scale=0.5,
                  n_restarts_optimizer=0, random_state=0, max_points=2000, hyperparameter_points=600,
                  lag="auto", restarts: bool = True, noise_terms=("tracking", "process"), warn: bool = True,
-                 threads: int | None = None) -> MismatchModel:
+                 threads: int | None = None, bar=None) -> MismatchModel:
     """Train a ``MismatchModel`` on the ``idle`` and ``learn`` rows of a run log.
 
     ``learner="structured"`` (``learner.fit_structured``): the exact structured GP on every
@@ -85,7 +85,8 @@ def fit_from_log(log: runlog.RunLog, learner: str = "structured", span: int = 1,
     if learner == "structured":
         from .learner import fit_structured
 
-        return fit_structured(log, lag=lag, terms=tuple(noise_terms), restarts=restarts, warn=warn, threads=threads)
+        return fit_structured(log, lag=lag, terms=tuple(noise_terms), restarts=restarts, warn=warn, threads=threads,
+                              bar=bar)
     if learner != "paper":
         raise ValueError(f"unknown learner {learner!r}: choose one of {', '.join(LEARNERS)}")
     from .estimator import MismatchGP  # scikit-learn, imported only when training
