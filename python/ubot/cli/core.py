@@ -58,18 +58,50 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def _progress_bar(total: int, desc: str, quiet: bool):
+    """A tqdm bar on a terminal only (``disable=None``), none with ``--quiet``."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, disable=True if quiet else None, unit="step", leave=False)
+
+
 def cmd_train(args) -> int:
+    import warnings
+
     from ..io import runlog
+    from ..learn.learner import PROGRESS_STEPS, FitWarning
     from ..learn.train import fit_from_log
 
     log = runlog.read(args.log)
-    model = fit_from_log(log, span=args.span, n_restarts_optimizer=args.restarts, random_state=args.seed)
+    if args.learner == "paper":
+        model = fit_from_log(log, learner="paper", span=args.span, n_restarts_optimizer=args.restarts,
+                             random_state=args.seed)
+    else:
+        bar = _progress_bar(PROGRESS_STEPS, "ubot train", args.quiet)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", FitWarning)
+            model = fit_from_log(log, lag=args.lag, restarts=not args.no_restarts, threads=args.threads, bar=bar)
+        bar.close()
+        for w in caught:
+            say(f"warning: {w.message}")
     model.save(args.output)
     ls = ", ".join("[" + " ".join(f"{v:.3g}" for v in ax.length_scale) + "]" for ax in model.axes)
     f_desc = (f"f input over [{model.f_train_hz[0]:g}, {model.f_train_hz[1]:g}] Hz" if model.f_is_input
               else f"f = {model.f_fixed_hz:g} Hz")
-    say(f"wrote {args.output}: a0_hat = {model.a0_hat_um:.4g} µm, D_hat = ({model.drift_hat_um_s[0]:.3g}, "
-        f"{model.drift_hat_um_s[1]:.3g}) µm/s, {model.axes[0].inputs.shape[0]} GP points, {f_desc}, length scales {ls}")
+    say(f"wrote {args.output} (model file version {model.version}, {args.learner} learner): a0_hat = "
+        f"{model.a0_hat_um:.4g} µm, D_hat = ({model.drift_hat_um_s[0]:.3g}, {model.drift_hat_um_s[1]:.3g}) µm/s, "
+        f"{model.axes[0].n_terms} GP terms, {f_desc}, length scales {ls}")
+    if model.version == 2:
+        nz = model.noise
+        d = nz.get("process_um2_s")
+        say(f"noise: tracking sigma_p = {nz['tracking_um']:.4g} µm (on positions), process q = {d:.4g} µm²/s "
+            f"(Brownian D = q/2 = {d / 2:.4g} µm²/s); lag = {model.lag_frames:.2f} frames "
+            f"({1e3 * model.lag_s:.0f} ms); {model.training.get('n_rows')} rows, every one used")
+        from ..learn.heldout import train_heldout
+
+        h = train_heldout(log, model)
+        say(f"held-out (every third 2 s block, rms |v_pred - v_meas| over {h['window_s']:g} s windows): "
+            f"learned {h['learned_um_s']:.3f} µm/s, paper's eq. 2 model {h['parametric_um_s']:.3f} µm/s")
     return 0
 
 
@@ -153,6 +185,21 @@ def cmd_predict(args) -> int:
 
 # ------------------------------------------------------------------ parser
 
+def _lag_arg(s: str):
+    import argparse
+    import math
+
+    if s == "auto":
+        return s
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of frames or 'auto': {s!r}") from None
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"lag must be >= 0 frames: {s!r}")
+    return v
+
+
 def add_commands(sub) -> None:
     from ..control.references import HEADING_REFERENCES
 
@@ -195,12 +242,21 @@ def add_commands(sub) -> None:
     s.set_defaults(func=cmd_simulate)
 
     t = sub.add_parser("train", help="train the mismatch model on a run log",
-                       description="D̂ from the idle rows, â0 and one GP per axis from the learn rows; writes the JSON model file.")
+                       description="D̂ from the idle rows, â0, and the GP of the velocity error; writes the JSON model file. "
+                                   "The structured learner (default) uses every row with tracking + process noise and the "
+                                   "command lag, all by marginal likelihood; --learner paper is the paper's method.")
     t.add_argument("log", help="run log CSV")
     t.add_argument("-o", "--output", required=True, help="model JSON to write")
-    t.add_argument("--span", type=int, default=1, help="velocity difference span, odd (default: %(default)s)")
-    t.add_argument("--restarts", type=int, default=0, help="GP optimiser restarts (default: %(default)s)")
-    t.add_argument("--seed", type=int, default=0, help="random state of the GP optimiser")
+    t.add_argument("--learner", default="structured", choices=["structured", "paper"],
+                   help="structured GP (file version 2, default) or the paper's scikit-learn GP (version 1)")
+    t.add_argument("--lag", type=_lag_arg, default="auto",
+                   help="command-to-motion lag in frames, or 'auto' to estimate it (structured; default: %(default)s)")
+    t.add_argument("--no-restarts", action="store_true", help="structured: one optimiser start only")
+    t.add_argument("--threads", type=int, default=None, help="BLAS threads (threadpoolctl; default 1, fastest here)")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--span", type=int, default=1, help="paper: velocity difference span, odd (default: %(default)s)")
+    t.add_argument("--restarts", type=int, default=0, help="paper: GP optimiser restarts (default: %(default)s)")
+    t.add_argument("--seed", type=int, default=0, help="paper: random state of the GP optimiser")
     t.set_defaults(func=cmd_train)
 
     so = sub.add_parser("solve", help="headings for desired velocities",

@@ -163,7 +163,7 @@ def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool, f_points
         hi = [abs(t - b[1]) < BOUND_TOL for t, b in zip(post.theta, bounds)]
         name = AXES[axis] if axis < 2 else str(axis)
         if lo[1]:
-            out.append(f"{name}-axis heading length scale is on its lower bound {spectral.ELL_MIN:g} (~9° of heading): "
+            out.append(f"{name}-axis heading length scale is on its lower bound {spectral.ELL_MIN:g} (~5° of heading): "
                        "the data ask for finer structure than a rolling bot's mismatch has: noise the noise model "
                        "does not explain (outliers, a lag that is not modelled) is being fitted")
         if hi[1]:

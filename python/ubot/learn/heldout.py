@@ -19,13 +19,14 @@ FOLDS = (0, 1, 2)
 WINDOW_S = 0.5  # ubot train's held-out error: velocities over 0.5 s windows
 
 
-def interval_velocity(model, log: runlog.RunLog, lag_frames=None) -> np.ndarray:
+def interval_velocity(model, log: runlog.RunLog, lag_frames=None, parametric: bool = False) -> np.ndarray:
     """(N, 2) µm/s the model predicts over each row's interval, with the command lag: the
-    lagged mix of the commands in force (``lagged.lag_sources``); field off before the log."""
+    lagged mix of the commands in force (``lagged.lag_sources``); field off before the log.
+    ``parametric``: the paper's eq. 2 part only (``â0·f·[cos α, sin α] + D̂``)."""
     from .lagged import lag_sources
 
     lag = model.lag_frames if lag_frames is None else lag_frames
-    v = model.predict_velocity(log.alpha, log.f)
+    v = model.predict_parametric(log.alpha, log.f) if parametric else model.predict_velocity(log.alpha, log.f)
     ia, ib, wa, wb = lag_sources(len(log), lag)
     off = np.broadcast_to(model.drift_hat_um_s, v.shape)
     va = np.where((ia >= 0)[:, None], v[np.clip(ia, 0, None)], off)
@@ -40,17 +41,7 @@ def window_error(model, log: runlog.RunLog, rows: np.ndarray, window_s: float = 
     over a window, so this sees model error that a per-frame error hides."""
     dt = float(np.median(np.diff(log.t)))
     w = max(1, int(round(window_s / dt)))
-    if parametric:
-        class _P:  # the paper's eq. 2 model with the same lag
-            lag_frames = model.lag_frames if lag_frames is None else lag_frames
-            drift_hat_um_s = model.drift_hat_um_s
-
-            @staticmethod
-            def predict_velocity(a, f):
-                return model.predict_parametric(a, f)
-        pv = interval_velocity(_P, log, _P.lag_frames)
-    else:
-        pv = interval_velocity(model, log, lag_frames)
+    pv = interval_velocity(model, log, lag_frames, parametric)
     n = len(log)
     ok = rows.copy()
     cs = np.concatenate([[0], np.cumsum(ok.astype(int))])

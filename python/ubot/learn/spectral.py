@@ -25,7 +25,7 @@ import numpy as np
 from scipy.special import ive
 
 TAIL_TOL = 1e-15
-ELL_MIN = 0.15  # rad on the unit circle (~9° of heading): below this a GP fits tracking noise
+ELL_MIN = 0.08  # rad on the unit circle (~5° of heading): below this a GP fits tracking noise
 ELL_MAX = 20.0
 ELL_F_MIN = 0.1  # scaled frequency (the sweep's range is 1): ~2 Hz on a 1-22 Hz sweep
 ELL_F_MAX = 20.0
