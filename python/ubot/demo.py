@@ -28,9 +28,10 @@ import numpy as np
 
 from .control.headings import FreeFrequencySolver, HeadingSolver, baseline_frequency, baseline_heading
 from .control.references import HEADING_REFERENCES, reference_headings
+from .control.steering import lag_target
 from .experiment import report
 from .experiment.metrics import format_table, format_twin, summary_table, trial_errors
-from .experiment.schedules import ExperimentSettings, command_schedule, rollout
+from .experiment.schedules import GAMMA_VERTICAL_RAD, ExperimentSettings, command_schedule, rollout
 from .io import runlog
 from .io.files import atomic_write_text
 from .learn.train import fit_from_log
@@ -51,9 +52,16 @@ class DemoConfig(ExperimentSettings):
     figures: bool = True
     twin: bool = False  # also run the experiment through the whole chain (ubot run --twin)
     twin_trials: int = 3  # trials per controller in the twin (each is 10 s of emulated firmware)
+    learners: tuple = ("structured", "paper")  # Table I for each (same learning log, same seeds); the first drives the report
+    ceiling: bool = True  # also run the true plant's best command (the simulator knows it)
 
 
 def _check(cfg: DemoConfig) -> None:
+    from .learn.train import LEARNERS
+
+    cfg.learners = tuple(cfg.learners)
+    if not cfg.learners or any(name not in LEARNERS for name in cfg.learners):
+        raise ValueError(f"demo: learners must be among {', '.join(LEARNERS)}, got {cfg.learners!r}")
     if cfg.reference not in HEADING_REFERENCES:
         raise ValueError(f"unknown reference {cfg.reference!r}: choose one of {', '.join(HEADING_REFERENCES)}")
     if cfg.trials < 1 or cfg.run_steps < 2 or cfg.learn_steps < 10 or cfg.idle_steps < 2:
@@ -64,10 +72,33 @@ def _check(cfg: DemoConfig) -> None:
         raise ValueError("demo: twin_trials >= 1 is needed")
 
 
+def best_commands(cfg: DemoConfig, rig, v_des: np.ndarray, grid: int = 4096) -> tuple:
+    """The true plant's best command for each desired velocity (the ceiling of any learned
+    controller): the heading (and, with ``free_f``, the frequency in the learned range)
+    minimising ``|true_velocity − v_d|`` on a fine grid, polished by a parabola."""
+    from .sim import true_velocity
+
+    alpha = -np.pi + 2 * np.pi * np.arange(grid) / grid
+    freqs = np.linspace(*cfg.learn_frequencies_hz()[[0, -1]], 64) if cfg.free_f else np.array([cfg.f_hz])
+    v = true_velocity(alpha[None, :], GAMMA_VERTICAL_RAD, freqs[:, None], rig)  # (nf, grid, 2)
+    out_a, out_f = np.empty(len(v_des)), np.empty(len(v_des))
+    for i, vd in enumerate(np.asarray(v_des)):
+        j = ((v - vd) ** 2).sum(-1)
+        fi, ai = np.unravel_index(np.argmin(j), j.shape)
+        jl, jc, jr = j[fi, ai - 1], j[fi, ai], j[fi, (ai + 1) % grid]
+        den = jl - 2 * jc + jr
+        out_a[i] = alpha[ai] + (0.5 * (jl - jr) / den if den > 0 else 0.0) * (2 * np.pi / grid)
+        out_f[i] = freqs[fi]
+    return out_a, out_f
+
+
 def _commands(cfg: DemoConfig, model, v_des: np.ndarray) -> dict:
-    """The baseline's and the corrected controller's (α, f) for each desired velocity."""
+    """The baseline's and the corrected controller's (α, f) for each desired velocity;
+    the corrected one aims at the velocity wanted when its command takes effect (the
+    model's lag: 0 for the paper's learner, which has none)."""
     n = len(v_des)
     alpha_base = baseline_heading(model, v_des)
+    v_des = lag_target(v_des, model.lag_frames)
     f_base = f_corr = np.full(n, cfg.f_hz)
     if cfg.free_f:
         # eq. 7 with f too; eq. 14 over (α, f) within the learned frequency range
@@ -83,6 +114,7 @@ def _trials(cfg: DemoConfig, env, commands: dict, v_des, p_des, out: Path, bar):
     """``trials`` runs of each controller, each with its own noise seed; trial 0's logs kept."""
     results = {"baseline": [], "corrected": []}
     logs0 = {}
+    out.mkdir(parents=True, exist_ok=True)
     extra = {"vx_des": v_des[:, 0], "vy_des": v_des[:, 1]}
     for method, (alphas, freqs) in commands.items():
         sched = command_schedule(alphas, freqs, method, extra=extra)
@@ -108,7 +140,8 @@ def run(**kwargs) -> dict:
     t_start = time.perf_counter()
     from tqdm import tqdm
 
-    bar = tqdm(total=3 + 2 * cfg.trials, desc="ubot demo", disable=None if cfg.progress else True, unit="step")
+    n_sets = len(cfg.learners) + (1 if cfg.ceiling else 0)
+    bar = tqdm(total=3 + 2 * cfg.trials * n_sets, desc="ubot demo", disable=None if cfg.progress else True, unit="step")
     rig = make_rig("mismatched", cfg.rig_seed)
     env = RollingUbotEnv(model_mismatch=True, rig=rig)
     nominal = RollingUbotEnv(model_mismatch=False)
@@ -118,11 +151,17 @@ def run(**kwargs) -> dict:
     runlog.write(out / "learn_log.csv", learn_log)
     bar.update()
 
-    bar.set_postfix_str("training GPs")  # 2. train
-    t0 = time.perf_counter()
-    model = fit_from_log(learn_log, random_state=cfg.seed)
-    timings["train_s"] = time.perf_counter() - t0
+    bar.set_postfix_str("training GPs")  # 2. train, each learner on the same log
+    models = {}
+    for name in cfg.learners:
+        t0 = time.perf_counter()
+        models[name] = fit_from_log(learn_log, learner=name, random_state=cfg.seed, warn=False)
+        timings[f"train_{name}_s"] = time.perf_counter() - t0
+    model = models[cfg.learners[0]]
+    timings["train_s"] = timings[f"train_{cfg.learners[0]}_s"]
     model.save(out / "model.json")
+    for name in cfg.learners[1:]:
+        models[name].save(out / f"model_{name}.json")
     bar.update()
 
     # 3. the desired trajectory on the nominal rig, and each controller's commands for it
@@ -133,24 +172,40 @@ def run(**kwargs) -> dict:
                       seed=cfg.seed, observed=False)
     p_des = des_log.positions_um
     t0 = time.perf_counter()
-    commands = _commands(cfg, model, v_des)
-    timings["solve_per_step_ms"] = 1e3 * (time.perf_counter() - t0) / cfg.run_steps
+    commands = {name: _commands(cfg, m, v_des) for name, m in models.items()}
+    timings["solve_per_step_ms"] = 1e3 * (time.perf_counter() - t0) / cfg.run_steps / len(models)
     bar.update()
 
-    results, logs0 = _trials(cfg, env, commands, v_des, p_des, out, bar)  # 4. trials
+    tables = {}
+    results, logs0 = _trials(cfg, env, commands[cfg.learners[0]], v_des, p_des, out, bar)  # 4. trials
+    tables[cfg.learners[0]] = summary_table(results)
+    for name in cfg.learners[1:]:
+        res_n, _ = _trials(cfg, env, commands[name], v_des, p_des, out / f"trials_{name}", bar)
+        tables[name] = summary_table(res_n)
+    if cfg.ceiling:
+        a_best, f_best = best_commands(cfg, rig, lag_target(v_des, rig.command_lag_s / env.dt_s))
+        res_b, _ = _trials(cfg, env, {"baseline": commands[cfg.learners[0]]["baseline"], "corrected": (a_best, f_best)},
+                           v_des, p_des, out / "trials_best", bar)
+        tables["true plant's best command"] = summary_table(res_b)
     bar.close()
 
     timings["total_s"] = time.perf_counter() - t_start
     metrics = {
         "config": asdict(cfg),
-        "table": summary_table(results),
+        "table": tables[cfg.learners[0]],
+        "tables": tables,
         "model": {
             "a0_hat_um": model.a0_hat_um,
             "a0_nominal_um": nominal.a0_nominal_um,
             "drift_hat_um_s": model.drift_hat_um_s.tolist(),
             "drift_true_um_s": list(rig.drift_um_s),
             "length_scales": [ax.length_scale.tolist() for ax in model.axes],
-            "n_gp_points": int(model.axes[0].inputs.shape[0]),
+            "n_gp_points": int(model.axes[0].n_terms),
+            "lag_frames": model.lag_frames,
+            "noise": model.noise,
+            "learners": {name: {"a0_hat_um": m.a0_hat_um, "lag_frames": m.lag_frames,
+                                "length_scales": [ax.length_scale.tolist() for ax in m.axes],
+                                "noise": m.noise, "gp_terms": int(m.axes[0].n_terms)} for name, m in models.items()},
         },
         "rig": asdict(rig),
         "timings": timings,

@@ -13,16 +13,17 @@ from .common import UsageError, say
 
 def cmd_demo(args) -> int:
     from .. import demo
-    from ..experiment.metrics import format_table, format_twin
+    from ..experiment.metrics import format_tables, format_twin
     from .common import CommandFailed
 
-    metrics = demo.run(
+    learners = {"both": ("structured", "paper"), "structured": ("structured",), "paper": ("paper",)}[args.learner]
+    metrics = demo.run(learners=learners,
         out_dir=args.out, seed=args.seed, trials=args.trials, idle_steps=args.idle_steps,
         learn_steps=args.learn_steps, run_steps=args.run_steps, f_hz=args.f, reference=args.reference,
         rig_seed=args.rig_seed, kappa=args.kappa, free_f=args.free_f, progress=not args.quiet,
         twin=args.twin, twin_trials=args.twin_trials,
     )
-    say(format_table(metrics))
+    say(format_tables(metrics))
     if args.twin:
         if "error" in metrics["twin"]:
             raise CommandFailed(f"twin: {metrics['twin']['error']}")
@@ -222,6 +223,9 @@ def add_commands(sub) -> None:
                    help="also run the experiment through the whole chain: the firmware in simavr drives a simulated "
                         "rig filmed by a synthetic microscope, tracked, controlled by the C++ core (ubot run --twin)")
     d.add_argument("--twin-trials", type=int, default=3, help="trials per controller in the twin (default: %(default)s)")
+    d.add_argument("--learner", default="both", choices=["both", "structured", "paper"],
+                   help="Table I with the structured learner, the paper's, or both side by side (default: both, "
+                        "same learning log and seeds; the first drives the report)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=cmd_demo)
 

@@ -29,6 +29,23 @@ class Steering:
 
     def __init__(self, model: MismatchModel, f_hz: float, method: str, vary_f: bool = False):
         self.model, self.f_hz, self.method = model, float(f_hz), method
+        self._vary_f_arg = vary_f
+        self._build()
+
+    def refresh(self) -> None:
+        """Rebuild the solver after the model's weights changed (online learning): the new
+        weights go to the C++ core's copy (O(M)) and the solver's tables are rebuilt."""
+        if self.model.version == 2 and self.method == "corrected":
+            from .headings import core_model
+
+            core = core_model(self.model)
+            if core is not None:
+                for i, ax in enumerate(self.model.axes):
+                    core.set_mean_weights(i, ax.mean_weights)
+        self._build()
+
+    def _build(self) -> None:
+        model, vary_f, method = self.model, self._vary_f_arg, self.method
         self.free_f = model.f_is_input
         self.vary_f = vary_f or self.free_f  # a model with f as input is steered with f
         self.f_range = (VARY_F_RANGE[0] * self.f_hz, VARY_F_RANGE[1] * self.f_hz)
@@ -61,6 +78,16 @@ class Steering:
             i = int(np.argmin(((s[:, None] * self._roll - w) ** 2).sum(1)))
             return float(self._alpha[i]), float(s[i] * self.f_hz)
         return float(self._solver.solve(v)[0]), self.f_hz
+
+
+def lag_target(v_des_um_s, lag_frames: float) -> np.ndarray:
+    """The desired velocity at the moment each frame's command takes effect (``lag_frames``
+    later): commands are solved for these.  Linear interpolation; the last value is held."""
+    v = np.asarray(v_des_um_s, float)
+    if not lag_frames:
+        return v
+    k = np.clip(np.arange(len(v)) + lag_frames, 0, len(v) - 1)
+    return np.column_stack([np.interp(k, np.arange(len(v)), v[:, i]) for i in range(v.shape[1])])
 
 
 def nominal_model(f_hz: float) -> MismatchModel:

@@ -58,6 +58,17 @@ def format_table(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+def format_tables(metrics: dict) -> str:
+    """Table I for each learner (and the true plant's best command), side by side in rows."""
+    tables = metrics.get("tables") or {"": metrics["table"]}
+    lines = []
+    for name, table in tables.items():
+        if name:
+            lines.append(f"-- {name}")
+        lines.append(format_table({"table": table}))
+    return "\n".join(lines)
+
+
 def format_twin(metrics: dict) -> str:
     """The twin's table (``metrics["twin"]``) and how far its improvements are from the simulation's."""
     tw = metrics["twin"]
