@@ -57,9 +57,9 @@ def _amplitude_start(stats, axis: int, k0: int = 4) -> float:
     return max(float(np.mean(ms)) if ms else 1.0, 1e-6)
 
 
-def _axis_bounds(stats, axis: int, use_f: bool, f_points=None):
+def _axis_bounds(stats, axis: int, use_f: bool, f_points=None, ell_floor: float = spectral.ELL_MIN):
     s0 = _amplitude_start(stats, axis)
-    b = [(math.log(1e-6 * s0), math.log(1e4 * s0)), (math.log(spectral.ELL_MIN), math.log(spectral.ELL_MAX))]
+    b = [(math.log(1e-6 * s0), math.log(1e4 * s0)), (math.log(max(spectral.ELL_MIN, ell_floor)), math.log(spectral.ELL_MAX))]
     if use_f:
         b.append((math.log(spectral.f_length_scale_min(f_points)), math.log(spectral.ELL_F_MAX)))
     return b, s0
@@ -104,22 +104,32 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
     warm = {}
     cache = {}
     multimodal = [False]
+    kmax = design.max_harmonics
+    # harmonics of the noise statistics: what the current length scales need (the
+    # smallest start's at first), grown when a length scale reaches what they represent
+    kcap = [min(kmax, spectral.harmonics_needed(min(ELL_STARTS_F if use_f else ELL_STARTS)))]
 
     def inner(log_noise, full: bool):
         key = (tuple(np.round(log_noise, 14)), full)
         if key in cache:
             return cache[key]
-        stats = noise_stats(design, noise, np.exp(log_noise), y)
-        posts = []
-        for axis in range(y.shape[1]):
-            bounds, s0 = _axis_bounds(stats, axis, use_f, design.f_points)
-            starts = _starts(s0, use_f) if (full or axis not in warm) else [warm[axis]]
-            if full and axis in warm:
-                starts.append(warm[axis])
-            post, multi = _fit_axis(stats, axis, design.f_points, starts, bounds, counter)
-            multimodal[0] |= multi and full
-            warm[axis] = post.theta
-            posts.append(post)
+        while True:
+            stats = noise_stats(design, noise, np.exp(log_noise), y, kcap[0])
+            floor = spectral.length_scale_floor(kcap[0]) if kcap[0] < kmax else spectral.ELL_MIN
+            posts = []
+            for axis in range(y.shape[1]):
+                bounds, s0 = _axis_bounds(stats, axis, use_f, design.f_points, floor)
+                starts = _starts(s0, use_f) if (full or axis not in warm) else [warm[axis]]
+                if full and axis in warm:
+                    starts.append(warm[axis])
+                post, multi = _fit_axis(stats, axis, design.f_points, starts, bounds, counter)
+                multimodal[0] |= multi and full
+                warm[axis] = post.theta
+                posts.append(post)
+            at_floor = any(abs(p.theta[1] - math.log(max(spectral.ELL_MIN, floor))) < BOUND_TOL for p in posts)
+            if kcap[0] >= kmax or not at_floor:
+                break
+            kcap[0] = min(kmax, int(math.ceil(kcap[0] * 1.6)) + 1)
         cache.clear()
         cache[key] = (stats, posts)
         cache[(key[0], False)] = (stats, posts)

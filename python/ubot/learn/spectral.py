@@ -72,6 +72,16 @@ def harmonics_needed(length_scale: float, tol: float = TAIL_TOL) -> int:
     return int(np.searchsorted(table, kappa, side="left"))
 
 
+def length_scale_floor(n_harmonics: int, tol: float = TAIL_TOL) -> float:
+    """The smallest ℓ that ``n_harmonics`` harmonics represent to ``tol``."""
+    harmonics_needed(ELL_MIN, tol)  # builds the table
+    table = _K_TABLE[tol]
+    if n_harmonics >= len(table):
+        return 0.0
+    kappa = table[n_harmonics]
+    return 1.0 / math.sqrt(kappa) if kappa > 0 else math.inf
+
+
 def n_features(n_harmonics: int) -> int:
     return 2 * n_harmonics + 1
 

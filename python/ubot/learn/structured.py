@@ -81,11 +81,12 @@ class NoiseStats:
     n: int
 
 
-def noise_stats(design: Design, noise: TridiagNoise, theta_noise, y: np.ndarray) -> NoiseStats:
-    """G_g, Ψ_gᵀR⁻¹y and yᵀR⁻¹y by one whitening pass (``L⁻¹[Φ | y]``, R = L Lᵀ)."""
+def noise_stats(design: Design, noise: TridiagNoise, theta_noise, y: np.ndarray, n_harmonics=None) -> NoiseStats:
+    """G_g, Ψ_gᵀR⁻¹y and yᵀR⁻¹y by one whitening pass (``L⁻¹[Φ | y]``, R = L Lᵀ), for the
+    first ``n_harmonics`` harmonics (all of the design's by default)."""
     fac = noise.factor(theta_noise)
-    m = design.phi.shape[1]
-    zw = fac.whiten(np.hstack([design.phi, y]))
+    m = design.phi.shape[1] if n_harmonics is None else min(2 * n_harmonics + 1, design.phi.shape[1])
+    zw = fac.whiten(np.hstack([design.phi[:, :m], y]))
     z, zy = zw[:, :m], zw[:, m:]
     nf = design.n_groups
     gram = np.empty((nf, m, m))
