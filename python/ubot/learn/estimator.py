@@ -1,4 +1,12 @@
-"""``MismatchGP``: one scikit-learn GP per velocity axis, as a scikit-learn estimator."""
+"""``MismatchGP``: one scikit-learn GP per output column, as a scikit-learn estimator.
+
+It follows scikit-learn's conventions (``check_estimator`` passes, see
+``tests/python/test_sklearn.py``): ``fit(X, y)`` takes ``y`` of shape (N,) or (N, k) and
+``predict`` returns the same shape; inputs are validated by ``validate_data``;
+``predict`` before ``fit`` raises ``NotFittedError``.  For the mismatch, ``X`` are the GP
+features (``FeatureMap``: cos α, sin α[, f scaled]) and ``y`` the (N, 2) velocity errors
+(µm/s).
+"""
 from __future__ import annotations
 
 import warnings
@@ -8,6 +16,7 @@ from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+from sklearn.utils.validation import check_is_fitted, validate_data
 
 from .gp import GPR_JITTER, GpAxisParams
 
@@ -17,11 +26,17 @@ def _thin(n: int, k: int) -> np.ndarray:
     return np.unique(np.linspace(0, n - 1, k).round().astype(int))
 
 
-class MismatchGP(RegressorMixin, BaseEstimator):
-    """One scikit-learn GP per velocity axis for the velocity error ``v_e(α[, f])``.
+def _kernel(d: int, length_scale: float):
+    return ConstantKernel(1.0, (1e-3, 1e3)) * RBF(np.full(d, float(length_scale)), (1e-2, 1e2)) + WhiteKernel(
+        0.1, (1e-8, 1e1))
 
-    ``fit(X, y)``: ``X`` is (N, d) GP features (see ``FeatureMap``), ``y`` (N, 2) velocity
-    errors in µm/s.  ``predict(X, return_std=False)`` gives (N, 2) means (and stds).
+
+class MismatchGP(RegressorMixin, BaseEstimator):
+    """One scikit-learn GP per output column for the velocity error ``v_e(α[, f])``.
+
+    ``fit(X, y)``: ``X`` (N, d) GP features (see ``FeatureMap``), ``y`` (N,) or (N, k)
+    targets (the mismatch: (N, 2) velocity errors in µm/s).  ``predict(X, return_std=False)``
+    gives means (and stds) of ``y``'s shape.
 
     Parameters: ``length_scale`` initial RBF length scale (feature units),
     ``n_restarts_optimizer`` and ``random_state`` as in scikit-learn, ``max_points`` the
@@ -30,6 +45,10 @@ class MismatchGP(RegressorMixin, BaseEstimator):
     evenly thinned points, then the posterior is conditioned on all points with those
     hyperparameters (each likelihood step costs O(n³): 600 points make the fit ~25× faster
     than 1800 with nearly the same hyperparameters; ``None`` uses all points).
+
+    Learned attributes: ``estimators_`` (one fitted ``GaussianProcessRegressor`` per output
+    column), ``axes_`` (the same in exported form, ``GpAxisParams``), ``n_features_in_``,
+    ``n_outputs_``; ``sklearn_x_``/``sklearn_y_`` name the first two estimators.
     """
 
     def __init__(self, length_scale=0.5, n_restarts_optimizer=0, random_state=0, max_points=2000,
@@ -40,49 +59,49 @@ class MismatchGP(RegressorMixin, BaseEstimator):
         self.max_points = max_points
         self.hyperparameter_points = hyperparameter_points
 
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True  # (N, k) targets: one GP per column
+        return tags
+
     def fit(self, X, y):
-        X = np.asarray(X, dtype=float)
-        y = np.asarray(y, dtype=float)
-        if X.ndim != 2 or y.shape != (X.shape[0], 2):
-            raise ValueError(f"MismatchGP.fit: X must be (N, d) and y (N, 2); got {X.shape} and {y.shape}")
-        if X.shape[0] < 3:
-            raise ValueError(f"MismatchGP.fit: need at least 3 samples, got {X.shape[0]}")
+        X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
+        self._y_1d = y.ndim == 1
+        y2 = y[:, None] if y.ndim == 1 else y
         if self.max_points and X.shape[0] > self.max_points:
             keep = _thin(X.shape[0], self.max_points)
-            X, y = X[keep], y[keep]
+            X, y2 = X[keep], y2[keep]
         hp = self.hyperparameter_points
         hp_rows = _thin(X.shape[0], hp) if hp and X.shape[0] > hp else slice(None)
-        d = X.shape[1]
-        self.axes_ = []
-        for axis in range(2):
-            kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RBF(
-                np.full(d, float(self.length_scale)), (1e-2, 1e2)
-            ) + WhiteKernel(0.1, (1e-8, 1e1))
-            gpr = GaussianProcessRegressor(
-                kernel=kernel,
-                alpha=GPR_JITTER,
-                normalize_y=True,
-                n_restarts_optimizer=self.n_restarts_optimizer,
-                random_state=self.random_state,
-            )
+        self.estimators_, self.axes_ = [], []
+        for axis in range(y2.shape[1]):
+            gpr = GaussianProcessRegressor(kernel=_kernel(X.shape[1], self.length_scale), alpha=GPR_JITTER,
+                                           normalize_y=True, n_restarts_optimizer=self.n_restarts_optimizer,
+                                           random_state=self.random_state)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ConvergenceWarning)
-                gpr.fit(X[hp_rows], y[hp_rows, axis])
+                gpr.fit(X[hp_rows], y2[hp_rows, axis])
                 if not isinstance(hp_rows, slice):
-                    gpr = GaussianProcessRegressor(
-                        kernel=gpr.kernel_, alpha=GPR_JITTER, normalize_y=True, optimizer=None
-                    ).fit(X, y[:, axis])
+                    gpr = GaussianProcessRegressor(kernel=gpr.kernel_, alpha=GPR_JITTER, normalize_y=True,
+                                                   optimizer=None).fit(X, y2[:, axis])
+            self.estimators_.append(gpr)
             self.axes_.append(GpAxisParams.from_sklearn(gpr))
-            if axis == 0:
-                self.sklearn_x_ = gpr
-            else:
-                self.sklearn_y_ = gpr
-        self.n_features_in_ = d
+        self.n_outputs_ = y2.shape[1]
         return self
 
+    @property
+    def sklearn_x_(self):
+        return self.estimators_[0]
+
+    @property
+    def sklearn_y_(self):
+        return self.estimators_[1]
+
     def predict(self, X, return_std=False, include_noise=True):
-        X = np.asarray(X, dtype=float)
+        check_is_fitted(self)
+        X = validate_data(self, X, reset=False, dtype=np.float64)
         outs = [ax.predict(X, return_std=return_std, include_noise=include_noise) for ax in self.axes_]
+        shape = (lambda cols: cols[0]) if self._y_1d else np.column_stack
         if not return_std:
-            return np.column_stack(outs)
-        return np.column_stack([o[0] for o in outs]), np.column_stack([o[1] for o in outs])
+            return shape(outs)
+        return shape([o[0] for o in outs]), shape([o[1] for o in outs])

@@ -104,6 +104,15 @@ class MismatchModel:
             return par + mu, sd
         return par + self.predict_error(alpha_rad, f_hz)
 
+    def to_sklearn(self) -> list:
+        """[x, y] fitted scikit-learn regressors on ``self.features(α, f)`` rows that predict
+        the velocity error (µm/s) and, with ``return_std=True``, a measured error's std:
+        version 1 a ``GaussianProcessRegressor``, version 2 a ``Pipeline`` ending in a
+        ``BayesianRidge`` (``to_sklearn`` module; imports scikit-learn)."""
+        from .to_sklearn import rebuild
+
+        return rebuild(self)
+
     # ---------------------------------------------------------------- file format
     def to_json(self) -> dict:
         d = {

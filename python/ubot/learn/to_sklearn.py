@@ -1,0 +1,77 @@
+"""scikit-learn objects rebuilt from a model file (``MismatchModel.to_sklearn``).
+
+One fitted regressor per velocity axis (x, y), on the model's GP feature rows
+``model.features(α, f)`` (cos α, sin α[, f scaled]), predicting the velocity error μ in
+µm/s; ``predict(X, return_std=True)`` gives the std of a *measured* error (latent plus
+observation noise), as scikit-learn's GP does.  The predictions equal the model's
+(``predict_error(..., include_noise=True)``) to round-off.
+
+* **Version 1** (the paper's learner) is scikit-learn's own GP: a
+  ``GaussianProcessRegressor`` with the file's kernel (``C·RBF + White``, fixed:
+  ``optimizer=None``), conditioned on the file's inputs and on the targets the dual weights
+  encode (``y = ȳ + s·(K + σ_n² I) α``).
+* **Version 2** (the structured learner) is a Bayesian linear model in the exported feature
+  space (``posterior.SpectralAxis``): a ``Pipeline`` of a ``FunctionTransformer`` (the
+  query features ``t(α, f)`` plus one column ``e = √(σ² − tᵀt)``, the part of the prior
+  variance outside the features) and a ``BayesianRidge`` whose coefficients are the
+  posterior mean ``[m, 0]``, ``sigma_ = diag(P, 1)`` and ``alpha_`` the observation
+  precision.  The file keeps no training rows, and its correlated (tracking + process)
+  noise is no ``GaussianProcessRegressor``'s, so a GP object cannot be rebuilt from it.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def spectral_design(X, axis):
+    """(N, M + 1) rows ``[t(α, f), √(σ² − tᵀt)]`` of a ``SpectralAxis`` at GP feature rows."""
+    X = np.asarray(X, dtype=float)
+    t = axis.query_features(np.arctan2(X[:, 1], X[:, 0]), X[:, 2] if axis.length_scale_f is not None else None)
+    rest = np.sqrt(np.maximum(axis.amplitude - np.einsum("ij,ij->i", t, t), 0.0))
+    return np.column_stack([t, rest])
+
+
+def _gpr_v1(ax):
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+    kernel = ConstantKernel(ax.constant, "fixed") * RBF(ax.length_scale, "fixed") + WhiteKernel(ax.noise_level, "fixed")
+    kxx = ax._k(ax.inputs, ax.inputs)
+    kxx[np.diag_indices_from(kxx)] += ax.noise_level + ax.jitter
+    y = ax.y_mean + ax.y_std * (kxx @ ax.dual_weights)
+    return GaussianProcessRegressor(kernel, alpha=ax.jitter, normalize_y=True, optimizer=None).fit(ax.inputs, y)
+
+
+def _ridge_v2(ax, n_inputs: int):
+    from sklearn.linear_model import BayesianRidge
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import FunctionTransformer
+
+    m = ax.n_terms
+    design = FunctionTransformer(spectral_design, kw_args={"axis": ax}, validate=False)
+    x0 = np.zeros((1, n_inputs))
+    x0[0, 0] = 1.0  # α = 0
+    design.fit(x0)
+    ridge = BayesianRidge()
+    ridge.coef_ = np.concatenate([ax.mean_weights, [0.0]])
+    ridge.intercept_ = float(ax.y_mean)
+    sigma = np.zeros((m + 1, m + 1))
+    sigma[:m, :m] = ax.posterior_cov
+    sigma[m, m] = 1.0
+    ridge.sigma_ = sigma
+    ridge.alpha_ = 1.0 / ax.observation_var if ax.observation_var > 0 else math.inf
+    ridge.lambda_ = 1.0  # the whitened weights' prior precision
+    ridge.X_offset_ = np.zeros(m + 1)
+    ridge.X_scale_ = np.ones(m + 1)
+    ridge.n_features_in_ = m + 1
+    ridge.n_iter_ = 0
+    return Pipeline([("features", design), ("posterior", ridge)])
+
+
+def rebuild(model) -> list:
+    """[x, y] fitted scikit-learn regressors of ``model`` (see the module docstring)."""
+    if model.version == 1:
+        return [_gpr_v1(ax) for ax in model.axes]
+    return [_ridge_v2(ax, len(model.features.names)) for ax in model.axes]
