@@ -18,6 +18,7 @@ def main(argv=None):
     p.add_argument("--rigs", type=int, default=20)
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--scales", type=float, nargs="+", default=[1.0, 2.0])
+    p.add_argument("--no-brownian", action="store_true", help="diagnostic: tracking noise only")
     p.add_argument("--lags", type=float, nargs="*", default=None, help="known lags (frames): lag grid instead")
     a = p.parse_args(argv)
     from threadpoolctl import threadpool_limits
@@ -45,13 +46,15 @@ def main(argv=None):
                   f"{r.rms['paper'] / r.rms['structured']:6.2f} {r.tracking_um:8.4f} {r.process_um2_s:8.4f} "
                   f"{r.true_process_um2_s:8.4f} {len(r.on_bound)}", flush=True)
 
-        res = accuracy.grid(a.rigs, a.seeds, a.scales, on_result=show)
+        res = accuracy.grid(a.rigs, a.seeds, a.scales, on_result=show, brownian=not a.no_brownian)
     for scale in a.scales:
         s = accuracy.summary([r for r in res if r.scale == scale])
         print(f"scale {scale:g}: {s['n']} sweeps; rms median new {s['rms_structured_median']:.3f} vs paper "
               f"{s['rms_paper_median']:.3f} µm/s; ratio paper/new median {s['ratio_median']:.2f}, worst {s['ratio_min']:.2f}, "
               f"of mean rms {s['ratio_mean_of_rms']:.2f}; noise rel. error max: tracking {s['tracking_rel_err_max']:.1%}, "
-              f"process {s['process_rel_err_max']:.1%}; fits with a length scale on a bound: {s['on_bound']}")
+              f"process {s['process_rel_err_max']:.1%}; learned/true mean ± sd: tracking {s['tracking_ratio_mean_sd'][0]:.3f} ± "
+              f"{s['tracking_ratio_mean_sd'][1]:.3f}, process {s['process_ratio_mean_sd'][0]:.3f} ± {s['process_ratio_mean_sd'][1]:.3f} "
+              f"({s['process_within_20pct']}/{s['n']} within 20 %); fits with a length scale on a bound: {s['on_bound']}")
     print(f"({time.perf_counter() - t0:.0f} s)")
 
 

@@ -53,19 +53,19 @@ def one_sweep(rig: RigParams, seed: int, learners=("structured", "paper"), n_lea
     noise = model_s.noise if model_s else {}
     bounds = [w for w in (model_s.training.get("warnings", []) if model_s else []) if "length scale" in w]
     return SweepResult(rig_index, seed, scale, rms, noise.get("tracking_um", math.nan), noise.get("process_um2_s", math.nan),
-                       rig.tracking_noise_um, 2.0 * rig.diffusion_um2_s, bounds,
+                       rig.tracking_noise_um, 2.0 * rig.diffusion_um2_s if rig.brownian else 0.0, bounds,
                        model_s.lag_frames if model_s else math.nan, rig.command_lag_s / env.dt_s)
 
 
 def grid(n_rigs: int = 20, seeds=(0, 1, 2), scales=(1.0, 2.0), rig_seed: int = 11, lag_frames: float = 0.0,
-         on_result=None, **kw) -> list:
+         on_result=None, brownian: bool = True, **kw) -> list:
     """``n_rigs`` rigs of ``RigParams.sample`` per scale × ``seeds``; ``on_result`` is
     called with each ``SweepResult`` as it is done."""
     out = []
     for scale in scales:
         rng = np.random.default_rng([rig_seed, int(round(100 * scale))])
         for i in range(n_rigs):
-            rig = replace(RigParams.sample(rng, scale), command_lag_s=lag_frames / 30.0)
+            rig = replace(RigParams.sample(rng, scale), command_lag_s=lag_frames / 30.0, brownian=brownian)
             for seed in seeds:
                 r = one_sweep(rig, seed, rig_index=i, scale=scale, **kw)
                 out.append(r)
@@ -79,7 +79,8 @@ def summary(results) -> dict:
     structured one, the noise relative errors, how many fits had a length scale on a bound."""
     ratio = np.array([r.rms["paper"] / r.rms["structured"] for r in results if "paper" in r.rms])
     trk = np.array([r.tracking_um / r.true_tracking_um - 1.0 for r in results])
-    prc = np.array([r.process_um2_s / r.true_process_um2_s - 1.0 for r in results])
+    prc = np.array([r.process_um2_s / r.true_process_um2_s - 1.0 if r.true_process_um2_s > 0 else math.nan
+                    for r in results])
     return {
         "n": len(results),
         "rms_structured_median": float(np.median([r.rms["structured"] for r in results])),
@@ -90,5 +91,8 @@ def summary(results) -> dict:
                               if ratio.size else math.nan),
         "tracking_rel_err_max": float(np.abs(trk).max()),
         "process_rel_err_max": float(np.abs(prc).max()),
+        "tracking_ratio_mean_sd": (float(np.mean(trk + 1)), float(np.std(trk + 1))),
+        "process_ratio_mean_sd": (float(np.mean(prc + 1)), float(np.std(prc + 1))),
+        "process_within_20pct": int((np.abs(prc) <= 0.2).sum()),
         "on_bound": sum(bool(r.on_bound) for r in results),
     }
