@@ -171,3 +171,30 @@ def format_report(reports: list, span: int = 1) -> str:
         lines.append(f"  pooled field-off rows (idle, n={rep['n_idle']}): learned {rep['idle_learned']:.2f} um/s, "
                      f"parametric {rep['idle_parametric']:.2f} um/s")
     return "\n".join(lines)
+
+
+def lag_heldout(log: runlog.RunLog, lags=("auto", 0.0), folds=FOLDS, **fit_kw) -> dict:
+    """Held-out error of the structured learner at each lag setting of ``lags``: fitted on
+    the idle rows and the other blocks' learn rows, scored by ``window_error`` (0.5 s windows, so
+    position noise telescopes) on the held-out commanded rows with the model's own lag;
+    pooled over ``folds`` as an rms.  Also the paper's eq. 2 model on the same rows."""
+    out = {str(k): [] for k in lags}
+    out["parametric"] = []
+    lag_est = {}
+    for fold in folds:
+        held = heldout_split(log.t, fold)
+        # only learn rows are held out (a short idle phase may lie in one block), and no
+        # training velocity interval [t_k, t_k+1] reaches into a held-out block
+        phase = log.phase.copy()
+        phase[(held | np.append(held[1:], False)) & (phase == "learn")] = "heldout"
+        train = runlog.RunLog(t=log.t, x=log.x, y=log.y, alpha=log.alpha, f=log.f, gamma=log.gamma,
+                              phase=phase, extra={}, source=log.source)
+        rows = held & log.phase_mask("learn") & (log.f > 0)
+        for lag in lags:
+            m = fit_from_log(train, lag=lag, warn=False, **fit_kw)
+            lag_est.setdefault(str(lag), []).append(m.lag_frames)
+            out[str(lag)].append(window_error(m, log, rows))
+            if lag == lags[0]:
+                out["parametric"].append(window_error(m, log, rows, parametric=True))
+    rms = {k: float(np.sqrt(np.nanmean(np.square(v)))) for k, v in out.items()}
+    return {"rms_um_s": rms, "per_fold": out, "lag_frames": lag_est}
