@@ -18,6 +18,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("books", nargs="*", default=sorted(glob.glob("/work/shared/data/real/*.xlsx")))
     p.add_argument("--no-report-fit", action="store_true")
+    p.add_argument("--lag-only", action="store_true", help="only the lag per robot (no held-out fits)")
     a = p.parse_args(argv)
     from threadpoolctl import threadpool_limits
 
@@ -35,12 +36,16 @@ def main(argv=None):
             for name, log in logs:
                 t0 = time.perf_counter()
                 m = fit_from_log(log, warn=False)
+                if a.lag_only:
+                    print(f"{name[:40]:40s} {len(log):6d} {m.lag_frames:7.2f} {1e3 * m.lag_s:7.0f}   "
+                          f"({time.perf_counter() - t0:.0f} s; f input: {m.f_is_input})", flush=True)
+                    continue
                 h = lag_heldout(log)
                 r = h["rms_um_s"]
                 print(f"{name[:40]:40s} {len(log):6d} {m.lag_frames:7.2f} {1e3 * m.lag_s:7.0f} {r['auto']:13.3f} "
                       f"{r['0.0']:7.3f} {r['parametric']:7.3f}   ({time.perf_counter() - t0:.0f} s; fold lags "
                       f"{', '.join(f'{v:.2f}' for v in h['lag_frames']['auto'])})", flush=True)
-            if not a.no_report_fit:
+            if not (a.no_report_fit or a.lag_only):
                 t0, c0 = time.perf_counter(), time.process_time()
                 report_fit(logs)
                 print(f"report-fit computation: {time.perf_counter() - t0:.1f} s wall, "

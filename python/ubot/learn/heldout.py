@@ -80,6 +80,8 @@ def fit_heldout(log: runlog.RunLog, fold: int = 2, span: int = 1, block_s: float
                 **fit_kw) -> dict:
     """Fit on the other blocks' idle+learn rows; errors of both models on the held-out rows.
 
+    When every idle row lies in the held-out blocks (a short idle phase), the idle rows
+    stay in training (D̂ needs them) and no idle row is scored for this fold.
     Rows whose velocity interval ``[t_k, t_k+1]`` crosses a block edge belong to neither
     set (so no training velocity uses a held-out position).  The velocity of held-out rows
     comes from ``estimate_velocity(log, span)`` on the whole log, the same estimator
@@ -87,6 +89,10 @@ def fit_heldout(log: runlog.RunLog, fold: int = 2, span: int = 1, block_s: float
     commanded rows (``learn``, f > 0) and field-off rows (``idle``).
     """
     held = heldout_split(log.t, fold, block_s)
+    idle = log.phase == "idle"
+    idle_held_out = bool((idle & ~held).any())
+    if not idle_held_out:  # a short idle phase inside held-out blocks: D̂ needs it
+        held = held & ~idle
     h = (span - 1) // 2
     n = len(log)
     # A row's velocity uses rows k-h … k+1+h: all must lie on the same side.
@@ -101,8 +107,9 @@ def fit_heldout(log: runlog.RunLog, fold: int = 2, span: int = 1, block_s: float
     model = fit_from_log(train, span=span, **fit_kw)
     v = estimate_velocity(log, span=span)
     ok = pure_held & np.isfinite(v).all(1)
-    out = {"fold": fold, "model": model}
-    for name, mask in (("learn", ok & (log.phase == "learn") & (log.f > 0)), ("idle", ok & (log.phase == "idle"))):
+    out = {"fold": fold, "model": model, "idle_held_out": idle_held_out}
+    for name, mask in (("learn", ok & (log.phase == "learn") & (log.f > 0)),
+                       ("idle", ok & idle & (held if idle_held_out else False))):
         a, f = log.alpha[mask], log.f[mask]
         if mask.any():
             el = np.linalg.norm(model.predict_velocity(a, f) - v[mask], axis=1)
