@@ -21,6 +21,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from . import spectral
+from .lapack import NotPositiveDefinite
 from .noise import TridiagNoise
 from .structured import AxisPosterior, Design, axis_lml, noise_gradient, noise_stats
 
@@ -29,6 +30,7 @@ ELL_STARTS = (0.3, 0.7, 1.5, 4.0)
 ELL_STARTS_F = (0.5, 1.5)
 ELL_F_STARTS_F = (0.5,)
 NOISE_BOUNDS = {"white": (1e-10, 1e6), "tracking": (1e-10, 1e2), "process": (1e-10, 1e4)}
+FAILED = 1e30  # objective value of a trial point whose factorisation failed
 BOUND_TOL = 1e-3  # in log units: closer than this to a bound counts as on it
 AXES = ("x", "y")
 
@@ -71,13 +73,20 @@ def _fit_axis(stats, axis: int, f_points, starts, bounds, counter):
     for th0 in starts:
         def fun(th):
             counter[0] += 1
-            p = axis_lml(stats, axis, th, f_points)
+            try:
+                p = axis_lml(stats, axis, th, f_points)
+            except NotPositiveDefinite:  # round-off at an extreme trial point: step back from it
+                return FAILED, np.zeros_like(th)
             return -p.lml, -p.grad
         res = minimize(fun, np.clip(th0, [b[0] for b in bounds], [b[1] for b in bounds]), jac=True,
                        method="L-BFGS-B", bounds=bounds, options={"maxiter": 200, "ftol": 1e-12, "gtol": 1e-7})
+        if res.fun >= FAILED:
+            continue
         ends.append(-res.fun)
         if best is None or -res.fun > best[0]:
             best = (-res.fun, res.x)
+    if best is None:
+        raise NotPositiveDefinite("every start of the kernel fit failed (the noise statistics lost precision)")
     multimodal = (max(ends) - min(ends)) > 1e-6 * max(1.0, abs(best[0]))
     return axis_lml(stats, axis, best[1], f_points), multimodal
 
@@ -136,7 +145,10 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
         return stats, posts
 
     def outer(log_noise):
-        stats, posts = inner(log_noise, full=False)
+        try:
+            stats, posts = inner(log_noise, full=False)
+        except NotPositiveDefinite:  # a trial noise so small that the statistics lose precision
+            return FAILED, np.zeros_like(log_noise)
         g = noise_gradient(design, noise, stats, y, posts)
         return -sum(p.lml for p in posts), -g
 

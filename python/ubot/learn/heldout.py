@@ -16,6 +16,7 @@ from .train import estimate_velocity, fit_from_log
 
 HELD_OUT_BLOCK_S = 2.0
 FOLDS = (0, 1, 2)
+MIN_IDLE_TRAIN = 20  # idle rows a fold keeps for D̂ before any is held out
 WINDOW_S = 0.5  # ubot train's held-out error: velocities over 0.5 s windows
 
 
@@ -80,8 +81,8 @@ def fit_heldout(log: runlog.RunLog, fold: int = 2, span: int = 1, block_s: float
                 **fit_kw) -> dict:
     """Fit on the other blocks' idle+learn rows; errors of both models on the held-out rows.
 
-    When every idle row lies in the held-out blocks (a short idle phase), the idle rows
-    stay in training (D̂ needs them) and no idle row is scored for this fold.
+    When the held-out blocks hold more than half of the idle rows (a short idle phase),
+    the idle rows stay in training (D̂ needs them) and no idle row is scored for this fold.
     Rows whose velocity interval ``[t_k, t_k+1]`` crosses a block edge belong to neither
     set (so no training velocity uses a held-out position).  The velocity of held-out rows
     comes from ``estimate_velocity(log, span)`` on the whole log, the same estimator
@@ -90,8 +91,9 @@ def fit_heldout(log: runlog.RunLog, fold: int = 2, span: int = 1, block_s: float
     """
     held = heldout_split(log.t, fold, block_s)
     idle = log.phase == "idle"
-    idle_held_out = bool((idle & ~held).any())
-    if not idle_held_out:  # a short idle phase inside held-out blocks: D̂ needs it
+    # D̂ needs idle rows: they are held out only if at least half of them (and 20) stay
+    idle_held_out = bool((idle & ~held).sum() >= max(MIN_IDLE_TRAIN, idle.sum() / 2))
+    if not idle_held_out:
         held = held & ~idle
     h = (span - 1) // 2
     n = len(log)
