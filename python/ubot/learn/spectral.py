@@ -19,6 +19,7 @@ that part is exactly the small Gram matrix ``K_FF``; a query at any f uses ``k_f
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -39,6 +40,12 @@ def f_length_scale_min(f_points) -> float:
     pts = np.atleast_1d(np.asarray(f_points, float))
     if pts.size <= F_RANK_MAX:
         return ELL_F_MIN
+    return _f_length_scale_min(tuple(pts.tolist()))
+
+
+@functools.lru_cache(maxsize=64)
+def _f_length_scale_min(points: tuple) -> float:
+    pts = np.array(points)
     for ell in np.geomspace(ELL_F_MIN, ELL_F_MAX, 200):
         if FrequencyBasis(pts, ell).rank <= F_RANK_MAX:
             return float(ell)

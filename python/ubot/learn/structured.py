@@ -153,7 +153,9 @@ def axis_lml(stats: NoiseStats, axis: int, theta, f_points, grad: bool = True) -
     if r == 1 and nf == 1:
         amat = sgs[0] * (bf[0, 0] ** 2)
     else:
-        amat = sum(np.kron(sgs[g], np.outer(bf[g], bf[g])) for g in range(nf))
+        # Σ_g (D G_g D) ⊗ b_g b_gᵀ as one product: index (h, s), (h', s')
+        w = (bf[:, :, None] * bf[:, None, :]).reshape(nf, r * r)
+        amat = (sgs.reshape(nf, m * m).T @ w).reshape(m, m, r, r).transpose(0, 2, 1, 3).reshape(m * r, m * r)
     amat[np.diag_indices_from(amat)] += 1.0
     c = ((ps * sq[None, :]).T @ bf).ravel()  # c[(h, s)] = √λ_h Σ_g p_g[h] B_F[g, s]
     chol = lapack.chol(amat)
