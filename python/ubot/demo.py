@@ -36,6 +36,7 @@ from .io import runlog
 from .io.files import atomic_write_text
 from .learn.train import fit_from_log
 from .sim import RollingUbotEnv, make_rig, nominal_velocity
+from .sim.oracle import best_commands
 
 __all__ = ["DemoConfig", "format_table", "format_twin", "run"]
 
@@ -72,26 +73,6 @@ def _check(cfg: DemoConfig) -> None:
         raise ValueError("demo: twin_trials >= 1 is needed")
 
 
-def best_commands(cfg: DemoConfig, rig, v_des: np.ndarray, grid: int = 4096) -> tuple:
-    """The true plant's best command for each desired velocity (the ceiling of any learned
-    controller): the heading (and, with ``free_f``, the frequency in the learned range)
-    minimising ``|true_velocity − v_d|`` on a fine grid, polished by a parabola."""
-    from .sim import true_velocity
-
-    alpha = -np.pi + 2 * np.pi * np.arange(grid) / grid
-    freqs = np.linspace(*cfg.learn_frequencies_hz()[[0, -1]], 64) if cfg.free_f else np.array([cfg.f_hz])
-    v = true_velocity(alpha[None, :], GAMMA_VERTICAL_RAD, freqs[:, None], rig)  # (nf, grid, 2)
-    out_a, out_f = np.empty(len(v_des)), np.empty(len(v_des))
-    for i, vd in enumerate(np.asarray(v_des)):
-        j = ((v - vd) ** 2).sum(-1)
-        fi, ai = np.unravel_index(np.argmin(j), j.shape)
-        jl, jc, jr = j[fi, ai - 1], j[fi, ai], j[fi, (ai + 1) % grid]
-        den = jl - 2 * jc + jr
-        out_a[i] = alpha[ai] + (0.5 * (jl - jr) / den if den > 0 else 0.0) * (2 * np.pi / grid)
-        out_f[i] = freqs[fi]
-    return out_a, out_f
-
-
 def _commands(cfg: DemoConfig, model, v_des: np.ndarray) -> dict:
     """The baseline's and the corrected controller's (α, f) for each desired velocity;
     the corrected one aims at the velocity wanted when its command takes effect (the
@@ -112,7 +93,7 @@ def _commands(cfg: DemoConfig, model, v_des: np.ndarray) -> dict:
 
 def _trials(cfg: DemoConfig, env, commands: dict, v_des, p_des, out: Path, bar):
     """``trials`` runs of each controller, each with its own noise seed; trial 0's logs kept."""
-    results = {"baseline": [], "corrected": []}
+    results = {m: [] for m in commands}
     logs0 = {}
     out.mkdir(parents=True, exist_ok=True)
     extra = {"vx_des": v_des[:, 0], "vy_des": v_des[:, 1]}
@@ -140,8 +121,8 @@ def run(**kwargs) -> dict:
     t_start = time.perf_counter()
     from tqdm import tqdm
 
-    n_sets = len(cfg.learners) + (1 if cfg.ceiling else 0)
-    bar = tqdm(total=3 + 2 * cfg.trials * n_sets, desc="ubot demo", disable=None if cfg.progress else True, unit="step")
+    n_runs = 2 * len(cfg.learners) + (1 if cfg.ceiling else 0)
+    bar = tqdm(total=3 + n_runs * cfg.trials, desc="ubot demo", disable=None if cfg.progress else True, unit="step")
     rig = make_rig("mismatched", cfg.rig_seed)
     env = RollingUbotEnv(model_mismatch=True, rig=rig)
     nominal = RollingUbotEnv(model_mismatch=False)
@@ -174,19 +155,24 @@ def run(**kwargs) -> dict:
     t0 = time.perf_counter()
     commands = {name: _commands(cfg, m, v_des) for name, m in models.items()}
     timings["solve_per_step_ms"] = 1e3 * (time.perf_counter() - t0) / cfg.run_steps / len(models)
+    first = dict(commands[cfg.learners[0]])
+    if cfg.ceiling:
+        # the ceiling: the true plant's best command for each desired velocity (the simulator
+        # knows it), aimed at the moment it takes effect on a rig with a command lag
+        f_range = tuple(cfg.learn_frequencies_hz()[[0, -1]]) if cfg.free_f else None
+        first["oracle"] = best_commands(lag_target(v_des, rig.command_lag_s / env.dt_s), rig, GAMMA_VERTICAL_RAD,
+                                        cfg.f_hz, f_range)[:2]
     bar.update()
 
+    # 4. trials: each learner's baseline and corrected runs (same seeds); the oracle once
     tables = {}
-    results, logs0 = _trials(cfg, env, commands[cfg.learners[0]], v_des, p_des, out, bar)  # 4. trials
+    results, logs0 = _trials(cfg, env, first, v_des, p_des, out, bar)
     tables[cfg.learners[0]] = summary_table(results)
     for name in cfg.learners[1:]:
         res_n, _ = _trials(cfg, env, commands[name], v_des, p_des, out / f"trials_{name}", bar)
+        if "oracle" in results:
+            res_n["oracle"] = results["oracle"]
         tables[name] = summary_table(res_n)
-    if cfg.ceiling:
-        a_best, f_best = best_commands(cfg, rig, lag_target(v_des, rig.command_lag_s / env.dt_s))
-        res_b, _ = _trials(cfg, env, {"baseline": commands[cfg.learners[0]]["baseline"], "corrected": (a_best, f_best)},
-                           v_des, p_des, out / "trials_best", bar)
-        tables["true plant's best command"] = summary_table(res_b)
     bar.close()
 
     timings["total_s"] = time.perf_counter() - t_start
@@ -209,9 +195,11 @@ def run(**kwargs) -> dict:
         },
         "rig": asdict(rig),
         "timings": timings,
+        "build": report.build_info(),
     }
     if cfg.figures:
-        metrics["figures"] = report.write_demo_report(out, cfg, metrics, model, p_des, v_des, results, logs0, learn_log)
+        metrics["figures"] = report.write_demo_report(out, cfg, metrics, model, p_des, v_des, results, logs0, learn_log,
+                                                      rig=rig)
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     if cfg.twin:  # after the simulation's results are safe on disk
         _twin_section(cfg, out, metrics)

@@ -1,4 +1,4 @@
-"""Commands of the vision side: ``track``, ``import-xlsx``, ``report-fit``, ``render``."""
+"""Commands of the vision side: ``track``, ``import-xlsx``, ``export``, ``report-fit``, ``render``."""
 from __future__ import annotations
 
 from .common import UsageError, positive_float, say
@@ -9,7 +9,8 @@ def cmd_track(a) -> int:
 
     track_to_logs(a.source, a.output, um_per_px=a.um_per_px, objective=a.objective, fps=a.fps, bots=a.bots,
                   robot=a.robot, all_robots=a.all_robots, polarity=a.polarity, diameter_px=a.diameter_px,
-                  diameter_um=a.diameter_um, commands=a.commands, max_frames=a.max_frames, say=say)
+                  diameter_um=a.diameter_um, commands=a.commands, max_frames=a.max_frames,
+                  max_speed_um_s=a.max_speed_um_s, preview=a.preview, force=a.force, say=say)
     return 0
 
 
@@ -17,7 +18,14 @@ def cmd_import_xlsx(a) -> int:
     from ..vision.recordings import import_to_logs
 
     import_to_logs(a.workbook, a.output, robot=a.robot, all_robots=a.all_robots, objective=a.objective,
-                   um_per_px=a.um_per_px, keep_stuck=a.keep_stuck, say=say)
+                   um_per_px=a.um_per_px, keep_stuck=a.keep_stuck, force=a.force, say=say)
+    return 0
+
+
+def cmd_export(a) -> int:
+    from ..vision.export import export_log
+
+    export_log(a.log, a.output, objective=a.objective, um_per_px=a.um_per_px, force=a.force, say=say)
     return 0
 
 
@@ -41,7 +49,7 @@ def cmd_render(a) -> int:
 
     render_to_file(a.output, frames=a.frames, bots=a.bots, fps=a.fps, seed=a.seed, width=a.width, height=a.height,
                    diameter_px=a.diameter_px, read_noise=a.read_noise, blur_px=a.blur_px, bright=a.bright, log=a.log,
-                   um_per_px=a.um_per_px, truth=a.truth, fourcc=a.fourcc, say=say)
+                   um_per_px=a.um_per_px, truth=a.truth, fourcc=a.fourcc, force=a.force, say=say)
     return 0
 
 
@@ -57,6 +65,7 @@ def add_commands(subparsers) -> None:
     )
     p.add_argument("source", help="video file, camera index (0, 1, ...) or folder of images")
     p.add_argument("-o", "--output", required=True, help="run log CSV to write ({robot} is replaced by the bot number)")
+    p.add_argument("--force", action="store_true", help="replace output files that exist")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--um-per-px", type=positive_float, help="pixel scale, um per px")
     g.add_argument("--objective", type=positive_float, help="objective magnification; scale 0.28985 x K px/um")
@@ -72,6 +81,10 @@ def add_commands(subparsers) -> None:
     p.add_argument("--diameter-um", type=positive_float, default=22.0, help="bot diameter in um, to infer the scale (default 22)")
     p.add_argument("--commands", help="CSV t,alpha,f,gamma[,phase] merged by time (zero-order hold)")
     p.add_argument("--max-frames", type=int, help="stop after this many frames")
+    p.add_argument("--max-speed-um-s", type=positive_float, default=160.0,
+                   help="the fastest a bot can roll, um/s: a track never steps farther than this x dt + D/4 "
+                        "(default 160: a0 16 um per turn at 10 Hz)")
+    p.add_argument("--preview", metavar="OUT.mp4", help="also write the video with tracks, ids and lost markers drawn")
     p.set_defaults(polarity="auto", func=cmd_track)
 
     p = subparsers.add_parser(
@@ -92,7 +105,23 @@ def add_commands(subparsers) -> None:
     g.add_argument("--um-per-px", type=positive_float, help="pixel scale, um per px")
     p.add_argument("--keep-stuck", action="store_true", help="give 'Stuck?' rows their normal phase")
     p.add_argument("-o", "--output", required=True, help="run log CSV ({robot} is replaced by the robot number)")
+    p.add_argument("--force", action="store_true", help="replace output files that exist")
     p.set_defaults(func=cmd_import_xlsx)
+
+    p = subparsers.add_parser(
+        "export",
+        help="write a run log as the lab's workbook (.xlsx, what import-xlsx reads) or as Parquet",
+        description="A run log to a MagScope/MicroRoboScope workbook (sheets 'Magnetic Field Actions' and "
+        "'Robot 1', image pixels with y down at the given scale, the 15-frame 'Vel' columns) or to Parquet "
+        "(every column, units in the file's metadata).",
+    )
+    p.add_argument("log", help="run log CSV")
+    p.add_argument("-o", "--output", required=True, help="OUT.xlsx or OUT.parquet")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--objective", type=positive_float, help="for a workbook: objective magnification")
+    g.add_argument("--um-per-px", type=positive_float, help="for a workbook: pixel scale, um per px")
+    p.add_argument("--force", action="store_true", help="replace the output file if it exists")
+    p.set_defaults(func=cmd_export)
 
     p = subparsers.add_parser(
         "report-fit",
@@ -118,6 +147,7 @@ def add_commands(subparsers) -> None:
         "at the camera's size (1936x1464 mono by default). Codec FFV1 (lossless) for .avi/.mkv, mp4v for .mp4.",
     )
     p.add_argument("output", help="video file to write (.avi, .mkv, .mp4)")
+    p.add_argument("--force", action="store_true", help="replace output files that exist")
     p.add_argument("--frames", type=int, default=120, help="number of frames (ignored with --log)")
     p.add_argument("--bots", type=int, default=2, help="number of bots (ignored with --log)")
     p.add_argument("--fps", type=positive_float, default=24.0)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -29,7 +30,7 @@ import cv2
 import numpy as np
 
 from ..io import runlog
-from ..io.files import atomic_write_text
+from ..io.files import atomic_write_text, check_outputs, publish, temp_beside
 from .calibration import Calibration
 
 
@@ -60,6 +61,7 @@ class RenderConfig:
     particle_diameter_frac: tuple = (0.2, 0.45)
     particle_step_px: float = 0.8  # Brownian step per frame (std, px)
     debris_seed: int = 12345
+    lobes: int = 0  # 0: disk bots; n ≥ 2: n lobes of 0.6 D around the centre (their centroid wobbles)
 
     @property
     def shape(self) -> tuple:
@@ -123,31 +125,59 @@ def _stamp(img, cx, cy, diameter, amount, blur, multiplicative, spot=0.0):
         img[ya:yb, xa:xb] += amount * c
 
 
+def _stamp_bot(img, x, y, cfg: RenderConfig, blur: float, angle: float = 0.0, diameter=None) -> None:
+    d = cfg.diameter_px if diameter is None else diameter
+    if cfg.lobes >= 2:  # lobes of 0.6 D on a circle of 0.22 D: the outline turns as the bot rolls
+        for k in range(cfg.lobes):
+            a = angle + 2.0 * math.pi * k / cfg.lobes
+            lx, ly = x + 0.22 * d * math.cos(a), y + 0.22 * d * math.sin(a)
+            if cfg.dark:
+                _stamp(img, lx, ly, 0.6 * d, -0.6 * cfg.absorption, blur, True)
+            else:
+                _stamp(img, lx, ly, 0.6 * d, 0.6 * cfg.glow, blur, False)
+        return
+    if cfg.dark:
+        _stamp(img, x, y, d, -cfg.absorption, blur, True, cfg.lens_spot)
+    else:
+        _stamp(img, x, y, d, cfg.glow, blur, False, cfg.lens_spot)
+
+
 def render_frame(
     positions_px,
     rng: np.random.Generator,
     cfg: RenderConfig | None = None,
     particles_px=None,
     particle_diameters_px=None,
+    blur_px=None,
+    angles_rad=None,
+    decoys_px=None,
 ) -> np.ndarray:
     """One uint8 monochrome frame with bots at ``positions_px`` ((N, 2) px, x right, y down).
 
     ``rng`` draws the noise; ``particles_px`` / ``particle_diameters_px`` optionally add
     free particles (see ``Microscope``).  Static debris and illumination come from
-    ``cfg`` (cached).
+    ``cfg`` (cached).  The failure modes of real footage: ``blur_px`` ((N,) px) defocuses
+    each bot by its own σ (a bot leaving the focal plane); ``angles_rad`` ((N,)) turns
+    lobed bots (``cfg.lobes``); ``decoys_px`` ((M, 2) px) adds debris that looks like a bot
+    (its size and contrast); a bot partly or wholly past the frame's edge is drawn as
+    much as is in the frame.
     """
     cfg = cfg or RenderConfig()
     img = _static_background(cfg).copy()
     if particles_px is not None:
         for (x, y), dd in zip(np.atleast_2d(particles_px), particle_diameters_px):
             _stamp(img, x, y, dd, -0.45 if cfg.dark else 0.45, cfg.blur_sigma_px, multiplicative=True)
-    for x, y in np.atleast_2d(np.asarray(positions_px, dtype=float)).reshape(-1, 2):
+    if decoys_px is not None and len(decoys_px):
+        plain = RenderConfig(**{**cfg.__dict__, "lobes": 0}) if cfg.lobes else cfg
+        for x, y in np.atleast_2d(np.asarray(decoys_px, dtype=float)):
+            _stamp_bot(img, x, y, plain, cfg.blur_sigma_px)
+    pos = np.atleast_2d(np.asarray(positions_px, dtype=float)).reshape(-1, 2)
+    for i, (x, y) in enumerate(pos):
         if not (np.isfinite(x) and np.isfinite(y)):
             continue
-        if cfg.dark:
-            _stamp(img, x, y, cfg.diameter_px, -cfg.absorption, cfg.blur_sigma_px, True, cfg.lens_spot)
-        else:
-            _stamp(img, x, y, cfg.diameter_px, cfg.glow, cfg.blur_sigma_px, False, cfg.lens_spot)
+        blur = cfg.blur_sigma_px if blur_px is None else float(np.ravel(blur_px)[i])
+        angle = 0.0 if angles_rad is None else float(np.ravel(angles_rad)[i])
+        _stamp_bot(img, x, y, cfg, blur, angle)
     # Shot + read noise, Gaussian approximation of Poisson (signal ≫ 1 e-).
     var = cv2.max(img, 0.0) * np.float32(1.0 / cfg.gain) + np.float32(cfg.read_noise**2)
     noise = np.empty_like(img)
@@ -173,15 +203,21 @@ class Microscope:
             [self.rng.uniform(0, c.width, c.n_particles), self.rng.uniform(0, c.height, c.n_particles)]
         )
         self.particle_d = c.diameter_px * self.rng.uniform(*c.particle_diameter_frac, c.n_particles)
+        self.decoys: list = []  # debris of a bot's size and contrast (drop_debris)
 
-    def render(self, positions_px) -> np.ndarray:
-        """Next frame (uint8) with bots at ``positions_px`` (N, 2) px."""
+    def render(self, positions_px, blur_px=None, angles_rad=None) -> np.ndarray:
+        """Next frame (uint8) with bots at ``positions_px`` (N, 2) px (see ``render_frame``)."""
         c = self.cfg
         if c.n_particles:
             self.particles += self.rng.normal(0.0, c.particle_step_px, self.particles.shape)
             self.particles[:, 0] %= c.width
             self.particles[:, 1] %= c.height
-        return render_frame(positions_px, self.rng, c, self.particles, self.particle_d)
+        return render_frame(positions_px, self.rng, c, self.particles, self.particle_d, blur_px=blur_px,
+                            angles_rad=angles_rad, decoys_px=self.decoys)
+
+    def drop_debris(self, xy_px) -> None:
+        """From the next frame on, a piece of debris that looks like a bot lies at ``xy_px``."""
+        self.decoys.append((float(xy_px[0]), float(xy_px[1])))
 
     def render_um(self, positions_um) -> np.ndarray:
         """Next frame with bots at (N, 2) µm positions (y up), via ``calibration``."""
@@ -193,14 +229,15 @@ class Microscope:
             yield self.render(pos)
 
 
-def write_video(path, frames, fps: float, fourcc: str | None = None) -> int:
+def write_video(path, frames, fps: float, fourcc: str | None = None, overwrite: bool = True) -> int:
     """Write uint8 monochrome frames; returns the count.
 
     Codec: FFV1 (lossless) for ``.avi``/``.mkv`` unless ``fourcc`` is given (``MJPG`` is
     smaller and lossy).  Frames are written as 3-channel BGR, which every codec accepts.
+    The video is written beside ``path`` and moved there when complete (``overwrite=False``
+    refuses an existing file).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     it = iter(frames)
     try:
         first = next(it)
@@ -208,16 +245,24 @@ def write_video(path, frames, fps: float, fourcc: str | None = None) -> int:
         raise RenderError(f"{path}: no frames to write") from None
     h, w = first.shape[:2]
     code = fourcc or ("mp4v" if path.suffix.lower() == ".mp4" else "FFV1")
-    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*code), float(fps), (w, h), True)
-    if not vw.isOpened():
-        raise RenderError(f"{path}: cannot open a video writer (codec {code})")
-    n = 0
+    fd, tmp = temp_beside(path, keep_suffix=True)
+    os.close(fd)
     try:
-        for fr in _chain(first, it):
-            vw.write(cv2.cvtColor(fr, cv2.COLOR_GRAY2BGR) if fr.ndim == 2 else fr)
-            n += 1
-    finally:
-        vw.release()
+        vw = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*code), float(fps), (w, h), True)
+        if not vw.isOpened():
+            raise RenderError(f"{path}: cannot open a video writer (codec {code})")
+        n = 0
+        try:
+            for fr in _chain(first, it):
+                vw.write(cv2.cvtColor(fr, cv2.COLOR_GRAY2BGR) if fr.ndim == 2 else fr)
+                n += 1
+        finally:
+            vw.release()
+        publish(tmp, path, overwrite)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
     return n
 
 
@@ -239,13 +284,13 @@ def crossing_trajectory(n_frames: int, cfg: RenderConfig, min_gap_diameters: flo
 
 
 def render_video(path, trajectory_px, fps: float = 24.0, cfg: RenderConfig | None = None,
-                 seed: int = 0, fourcc: str | None = None) -> np.ndarray:
+                 seed: int = 0, fourcc: str | None = None, overwrite: bool = True) -> np.ndarray:
     """Render a (T, N, 2) px trajectory to a video file; returns the ground truth (T, N, 2) px."""
     traj = np.asarray(trajectory_px, dtype=float)
     if traj.ndim == 2:
         traj = traj[:, None, :]
     scope = Microscope(cfg, seed=seed)
-    write_video(path, scope.frames(traj), fps, fourcc)
+    write_video(path, scope.frames(traj), fps, fourcc, overwrite)
     return traj
 
 
@@ -255,11 +300,18 @@ def random_walk_trajectory(n_frames: int, n_bots: int, cfg: RenderConfig, seed: 
     ``min_gap`` diameters apart (they turn back on approach): (T, N, 2) px."""
     rng = np.random.default_rng(seed)
     m = cfg.diameter_px
+    if cfg.width <= 2 * m or cfg.height <= 2 * m:
+        raise RenderError(f"a {cfg.width}x{cfg.height} px frame cannot hold a {m:g} px bot a diameter from its edges")
     pos = np.empty((0, 2))
-    while len(pos) < n_bots:  # start well apart
+    for _ in range(1000 * n_bots):  # start well apart
         p = np.array([rng.uniform(m, cfg.width - m), rng.uniform(m, cfg.height - m)])
         if len(pos) == 0 or np.min(np.linalg.norm(pos - p, axis=1)) > 3 * m:
             pos = np.vstack([pos, p])
+            if len(pos) == n_bots:
+                break
+    else:
+        raise RenderError(f"a {cfg.width}x{cfg.height} px frame has no room for {n_bots} bots of {m:g} px "
+                          "three diameters apart (use --bots, --width/--height or --diameter-px)")
     head = rng.uniform(-math.pi, math.pi, n_bots)
     out = np.empty((n_frames, n_bots, 2))
     for k in range(n_frames):
@@ -283,7 +335,7 @@ def random_walk_trajectory(n_frames: int, n_bots: int, cfg: RenderConfig, seed: 
 def render_to_file(output, frames: int = 120, bots: int = 2, fps: float = 24.0, seed: int = 0,
                    width: int = 1936, height: int = 1464, diameter_px: float = 64.0, read_noise: float = 2.0,
                    blur_px: float = 1.5, bright: bool = False, log=None, um_per_px: float | None = None,
-                   truth=None, fourcc: str | None = None, say=lambda msg: None) -> np.ndarray:
+                   truth=None, fourcc: str | None = None, force: bool = False, say=lambda msg: None) -> np.ndarray:
     """Render a synthetic microscope video (``ubot render``); returns the ground truth (T, N, 2) px.
 
     Without ``log`` the bots roll on random smooth paths; with ``log`` (a run log) one bot
@@ -292,6 +344,7 @@ def render_to_file(output, frames: int = 120, bots: int = 2, fps: float = 24.0, 
     """
     cfg = RenderConfig(width=width, height=height, diameter_px=diameter_px, read_noise=read_noise,
                        blur_sigma_px=blur_px, dark=not bright)
+    check_outputs([output] + ([truth] if truth is not None else []), force)
     if frames < 1:
         raise RenderError(f"--frames must be at least 1, got {frames}")
     if log is not None:
@@ -306,13 +359,13 @@ def render_to_file(output, frames: int = 120, bots: int = 2, fps: float = 24.0, 
     else:
         traj = random_walk_trajectory(frames, bots, cfg, seed=seed)
         t = np.arange(frames) / fps
-    gt = render_video(output, traj, fps=fps, cfg=cfg, seed=seed, fourcc=fourcc)
+    gt = render_video(output, traj, fps=fps, cfg=cfg, seed=seed, fourcc=fourcc, overwrite=force)
     if truth is not None:
         lines = ["frame,t,bot,x_px,y_px"]
         for k in range(gt.shape[0]):
             for b in range(gt.shape[1]):
                 lines.append(f"{k},{float(t[k])!r},{b + 1},{float(gt[k, b, 0])!r},{float(gt[k, b, 1])!r}")
-        atomic_write_text(truth, "\n".join(lines) + "\n")
+        atomic_write_text(truth, "\n".join(lines) + "\n", overwrite=force)
     say(f"{output}: {gt.shape[0]} frames {width}x{height} at {fps:g} fps, {gt.shape[1]} bot(s)"
         + (f"; ground truth -> {truth}" if truth else ""))
     return gt
