@@ -138,13 +138,18 @@ def bad_models(rng: random.Random, n: int, good: dict):
             d[key] = rng.choice(["x", None, [], {}, -1.0, 1e400 if key != "schema" else 3, [1, 2, 3]])
             if key == "gamma_rad" and isinstance(d[key], float) and d[key] == -1.0:
                 d[key] = "x"
-        elif kind == 2:  # inside an axis
+        elif kind == 2:  # inside an axis (version 1: the paper's GP; version 2: the structured GP)
             ax = d["axes"][rng.randrange(2)]
-            key = rng.choice(["inputs", "dual_weights", "y_std", "kernel", "jitter"])
-            ax[key] = rng.choice(["x", None, [], [[1.0]], -1.0]) if key != "y_std" else rng.choice([0.0, -1.0, "x"])
+            if good["version"] == 1:
+                key = rng.choice(["inputs", "dual_weights", "y_std", "kernel", "jitter"])
+                ax[key] = rng.choice(["x", None, [], [[1.0]], -1.0]) if key != "y_std" else rng.choice([0.0, -1.0, "x"])
+            else:
+                key = rng.choice(["sqrt_weights", "mean_weights", "posterior_cov", "observation_var", "kernel"])
+                ax[key] = rng.choice(["x", None, [], -1.0]) if key != "observation_var" else rng.choice([-1.0, "x", None])
         elif kind == 3:  # mismatched lengths
             ax = d["axes"][rng.randrange(2)]
-            ax["dual_weights"] = ax["dual_weights"][: rng.randrange(len(ax["dual_weights"]))]
+            key = "dual_weights" if good["version"] == 1 else "mean_weights"
+            ax[key] = ax[key][: rng.randrange(len(ax[key]))]
         text = json.dumps(d)
         if kind == 4:  # truncated JSON
             text = text[: rng.randrange(1, len(text) - 1)]
