@@ -87,13 +87,30 @@ def summary_table(results: dict) -> dict:
 
 
 def format_table(metrics: dict) -> str:
-    """The Table-I-style table as text (``metrics["table"]``)."""
-    lines = [f"{'':22s} {'Baseline':>14s} {'Corrected':>14s} {'Improvement':>12s}"]
+    """The Table-I-style table as text (``metrics["table"]``), with the true plant's best
+    command (the ceiling) when the table has it."""
+    table = metrics["table"]
+    ceiling = all("oracle" in table[k] for _, k, _ in TABLE_ROWS)
+    lines = [f"{'':22s} {'Baseline':>14s} {'Corrected':>14s} {'Improvement':>12s}"
+             + (f" {'True plant best':>22s}" if ceiling else "")]
     for label, key, unit in TABLE_ROWS:
-        r = metrics["table"][key]
-        lines.append(
-            f"{label:22s} {r['baseline']:>9.2f} {unit:4s} {r['corrected']:>9.2f} {unit:4s} {r['improvement_pct']:>10.0f} %"
-        )
+        r = table[key]
+        line = (f"{label:22s} {r['baseline']:>9.2f} {unit:4s} {r['corrected']:>9.2f} {unit:4s} "
+                f"{r['improvement_pct']:>10.0f} %")
+        if ceiling:
+            line += f" {r['oracle']:>9.2f} {unit:4s} ({r['oracle_improvement_pct']:3.0f} %)"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def format_tables(metrics: dict) -> str:
+    """Table I for each learner (with the true plant's best command as the ceiling)."""
+    tables = metrics.get("tables") or {"": metrics["table"]}
+    lines = []
+    for name, table in tables.items():
+        if name:
+            lines.append(f"-- {name}")
+        lines.append(format_table({"table": table}))
     return "\n".join(lines)
 
 

@@ -16,6 +16,59 @@ from .train import estimate_velocity, fit_from_log
 
 HELD_OUT_BLOCK_S = 2.0
 FOLDS = (0, 1, 2)
+MIN_IDLE_TRAIN = 20  # idle rows a fold keeps for D̂ before any is held out
+WINDOW_S = 0.5  # ubot train's held-out error: velocities over 0.5 s windows
+
+
+def interval_velocity(model, log: runlog.RunLog, lag_frames=None, parametric: bool = False) -> np.ndarray:
+    """(N, 2) µm/s the model predicts over each row's interval, with the command lag: the
+    lagged mix of the commands in force (``lagged.lag_sources``); field off before the log.
+    ``parametric``: the paper's eq. 2 part only (``â0·f·[cos α, sin α] + D̂``)."""
+    from .lagged import lag_sources
+
+    lag = model.lag_frames if lag_frames is None else lag_frames
+    v = model.predict_parametric(log.alpha, log.f) if parametric else model.predict_velocity(log.alpha, log.f)
+    ia, ib, wa, wb = lag_sources(len(log), lag)
+    off = np.broadcast_to(model.drift_hat_um_s, v.shape)
+    va = np.where((ia >= 0)[:, None], v[np.clip(ia, 0, None)], off)
+    vb = np.where((ib >= 0)[:, None], v[np.clip(ib, 0, None)], off)
+    return wa * va + wb * vb
+
+
+def window_error(model, log: runlog.RunLog, rows: np.ndarray, window_s: float = WINDOW_S, lag_frames=None,
+                 parametric: bool = False) -> float:
+    """RMS |v̄_pred − v̄_meas| (µm/s) over windows of ``window_s`` starting at the rows in
+    ``rows`` (bool mask) whose whole window lies in ``rows``: position noise telescopes
+    over a window, so this sees model error that a per-frame error hides."""
+    dt = float(np.median(np.diff(log.t)))
+    w = max(1, int(round(window_s / dt)))
+    pv = interval_velocity(model, log, lag_frames, parametric)
+    n = len(log)
+    ok = rows.copy()
+    cs = np.concatenate([[0], np.cumsum(ok.astype(int))])
+    start = np.arange(0, n - w, w)
+    full = (cs[start + w] - cs[start]) == w
+    start = start[full]
+    if not start.size:
+        return math.nan
+    meas = (log.positions_um[start + w] - log.positions_um[start]) / (log.t[start + w] - log.t[start])[:, None]
+    cpv = np.concatenate([np.zeros((1, 2)), np.cumsum(pv * np.diff(np.append(log.t, log.t[-1]))[:, None], axis=0)])
+    pred = (cpv[start + w] - cpv[start]) / (log.t[start + w] - log.t[start])[:, None]
+    return float(np.sqrt(((pred - meas) ** 2).sum(1).mean()))
+
+
+def train_heldout(log: runlog.RunLog, model, fold: int = 2) -> dict:
+    """``ubot train``'s held-out check: ``model``'s hyperparameters conditioned on the other
+    blocks only (``learner.condition``), scored on the held-out blocks' learn rows by
+    ``window_error``, beside the paper's eq. 2 model from the same rows."""
+    from .learner import condition
+
+    held = heldout_split(log.t, fold)
+    train_rows = ~held
+    m = condition(log, model, train_rows)
+    rows = held & log.phase_mask("learn") & (log.f > 0)
+    return {"window_s": WINDOW_S, "fold": fold, "learned_um_s": window_error(m, log, rows),
+            "parametric_um_s": window_error(m, log, rows, parametric=True)}
 
 
 def heldout_split(t: np.ndarray, fold: int, block_s: float = HELD_OUT_BLOCK_S, every: int = 3) -> np.ndarray:
@@ -28,6 +81,8 @@ def fit_heldout(log: runlog.RunLog, fold: int = 2, span: int = 1, block_s: float
                 **fit_kw) -> dict:
     """Fit on the other blocks' idle+learn rows; errors of both models on the held-out rows.
 
+    When the held-out blocks hold more than half of the idle rows (a short idle phase),
+    the idle rows stay in training (D̂ needs them) and no idle row is scored for this fold.
     Rows whose velocity interval ``[t_k, t_k+1]`` crosses a block edge belong to neither
     set (so no training velocity uses a held-out position).  The velocity of held-out rows
     comes from ``estimate_velocity(log, span)`` on the whole log, the same estimator
@@ -35,6 +90,11 @@ def fit_heldout(log: runlog.RunLog, fold: int = 2, span: int = 1, block_s: float
     commanded rows (``learn``, f > 0) and field-off rows (``idle``).
     """
     held = heldout_split(log.t, fold, block_s)
+    idle = log.phase == "idle"
+    # D̂ needs idle rows: they are held out only if at least half of them (and 20) stay
+    idle_held_out = bool((idle & ~held).sum() >= max(MIN_IDLE_TRAIN, idle.sum() / 2))
+    if not idle_held_out:
+        held = held & ~idle
     h = (span - 1) // 2
     n = len(log)
     # A row's velocity uses rows k-h … k+1+h: all must lie on the same side.
@@ -49,8 +109,9 @@ def fit_heldout(log: runlog.RunLog, fold: int = 2, span: int = 1, block_s: float
     model = fit_from_log(train, span=span, **fit_kw)
     v = estimate_velocity(log, span=span)
     ok = pure_held & np.isfinite(v).all(1)
-    out = {"fold": fold, "model": model}
-    for name, mask in (("learn", ok & (log.phase == "learn") & (log.f > 0)), ("idle", ok & (log.phase == "idle"))):
+    out = {"fold": fold, "model": model, "idle_held_out": idle_held_out}
+    for name, mask in (("learn", ok & (log.phase == "learn") & (log.f > 0)),
+                       ("idle", ok & idle & (held if idle_held_out else False))):
         a, f = log.alpha[mask], log.f[mask]
         if mask.any():
             el = np.linalg.norm(model.predict_velocity(a, f) - v[mask], axis=1)
@@ -119,3 +180,30 @@ def format_report(reports: list, span: int = 1) -> str:
         lines.append(f"  pooled field-off rows (idle, n={rep['n_idle']}): learned {rep['idle_learned']:.2f} um/s, "
                      f"parametric {rep['idle_parametric']:.2f} um/s")
     return "\n".join(lines)
+
+
+def lag_heldout(log: runlog.RunLog, lags=("auto", 0.0), folds=FOLDS, **fit_kw) -> dict:
+    """Held-out error of the structured learner at each lag setting of ``lags``: fitted on
+    the idle rows and the other blocks' learn rows, scored by ``window_error`` (0.5 s windows, so
+    position noise telescopes) on the held-out commanded rows with the model's own lag;
+    pooled over ``folds`` as an rms.  Also the paper's eq. 2 model on the same rows."""
+    out = {str(k): [] for k in lags}
+    out["parametric"] = []
+    lag_est = {}
+    for fold in folds:
+        held = heldout_split(log.t, fold)
+        # only learn rows are held out (a short idle phase may lie in one block), and no
+        # training velocity interval [t_k, t_k+1] reaches into a held-out block
+        phase = log.phase.copy()
+        phase[(held | np.append(held[1:], False)) & (phase == "learn")] = "heldout"
+        train = runlog.RunLog(t=log.t, x=log.x, y=log.y, alpha=log.alpha, f=log.f, gamma=log.gamma,
+                              phase=phase, extra={}, source=log.source)
+        rows = held & log.phase_mask("learn") & (log.f > 0)
+        for lag in lags:
+            m = fit_from_log(train, lag=lag, warn=False, **fit_kw)
+            lag_est.setdefault(str(lag), []).append(m.lag_frames)
+            out[str(lag)].append(window_error(m, log, rows))
+            if lag == lags[0]:
+                out["parametric"].append(window_error(m, log, rows, parametric=True))
+    rms = {k: float(np.sqrt(np.nanmean(np.square(v)))) for k, v in out.items()}
+    return {"rms_um_s": rms, "per_fold": out, "lag_frames": lag_est}

@@ -1,0 +1,211 @@
+"""Maximum marginal likelihood for the structured GP: every row, restarts, bounds.
+
+Nested: the outer problem is the noise (shared by the two axes: tracking σ_p² and process
+q, or one white variance), by L-BFGS-B on their logs with the exact gradient at the inner
+optimum (envelope theorem).  For each noise setting the data enter only through
+``structured.NoiseStats`` (one O(N·M²) pass); the inner problem — each axis' amplitude,
+heading length scale and frequency length scale — then costs O(M³) per evaluation, so its
+restarts (data-driven amplitudes × a spread of length scales) are nearly free.  After the
+outer loop the inner restarts run once more at the final noise; if one beats the warm
+start, the outer loop runs again from there.
+
+Bounds keep the length scales physical (``spectral.ELL_MIN`` … : a heading length scale
+below ~9° fits tracking noise); a fit that ends on a bound says which and what it means.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import minimize
+
+from . import spectral
+from .lapack import NotPositiveDefinite
+from .noise import TridiagNoise
+from .structured import AxisPosterior, Design, axis_lml, noise_gradient, noise_stats
+
+ELL_STARTS = (0.3, 0.7, 1.5, 4.0)
+# with f as an input each evaluation costs O((M_alpha r)^3): fewer starts
+ELL_STARTS_F = (0.5, 1.5)
+ELL_F_STARTS_F = (0.5,)
+NOISE_BOUNDS = {"white": (1e-10, 1e6), "tracking": (1e-10, 1e2), "process": (1e-10, 1e4)}
+FAILED = 1e30  # objective value of a trial point whose factorisation failed
+BOUND_TOL = 1e-3  # in log units: closer than this to a bound counts as on it
+AXES = ("x", "y")
+
+
+@dataclass
+class FitResult:
+    noise_terms: tuple
+    noise_theta: np.ndarray  # variances: white (µm/s)², tracking σ_p² (µm²), process q (µm²/s)
+    posts: list  # AxisPosterior per axis
+    lml: float
+    warnings: list = field(default_factory=list)
+    evaluations: int = 0
+    restarts: int = 0
+
+
+def _amplitude_start(stats, axis: int, k0: int = 4) -> float:
+    """Mean square over α of a GLS fit with ``k0`` harmonics: a data-driven σ² start."""
+    m0 = min(2 * k0 + 1, stats.gram.shape[1])
+    ms = []
+    for g in range(stats.gram.shape[0]):
+        gg = stats.gram[g, :m0, :m0]
+        if not np.any(gg):
+            continue
+        beta = np.linalg.solve(gg + 1e-9 * np.trace(gg) / m0 * np.eye(m0), stats.proj[g, :m0, axis])
+        ms.append(beta[0] ** 2 + 0.5 * float(beta[1:] @ beta[1:]))
+    return max(float(np.mean(ms)) if ms else 1.0, 1e-6)
+
+
+def _axis_bounds(stats, axis: int, use_f: bool, f_points=None, ell_floor: float = spectral.ELL_MIN):
+    s0 = _amplitude_start(stats, axis)
+    b = [(math.log(1e-6 * s0), math.log(1e4 * s0)), (math.log(max(spectral.ELL_MIN, ell_floor)), math.log(spectral.ELL_MAX))]
+    if use_f:
+        b.append((math.log(spectral.f_length_scale_min(f_points)), math.log(spectral.ELL_F_MAX)))
+    return b, s0
+
+
+def _fit_axis(stats, axis: int, f_points, starts, bounds, counter):
+    """Best of L-BFGS-B runs from ``starts``; also whether they ended in different optima."""
+    best, ends = None, []
+    for th0 in starts:
+        def fun(th):
+            counter[0] += 1
+            try:
+                p = axis_lml(stats, axis, th, f_points)
+            except NotPositiveDefinite:  # round-off at an extreme trial point: step back from it
+                return FAILED, np.zeros_like(th)
+            return -p.lml, -p.grad
+        res = minimize(fun, np.clip(th0, [b[0] for b in bounds], [b[1] for b in bounds]), jac=True,
+                       method="L-BFGS-B", bounds=bounds, options={"maxiter": 200, "ftol": 1e-12, "gtol": 1e-7})
+        if res.fun >= FAILED:
+            continue
+        ends.append(-res.fun)
+        if best is None or -res.fun > best[0]:
+            best = (-res.fun, res.x)
+    if best is None:
+        raise NotPositiveDefinite("every start of the kernel fit failed (the noise statistics lost precision)")
+    multimodal = (max(ends) - min(ends)) > 1e-6 * max(1.0, abs(best[0]))
+    return axis_lml(stats, axis, best[1], f_points), multimodal
+
+
+def _starts(s0: float, use_f: bool):
+    out = []
+    for ell in (ELL_STARTS_F if use_f else ELL_STARTS):
+        for ellf in (ELL_F_STARTS_F if use_f else (None,)):
+            th = [math.log(s0), math.log(ell)] + ([math.log(ellf)] if use_f else [])
+            out.append(np.array(th))
+    return out
+
+
+def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bool = True,
+        fixed_noise: bool = False) -> FitResult:
+    """Fit the noise and each axis' kernel parameters by maximum marginal likelihood.
+
+    ``noise0`` are starting variances (one per ``noise.terms``); ``fixed_noise`` keeps them.
+    """
+    use_f = design.n_groups > 1
+    counter = [0]
+    nb = [tuple(math.log(v) for v in NOISE_BOUNDS[t]) for t in noise.terms]
+    log_n0 = np.clip(np.log(np.asarray(noise0, float)), [b[0] for b in nb], [b[1] for b in nb])
+    warm = {}
+    cache = {}
+    multimodal = [False]
+    kmax = design.max_harmonics
+    # harmonics of the noise statistics: what the current length scales need (the
+    # smallest start's at first), grown when a length scale reaches what they represent
+    kcap = [min(kmax, spectral.harmonics_needed(min(ELL_STARTS_F if use_f else ELL_STARTS)))]
+
+    def inner(log_noise, full: bool):
+        key = (tuple(np.round(log_noise, 14)), full)
+        if key in cache:
+            return cache[key]
+        while True:
+            stats = noise_stats(design, noise, np.exp(log_noise), y, kcap[0])
+            floor = spectral.length_scale_floor(kcap[0]) if kcap[0] < kmax else spectral.ELL_MIN
+            posts = []
+            for axis in range(y.shape[1]):
+                bounds, s0 = _axis_bounds(stats, axis, use_f, design.f_points, floor)
+                starts = _starts(s0, use_f) if (full or axis not in warm) else [warm[axis]]
+                if full and axis in warm:
+                    starts.append(warm[axis])
+                post, multi = _fit_axis(stats, axis, design.f_points, starts, bounds, counter)
+                multimodal[0] |= multi and full
+                warm[axis] = post.theta
+                posts.append(post)
+            at_floor = any(abs(p.theta[1] - math.log(max(spectral.ELL_MIN, floor))) < BOUND_TOL for p in posts)
+            if kcap[0] >= kmax or not at_floor:
+                break
+            kcap[0] = min(kmax, int(math.ceil(kcap[0] * 1.6)) + 1)
+        cache.clear()
+        cache[key] = (stats, posts)
+        cache[(key[0], False)] = (stats, posts)
+        return stats, posts
+
+    def outer(log_noise):
+        try:
+            stats, posts = inner(log_noise, full=False)
+        except NotPositiveDefinite:  # a trial noise so small that the statistics lose precision
+            return FAILED, np.zeros_like(log_noise)
+        g = noise_gradient(design, noise, stats, y, posts)
+        return -sum(p.lml for p in posts), -g
+
+    n_restarts = 1
+    log_noise = log_n0
+    stats, posts = inner(log_noise, full=restarts)
+    for _round in range(3):
+        if not fixed_noise:
+            res = minimize(outer, log_noise, jac=True, method="L-BFGS-B", bounds=nb,
+                           options={"maxiter": 100, "ftol": 1e-13, "gtol": 1e-6})
+            log_noise = res.x
+        stats, posts = inner(log_noise, full=False)
+        if not (restarts and multimodal[0]):
+            break
+        # the first restarts found several optima: look again at the final noise
+        lml_warm = sum(p.lml for p in posts)
+        multimodal[0] = False
+        stats, posts = inner(log_noise, full=True)
+        n_restarts += 1
+        if sum(p.lml for p in posts) <= lml_warm + 1e-6 * max(1.0, abs(lml_warm)) or fixed_noise:
+            break
+    result = FitResult(noise.terms, np.exp(log_noise), posts, float(sum(p.lml for p in posts)),
+                       evaluations=counter[0], restarts=n_restarts)
+    result.warnings = bound_warnings(result, stats, nb, use_f, design.f_points)
+    return result
+
+
+def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool, f_points=None) -> list:
+    """One sentence per fitted parameter that ended on a bound, with what it means."""
+    out = []
+    for axis, post in enumerate(result.posts):
+        bounds, _ = _axis_bounds(stats, axis, use_f, f_points)
+        lo = [abs(t - b[0]) < BOUND_TOL for t, b in zip(post.theta, bounds)]
+        hi = [abs(t - b[1]) < BOUND_TOL for t, b in zip(post.theta, bounds)]
+        name = AXES[axis] if axis < 2 else str(axis)
+        if lo[1]:
+            out.append(f"{name}-axis heading length scale is on its lower bound {spectral.ELL_MIN:g} (~5° of heading): "
+                       "the data ask for finer structure than a rolling bot's mismatch has: noise the noise model "
+                       "does not explain (outliers, a lag that is not modelled) is being fitted")
+        if hi[1]:
+            out.append(f"{name}-axis heading length scale is on its upper bound {spectral.ELL_MAX:g}: "
+                       "the error does not vary with heading (a constant offset fits it)")
+        if lo[0]:
+            out.append(f"{name}-axis amplitude is on its lower bound: no heading-dependent error is detectable")
+        if hi[0]:
+            out.append(f"{name}-axis amplitude is on its upper bound: the error is far larger than the data's scale")
+        if use_f and lo[2]:
+            capped = np.size(f_points) > spectral.F_RANK_MAX
+            out.append(f"{name}-axis frequency length scale is on its lower bound {math.exp(bounds[2][0]):.3g} (scaled f): "
+                       + (f"the error changes faster with f than {spectral.F_RANK_MAX} exact frequency features of the "
+                          f"{np.size(f_points)} learning frequencies can follow (the bound keeps a fit affordable)"
+                          if capped else "the learning frequencies look unrelated to each other"))
+        if use_f and hi[2]:
+            out.append(f"{name}-axis frequency length scale is on its upper bound: the error does not change with f")
+    for term, th, (blo, bhi) in zip(result.noise_terms, np.log(result.noise_theta), noise_bounds):
+        if abs(th - blo) < BOUND_TOL:
+            out.append(f"{term} noise is on its lower bound: the data hold no detectable {term} noise")
+        elif abs(th - bhi) < BOUND_TOL:
+            out.append(f"{term} noise is on its upper bound: the velocities are mostly noise")
+    return out
