@@ -6,9 +6,11 @@ from ubot.io import runlog
 from ubot.learn import heldout
 from ubot.vision import recordings
 
-# Speed settings for tests only (fewer points for the GP's hyperparameter search and
-# conditioning); the CLI uses ubot.learn's defaults.
-FAST = dict(hyperparameter_points=120, max_points=600)
+# Speed settings for tests only: the paper's learner with fewer points for the GP's
+# hyperparameter search and conditioning (the structured learner's fit of the 4-bot sweep
+# takes minutes per robot here; its held-out checks are in tests/python/test_learn*.py).
+# The CLI uses ubot.learn's defaults.
+FAST = dict(learner="paper", hyperparameter_points=120, max_points=600)
 
 
 def _synthetic_log(path, seed=0, n=1500, dt=0.04):
