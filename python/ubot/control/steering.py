@@ -11,7 +11,6 @@ import numpy as np
 
 from ..learn.features import FeatureMap
 from ..learn.model import MismatchModel
-from ..sim.physics import RigParams
 from .headings import FreeFrequencySolver, HeadingSolver, baseline_frequency, baseline_heading
 
 VARY_F_RANGE = (0.25, 1.5)  # f within these multiples of f_hz when the loop sets the speed too
@@ -65,6 +64,8 @@ class Steering:
 
 def nominal_model(f_hz: float) -> MismatchModel:
     """Eq. 2 with the nominal a0 and no drift: what to steer with before any learning."""
+    from ..sim.physics import RigParams  # here, not at the top: steering itself needs no simulator
+
     return MismatchModel(a0_hat_um=RigParams.nominal().a0_um, drift_hat_um_s=np.zeros(2),
                          gamma_rad=math.pi / 2, f_train_hz=(f_hz, f_hz), features=FeatureMap(),
                          axes=None, training={})
