@@ -9,6 +9,7 @@ namespace py = pybind11;
 
 void bind_io(py::module_& m);
 void bind_model(py::module_& m);
+void bind_mpc(py::module_& m);
 void bind_solver(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
@@ -21,5 +22,6 @@ PYBIND11_MODULE(_core, m) {
 #endif
   bind_io(m);
   bind_model(m);
+  bind_mpc(m);
   bind_solver(m);
 }

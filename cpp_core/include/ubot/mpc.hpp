@@ -1,0 +1,117 @@
+// Receding-horizon planner on the learned model (docs/planner.md).
+//
+// State: the bot's position p (µm, camera frame). Dynamics over H frames of dt_s:
+//   p_{k+1} = p_k + dt · (v(α_k, f_k) + b),
+// v the learned model's mean (MismatchModel::velocity_derivs; a fixed-f model is scaled
+// by eq. 2, v(α, f) = (f/f0)·(v(α, f0) − D̂) + D̂), b a velocity bias the caller estimates.
+// Cost, over the plan u = [α_0, f_0, …, α_{H−1}, f_{H−1}]:
+//   Σ_k w_pos |p_k − r_k|²                                  (k = 1..H, tracking)
+// + Σ_k κ dt² |σ(α_k, f_k)|²                                (the model's latent variance)
+// + Σ_k w_df (f_k − f_{k−1})² + w_dalpha (α_k − α_{k−1})²   (smoothness, from the last command)
+// + Σ_k Σ_o w_obs · max(0, m_{k,o} − |p_k − c_o|)²          (obstacles, soft)
+// with the margin m_{k,o} = R_o + bot radius + n_sigma · sqrt(σ_track² + 2 D k dt).
+// Hard constraints, kept by projection after every step: f_min ≤ f_k ≤ f_max,
+// |f_k − f_{k−1}| ≤ df_max, |α_k − α_{k−1}| ≤ dalpha_max.
+// Method: Levenberg–Marquardt (Gauss–Newton) on the exact residual Jacobian, warm-started
+// from the previous plan shifted by one frame.  The library holds no pybind11 code.
+#pragma once
+
+#include <Eigen/Dense>
+#include <vector>
+
+#include "ubot/mismatch_model.hpp"
+
+namespace ubot {
+
+struct MpcSettings {
+  int horizon = 30;              // frames
+  double dt_s = 1.0 / 30.0;      // frame interval
+  double f_min_hz = 1.0, f_max_hz = 20.0;
+  double df_max_hz = 1.0;        // per frame
+  double dalpha_max_rad = 0.6;   // per frame
+  double f_model_hz = 0.0;       // > 0: a fixed-f model learned at this f (scaled by eq. 2); 0: f is an input
+  double w_pos = 1.0;            // per µm²
+  double w_df = 2e-3;            // µm² per Hz²
+  double w_dalpha = 2e-2;        // µm² per rad²
+  double kappa = 0.0;            // eq. 14's κ: weight of σ² (µm²/s²) against velocity error²
+  double w_obs = 1e3;            // per µm² of margin violated
+  double bot_radius_um = 12.0;
+  double n_sigma = 2.0;          // margin: this many position std
+  double position_sigma_um = 0.1;  // position uncertainty now (tracking)
+  double diffusion_um2_s = 0.0;    // Brownian growth of it along the horizon
+  int iterations = 3;              // LM iterations per warm-started frame (×4 from cold)
+  // The model's mean as a cubic Hermite table on its exact values and derivatives (α
+  // periodic, and f when it is an input): O(1) per evaluation whatever the model's size.
+  bool table = true;
+  int table_alpha = 1024, table_f = 24;
+  void validate() const;           // throws std::invalid_argument naming the setting
+};
+
+struct MpcObstacle {
+  double x_um = 0, y_um = 0, radius_um = 0;
+};
+
+// The model as the planner sees it: velocity and its Jacobian in (α, f); σ² and its gradient.
+struct MpcEval {
+  Eigen::Vector2d v;
+  Eigen::Matrix2d dv;        // columns d/dα, d/df
+  double var = 0;            // |σ|², (µm/s)²
+  Eigen::Vector2d dvar;      // d/dα, d/df
+};
+
+struct MpcResult {
+  double alpha_rad = 0, f_hz = 0, cost = 0;
+  int iterations = 0;
+};
+
+class MpcPlanner {
+ public:
+  MpcPlanner(const MismatchModel& model, const MpcSettings& settings);
+
+  const MpcSettings& settings() const { return s_; }
+  void set_obstacles(std::vector<MpcObstacle> obstacles) { obstacles_ = std::move(obstacles); }
+  const std::vector<MpcObstacle>& obstacles() const { return obstacles_; }
+  // Forget the plan: the next step starts cold, from (alpha, f) as the last command.
+  void reset(double alpha_rad, double f_hz);
+
+  // One frame: position now p0 (µm), reference r_1..r_H (H×2 µm), velocity bias (µm/s).
+  // Returns the first command of the optimised plan (α not wrapped: the plan's own).
+  MpcResult step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias);
+
+  // The pieces, public for the tests and the bindings.
+  MpcEval eval(double alpha_rad, double f_hz) const;
+  double cost(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias,
+              const Eigen::VectorXd& u) const;
+  // Exact gradient of cost() (2·Jᵀr) and the Gauss–Newton matrix JᵀJ.
+  double linearise(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias,
+                   const Eigen::VectorXd& u, Eigen::VectorXd& grad, Eigen::MatrixXd& gn) const;
+  Eigen::MatrixX2d predict(const Eigen::Vector2d& p0, const Eigen::Vector2d& bias, const Eigen::VectorXd& u) const;
+  void project(Eigen::VectorXd& u) const;  // onto the bounds and rate limits, from the last command
+  const Eigen::VectorXd& plan() const { return u_; }
+  double last_alpha_rad() const { return prev_alpha_; }
+  double last_f_hz() const { return prev_f_; }
+
+ private:
+  void cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias);
+  double margin_um(int k, const MpcObstacle& o) const;
+
+  MismatchModel model_;
+  MpcSettings s_;
+  std::vector<MpcObstacle> obstacles_;
+  // v table: per node (α_i, f_j) the columns v, dv/dα, dv/df, d²v/dαdf (2 rows each)
+  std::vector<Eigen::Matrix<double, 2, 4>> vtab_;
+  int tab_na_ = 0, tab_nf_ = 0;
+  void build_table();
+  MpcEval eval_model(double alpha_rad, double f_hz) const;  // v and dv only
+  MpcEval eval_table(double alpha_rad, double f_hz) const;
+  Eigen::Vector2d drift_;   // D̂ = v(·, f = 0)
+  double a0_est_ = 1.0;     // µm per turn, for the cold start
+  // σ² table over α (fixed-f) or α × f (f input), periodic cubic in α, linear in f
+  int n_alpha_ = 0, n_f_ = 0;
+  Eigen::MatrixXd var_tab_;  // n_alpha × n_f
+  Eigen::VectorXd u_;
+  bool warm_ = false;
+  double prev_alpha_ = 0, prev_f_ = 0;
+};
+
+}  // namespace ubot

@@ -1,0 +1,408 @@
+// The receding-horizon planner of mpc.hpp: Levenberg–Marquardt on the exact Jacobian.
+#include "ubot/mpc.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace ubot {
+
+namespace {
+constexpr double kTwoPi = 6.283185307179586;
+constexpr int kVarAlpha = 256;  // σ² table: headings
+constexpr int kVarF = 16;       // σ² table: frequencies (f as input only)
+
+void require(bool ok, const char* what) {
+  if (!ok) throw std::invalid_argument(std::string("MpcSettings: ") + what);
+}
+
+// Periodic Catmull-Rom on a uniform grid over [−π, π): value and derivative at x.
+void periodic_cubic(const Eigen::MatrixXd& tab, int col, double x, double& val, double& dval) {
+  const int n = static_cast<int>(tab.rows());
+  const double h = kTwoPi / n;
+  double t = (x + M_PI) / h;
+  t -= n * std::floor(t / n);
+  int i = static_cast<int>(std::floor(t));
+  const double s = t - i;
+  i %= n;
+  auto at = [&](int j) { return tab(((j % n) + n) % n, col); };
+  const double p0 = at(i - 1), p1 = at(i), p2 = at(i + 1), p3 = at(i + 2);
+  const double a = -0.5 * p0 + 1.5 * p1 - 1.5 * p2 + 0.5 * p3;
+  const double b = p0 - 2.5 * p1 + 2.0 * p2 - 0.5 * p3;
+  const double c = -0.5 * p0 + 0.5 * p2;
+  val = ((a * s + b) * s + c) * s + p1;
+  dval = ((3 * a * s + 2 * b) * s + c) / h;
+}
+}  // namespace
+
+void MpcSettings::validate() const {
+  require(horizon >= 1 && horizon <= 1000, "horizon must be in [1, 1000] frames");
+  require(std::isfinite(dt_s) && dt_s > 0, "dt_s must be > 0");
+  require(std::isfinite(f_min_hz) && std::isfinite(f_max_hz) && f_min_hz > 0 && f_max_hz >= f_min_hz,
+          "need 0 < f_min_hz <= f_max_hz");
+  require(std::isfinite(df_max_hz) && df_max_hz > 0, "df_max_hz must be > 0");
+  require(std::isfinite(dalpha_max_rad) && dalpha_max_rad > 0, "dalpha_max_rad must be > 0");
+  require(std::isfinite(f_model_hz) && f_model_hz >= 0, "f_model_hz must be >= 0");
+  require(std::isfinite(w_pos) && w_pos > 0, "w_pos must be > 0");
+  require(std::isfinite(w_df) && w_df >= 0 && std::isfinite(w_dalpha) && w_dalpha >= 0, "w_df, w_dalpha must be >= 0");
+  require(std::isfinite(kappa) && kappa >= 0, "kappa must be >= 0");
+  require(std::isfinite(w_obs) && w_obs >= 0, "w_obs must be >= 0");
+  require(std::isfinite(bot_radius_um) && bot_radius_um >= 0, "bot_radius_um must be >= 0");
+  require(std::isfinite(n_sigma) && n_sigma >= 0, "n_sigma must be >= 0");
+  require(std::isfinite(position_sigma_um) && position_sigma_um >= 0, "position_sigma_um must be >= 0");
+  require(std::isfinite(diffusion_um2_s) && diffusion_um2_s >= 0, "diffusion_um2_s must be >= 0");
+  require(iterations >= 1 && iterations <= 100, "iterations must be in [1, 100]");
+  require(table_alpha >= 16 && table_alpha <= 1 << 16, "table_alpha must be in [16, 65536]");
+  require(table_f >= 2 && table_f <= 4096, "table_f must be in [2, 4096]");
+}
+
+MpcPlanner::MpcPlanner(const MismatchModel& model, const MpcSettings& settings) : model_(model), s_(settings) {
+  s_.validate();
+  drift_ = model_.velocity(0.0, 0.0);  // field off: the drift alone
+  const double f_ref = s_.f_model_hz > 0 ? s_.f_model_hz : 0.5 * (s_.f_min_hz + s_.f_max_hz);
+  double sum = 0;
+  for (int i = 0; i < 16; ++i) sum += (model_.velocity(kTwoPi * i / 16 - M_PI, f_ref) - drift_).norm();
+  a0_est_ = std::max(sum / 16 / f_ref, 1e-6);
+  if (s_.kappa > 0) {
+    n_alpha_ = kVarAlpha;
+    n_f_ = s_.f_model_hz > 0 || s_.f_max_hz == s_.f_min_hz ? 1 : kVarF;
+    var_tab_.resize(n_alpha_, n_f_);
+    for (int j = 0; j < n_f_; ++j) {
+      const double f = s_.f_model_hz > 0 ? s_.f_model_hz
+                       : n_f_ == 1   ? s_.f_min_hz
+                                     : s_.f_min_hz + (s_.f_max_hz - s_.f_min_hz) * j / (n_f_ - 1);
+      for (int i = 0; i < n_alpha_; ++i) var_tab_(i, j) = model_.std_latent(kTwoPi * i / n_alpha_ - M_PI, f).squaredNorm();
+    }
+  }
+  if (s_.table) build_table();
+  reset(0.0, f_ref);
+}
+
+void MpcPlanner::build_table() {
+  tab_na_ = s_.table_alpha;
+  tab_nf_ = s_.f_model_hz > 0 || s_.f_max_hz == s_.f_min_hz ? 1 : s_.table_f;
+  vtab_.resize(static_cast<size_t>(tab_na_) * tab_nf_);
+  for (int j = 0; j < tab_nf_; ++j) {
+    const double f = s_.f_model_hz > 0 ? s_.f_model_hz
+                     : tab_nf_ == 1   ? s_.f_min_hz
+                                      : s_.f_min_hz + (s_.f_max_hz - s_.f_min_hz) * j / (tab_nf_ - 1);
+    for (int i = 0; i < tab_na_; ++i) {
+      const VelocityDerivs d = model_.velocity_derivs(kTwoPi * i / tab_na_ - M_PI, f);
+      auto& node = vtab_[static_cast<size_t>(j) * tab_na_ + i];
+      node.col(0) = d.v;
+      node.col(1) = d.dv_da;
+      node.col(2) = d.dv_df;
+      node.col(3) = d.d2v_dadf;
+    }
+  }
+}
+
+namespace {
+// Cubic Hermite basis on [0, 1]: weights of p0, h·m0, p1, h·m1 and their s-derivatives.
+inline void hermite(double s, double w[4], double dw[4]) {
+  const double s2 = s * s, s3 = s2 * s;
+  w[0] = 2 * s3 - 3 * s2 + 1;
+  w[1] = s3 - 2 * s2 + s;
+  w[2] = -2 * s3 + 3 * s2;
+  w[3] = s3 - s2;
+  dw[0] = 6 * s2 - 6 * s;
+  dw[1] = 3 * s2 - 4 * s + 1;
+  dw[2] = -6 * s2 + 6 * s;
+  dw[3] = 3 * s2 - 2 * s;
+}
+}  // namespace
+
+MpcEval MpcPlanner::eval_table(double a, double f) const {
+  const double ha = kTwoPi / tab_na_;
+  double t = (a + M_PI) / ha;
+  t -= tab_na_ * std::floor(t / tab_na_);
+  int i0 = std::min(static_cast<int>(t), tab_na_ - 1);
+  const double sa = t - i0;
+  const int i1 = (i0 + 1) % tab_na_;
+  double wa[4], dwa[4];
+  hermite(sa, wa, dwa);
+  MpcEval e;
+  if (tab_nf_ == 1) {
+    const auto& n0 = vtab_[i0];
+    const auto& n1 = vtab_[i1];
+    e.v = wa[0] * n0.col(0) + wa[1] * ha * n0.col(1) + wa[2] * n1.col(0) + wa[3] * ha * n1.col(1);
+    e.dv.col(0) = (dwa[0] * n0.col(0) + dwa[1] * ha * n0.col(1) + dwa[2] * n1.col(0) + dwa[3] * ha * n1.col(1)) / ha;
+    e.dv.col(1).setZero();
+    return e;
+  }
+  const double hf = (s_.f_max_hz - s_.f_min_hz) / (tab_nf_ - 1);
+  const double tf = std::clamp((f - s_.f_min_hz) / hf, 0.0, static_cast<double>(tab_nf_ - 1));
+  const int j0 = std::min(static_cast<int>(tf), tab_nf_ - 2);
+  const double sf = tf - j0;
+  double wf[4], dwf[4];
+  hermite(sf, wf, dwf);
+  e.v.setZero();
+  e.dv.setZero();
+  // corners (ia, jb): value weights Wa·Wf on v, ha·Wa'·Wf on v_α, Wa·hf·Wf' on v_f, ha·hf on v_αf
+  for (int ca = 0; ca < 2; ++ca) {
+    for (int cf = 0; cf < 2; ++cf) {
+      const auto& n = vtab_[static_cast<size_t>(j0 + cf) * tab_na_ + (ca ? i1 : i0)];
+      const double a0w = wa[2 * ca], a1w = wa[2 * ca + 1] * ha, da0 = dwa[2 * ca] / ha, da1 = dwa[2 * ca + 1];
+      const double f0w = wf[2 * cf], f1w = wf[2 * cf + 1] * hf, df0 = dwf[2 * cf] / hf, df1 = dwf[2 * cf + 1];
+      e.v += a0w * f0w * n.col(0) + a1w * f0w * n.col(1) + a0w * f1w * n.col(2) + a1w * f1w * n.col(3);
+      e.dv.col(0) += da0 * f0w * n.col(0) + da1 * f0w * n.col(1) + da0 * f1w * n.col(2) + da1 * f1w * n.col(3);
+      e.dv.col(1) += a0w * df0 * n.col(0) + a1w * df0 * n.col(1) + a0w * df1 * n.col(2) + a1w * df1 * n.col(3);
+    }
+  }
+  return e;
+}
+
+MpcEval MpcPlanner::eval_model(double a, double f) const {
+  const VelocityDerivs d = model_.velocity_derivs(a, f);
+  MpcEval e;
+  e.v = d.v;
+  e.dv.col(0) = d.dv_da;
+  e.dv.col(1) = d.dv_df;
+  return e;
+}
+
+void MpcPlanner::reset(double alpha_rad, double f_hz) {
+  warm_ = false;
+  prev_alpha_ = alpha_rad;
+  prev_f_ = f_hz;
+  u_.resize(2 * s_.horizon);
+}
+
+MpcEval MpcPlanner::eval(double a, double f) const {
+  MpcEval e;
+  if (s_.f_model_hz > 0) {  // eq. 2 scaling of a fixed-f model
+    const double f0 = s_.f_model_hz;
+    const MpcEval d = tab_na_ ? eval_table(a, f0) : eval_model(a, f0);
+    const Eigen::Vector2d roll = d.v - drift_;
+    e.v = (f / f0) * roll + drift_;
+    e.dv.col(0) = (f / f0) * d.dv.col(0);
+    e.dv.col(1) = roll / f0;
+  } else {
+    const MpcEval d = tab_na_ ? eval_table(a, f) : eval_model(a, f);
+    e.v = d.v;
+    e.dv = d.dv;
+  }
+  e.dvar.setZero();
+  if (n_alpha_ > 0) {
+    if (n_f_ == 1) {
+      periodic_cubic(var_tab_, 0, a, e.var, e.dvar(0));
+    } else {
+      const double span = s_.f_max_hz - s_.f_min_hz;
+      double t = std::clamp((f - s_.f_min_hz) / span * (n_f_ - 1), 0.0, static_cast<double>(n_f_ - 1));
+      const int j = std::min(static_cast<int>(t), n_f_ - 2);
+      const double w = t - j;
+      double v0, d0, v1, d1;
+      periodic_cubic(var_tab_, j, a, v0, d0);
+      periodic_cubic(var_tab_, j + 1, a, v1, d1);
+      e.var = (1 - w) * v0 + w * v1;
+      e.dvar(0) = (1 - w) * d0 + w * d1;
+      const bool inside = f > s_.f_min_hz && f < s_.f_max_hz;
+      e.dvar(1) = inside ? (v1 - v0) * (n_f_ - 1) / span : 0.0;
+    }
+  }
+  return e;
+}
+
+double MpcPlanner::margin_um(int k, const MpcObstacle& o) const {
+  const double sig = std::sqrt(s_.position_sigma_um * s_.position_sigma_um + 2.0 * s_.diffusion_um2_s * k * s_.dt_s);
+  return o.radius_um + s_.bot_radius_um + s_.n_sigma * sig;
+}
+
+Eigen::MatrixX2d MpcPlanner::predict(const Eigen::Vector2d& p0, const Eigen::Vector2d& bias,
+                                     const Eigen::VectorXd& u) const {
+  const int H = s_.horizon;
+  Eigen::MatrixX2d p(H + 1, 2);
+  p.row(0) = p0.transpose();
+  for (int k = 0; k < H; ++k) p.row(k + 1) = p.row(k) + s_.dt_s * (eval(u(2 * k), u(2 * k + 1)).v + bias).transpose();
+  return p;
+}
+
+double MpcPlanner::cost(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias,
+                        const Eigen::VectorXd& u) const {
+  Eigen::VectorXd g;
+  Eigen::MatrixXd gn;
+  return linearise(p0, ref, bias, u, g, gn);  // empty grad and gn: the value only
+}
+
+double MpcPlanner::linearise(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias,
+                             const Eigen::VectorXd& u, Eigen::VectorXd& grad, Eigen::MatrixXd& gn) const {
+  const int H = s_.horizon, n = 2 * H;
+  const bool want = grad.size() == n || gn.rows() == n;  // cost() passes empty ones: value only
+  if (want) {
+    grad.setZero(n);
+    gn.setZero(n, n);
+  }
+  const double dt = s_.dt_s;
+  // Jacobian of p_k w.r.t. u: dp_k/du_j = dt · dv_j for j < k; kept as the running sum.
+  std::vector<Eigen::Matrix2d> B(H);
+  Eigen::Vector2d p = p0;
+  double J = 0;
+  const double kv = s_.kappa * dt * dt;
+  double a_prev = prev_alpha_, f_prev = prev_f_;
+  for (int k = 0; k < H; ++k) {
+    const double a = u(2 * k), f = u(2 * k + 1);
+    const MpcEval e = eval(a, f);
+    B[k] = dt * e.dv;
+    p += dt * (e.v + bias);
+    // smoothness and variance: residuals on u_k (and u_{k−1}) only
+    const double da = a - a_prev, df = f - f_prev;
+    J += s_.w_dalpha * da * da + s_.w_df * df * df + kv * e.var;
+    if (want) {
+      grad(2 * k) += 2 * s_.w_dalpha * da + kv * e.dvar(0);
+      grad(2 * k + 1) += 2 * s_.w_df * df + kv * e.dvar(1);
+      gn(2 * k, 2 * k) += s_.w_dalpha;
+      gn(2 * k + 1, 2 * k + 1) += s_.w_df;
+      if (k > 0) {
+        grad(2 * k - 2) -= 2 * s_.w_dalpha * da;
+        grad(2 * k - 1) -= 2 * s_.w_df * df;
+        gn(2 * k - 2, 2 * k - 2) += s_.w_dalpha;
+        gn(2 * k - 1, 2 * k - 1) += s_.w_df;
+        gn(2 * k, 2 * k - 2) -= s_.w_dalpha;
+        gn(2 * k - 2, 2 * k) -= s_.w_dalpha;
+        gn(2 * k + 1, 2 * k - 1) -= s_.w_df;
+        gn(2 * k - 1, 2 * k + 1) -= s_.w_df;
+      }
+      if (kv > 0) {  // σ² ≈ a sum of squared residuals: its Gauss–Newton term from dσ = dσ²/(2σ)
+        const double sig = std::sqrt(std::max(e.var, 1e-300));
+        const Eigen::Vector2d ds = e.dvar / (2 * sig);
+        gn.block<2, 2>(2 * k, 2 * k) += kv * ds * ds.transpose();
+      }
+    }
+    a_prev = a;
+    f_prev = f;
+    // residuals on p_{k+1}: tracking and obstacles, each r = w·g(p), dr/du_j = w·∇g·B_j (j ≤ k)
+    const int step = k + 1;
+    const Eigen::Vector2d e_pos = p - ref.row(k).transpose();
+    J += s_.w_pos * e_pos.squaredNorm();
+    if (!want) {
+      for (const auto& o : obstacles_) {
+        const double d = (p - Eigen::Vector2d(o.x_um, o.y_um)).norm(), viol = margin_um(step, o) - d;
+        if (viol > 0) J += s_.w_obs * viol * viol;
+      }
+      continue;
+    }
+    // Gather G (m×2): the residual gradients w.r.t. p, and rv (m): the residuals.
+    Eigen::Matrix<double, Eigen::Dynamic, 2> G(2 + obstacles_.size(), 2);
+    Eigen::VectorXd rv(2 + obstacles_.size());
+    int m = 0;
+    const double sw = std::sqrt(s_.w_pos);
+    G.row(m) << sw, 0;
+    rv(m++) = sw * e_pos(0);
+    G.row(m) << 0, sw;
+    rv(m++) = sw * e_pos(1);
+    for (const auto& o : obstacles_) {
+      const Eigen::Vector2d dc = p - Eigen::Vector2d(o.x_um, o.y_um);
+      const double d = dc.norm(), viol = margin_um(step, o) - d;
+      if (viol <= 0) continue;
+      J += s_.w_obs * viol * viol;
+      const double so = std::sqrt(s_.w_obs);
+      const Eigen::Vector2d dir = d > 1e-12 ? Eigen::Vector2d(dc / d) : Eigen::Vector2d(1.0, 0.0);
+      G.row(m) = -so * dir.transpose();
+      rv(m++) = so * viol;
+    }
+    // A = G · [B_0 … B_k] (m × 2(k+1)); grad += 2 Aᵀ r; gn += Aᵀ A
+    const int c = 2 * step;
+    Eigen::MatrixXd A(m, c);
+    for (int j = 0; j <= k; ++j) A.middleCols(2 * j, 2) = G.topRows(m) * B[j];
+    grad.head(c) += 2 * A.transpose() * rv.head(m);
+    gn.topLeftCorner(c, c).selfadjointView<Eigen::Lower>().rankUpdate(A.transpose());
+  }
+  if (want) gn.triangularView<Eigen::StrictlyUpper>() = gn.transpose().triangularView<Eigen::StrictlyUpper>();
+  return J;
+}
+
+void MpcPlanner::project(Eigen::VectorXd& u) const {
+  double a_prev = prev_alpha_, f_prev = prev_f_;
+  for (int k = 0; k < s_.horizon; ++k) {
+    double& a = u(2 * k);
+    double& f = u(2 * k + 1);
+    a = std::clamp(a, a_prev - s_.dalpha_max_rad, a_prev + s_.dalpha_max_rad);
+    const double lo = std::max(s_.f_min_hz, f_prev - s_.df_max_hz), hi = std::min(s_.f_max_hz, f_prev + s_.df_max_hz);
+    if (lo <= hi) {
+      f = std::clamp(f, lo, hi);
+    } else {
+      f = f_prev > s_.f_max_hz ? lo : hi;  // out of bounds now: move toward them at the rate limit
+    }
+    a_prev = a;
+    f_prev = f;
+  }
+}
+
+void MpcPlanner::cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias) {
+  // eq. 7 along the reference: the heading of each frame's needed rolling velocity
+  Eigen::Vector2d prev = p0;
+  for (int k = 0; k < s_.horizon; ++k) {
+    const Eigen::Vector2d w = (ref.row(k).transpose() - prev) / s_.dt_s - drift_ - bias;
+    prev = ref.row(k).transpose();
+    u_(2 * k) = w.norm() > 1e-9 ? std::atan2(w(1), w(0)) : prev_alpha_;
+    u_(2 * k + 1) = w.norm() / a0_est_;
+  }
+  // keep the heading continuous with the last command (the plan's α is not wrapped)
+  double a_prev = prev_alpha_;
+  for (int k = 0; k < s_.horizon; ++k) {
+    double& a = u_(2 * k);
+    a -= kTwoPi * std::round((a - a_prev) / kTwoPi);
+    a_prev = a;
+  }
+  project(u_);
+}
+
+MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias) {
+  const int H = s_.horizon, n = 2 * H;
+  if (ref.rows() != H) throw std::invalid_argument("MpcPlanner.step: ref must have horizon rows");
+  if (!p0.allFinite() || !ref.allFinite() || !bias.allFinite())
+    throw std::invalid_argument("MpcPlanner.step: position, reference or bias is not finite");
+  int iters = s_.iterations;
+  if (!warm_) {
+    cold_start(p0, ref, bias);
+    iters *= 4;
+  } else {  // shift the last plan by one frame
+    for (int k = 0; k + 1 < H; ++k) u_.segment<2>(2 * k) = u_.segment<2>(2 * k + 2);
+    project(u_);
+  }
+  Eigen::VectorXd grad(n), trial(n);
+  Eigen::MatrixXd gn(n, n);
+  double J = linearise(p0, ref, bias, u_, grad, gn);
+  double lambda = 1e-3;
+  int done = 0;
+  for (int it = 0; it < iters; ++it, ++done) {
+    const double scale = gn.diagonal().maxCoeff();
+    bool improved = false;
+    for (int tries = 0; tries < 6 && !improved; ++tries) {
+      Eigen::MatrixXd M = gn;
+      M.diagonal().array() += lambda * (scale + 1e-12) + 1e-12;
+      trial = u_ - M.llt().solve(0.5 * grad);
+      project(trial);
+      const double Jt = cost(p0, ref, bias, trial);
+      if (Jt < J) {
+        u_ = trial;
+        improved = true;
+        lambda = std::max(lambda * 0.3, 1e-7);
+      } else {
+        lambda *= 10;
+      }
+    }
+    if (!improved) break;
+    const double J_old = J;
+    J = linearise(p0, ref, bias, u_, grad, gn);
+    if (J_old - J < 1e-9 * (1 + J)) break;
+  }
+  warm_ = true;
+  MpcResult r;
+  r.alpha_rad = u_(0);
+  r.f_hz = u_(1);
+  r.cost = J;
+  r.iterations = done;
+  prev_alpha_ = r.alpha_rad;
+  prev_f_ = r.f_hz;
+  const double turns = std::round(prev_alpha_ / kTwoPi);  // keep the plan's headings near [−π, π]
+  if (turns != 0) {
+    for (int k = 0; k < H; ++k) u_(2 * k) -= kTwoPi * turns;
+    prev_alpha_ -= kTwoPi * turns;
+  }
+  r.alpha_rad = prev_alpha_;
+  return r;
+}
+
+}  // namespace ubot
