@@ -51,9 +51,12 @@ void bind_mpc(py::module_& m) {
       .def("reset", &ubot::MpcPlanner::reset, py::arg("alpha_rad"), py::arg("f_hz"))
       .def(
           "step",
-          [](ubot::MpcPlanner& p, const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias) {
-            py::gil_scoped_release release;
-            const ubot::MpcResult r = p.step(p0, ref, bias);
+          [](ubot::MpcPlanner& p, const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias) {
+            ubot::MpcResult r;
+            {
+              py::gil_scoped_release release;
+              r = p.step(p0, ref, bias);
+            }
             return py::make_tuple(r.alpha_rad, r.f_hz, r.cost, r.iterations);
           },
           py::arg("p0_um"), py::arg("ref_um"), py::arg("bias_um_s"),
@@ -62,7 +65,7 @@ void bind_mpc(py::module_& m) {
       .def(
           "gradient",
           [](const ubot::MpcPlanner& p, const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref,
-             const Eigen::Vector2d& bias, const Eigen::VectorXd& u) {
+             const Eigen::MatrixX2d& bias, const Eigen::VectorXd& u) {
             Eigen::VectorXd g(u.size());
             Eigen::MatrixXd gn(u.size(), u.size());
             const double j = p.linearise(p0, ref, bias, u, g, gn);

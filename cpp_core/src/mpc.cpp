@@ -9,6 +9,9 @@
 namespace ubot {
 
 namespace {
+inline Eigen::Vector2d bias_at(const Eigen::MatrixX2d& bias, int k) {
+  return bias.row(bias.rows() == 1 ? 0 : k).transpose();
+}
 constexpr double kTwoPi = 6.283185307179586;
 constexpr int kVarAlpha = 256;  // σ² table: headings
 constexpr int kVarF = 16;       // σ² table: frequencies (f as input only)
@@ -164,6 +167,7 @@ MpcEval MpcPlanner::eval_model(double a, double f) const {
 
 void MpcPlanner::reset(double alpha_rad, double f_hz) {
   warm_ = false;
+  free_start_ = !(f_hz > 0);  // coils off: the first command is not rate-limited from it
   prev_alpha_ = alpha_rad;
   prev_f_ = f_hz;
   u_.resize(2 * s_.horizon);
@@ -209,25 +213,28 @@ double MpcPlanner::margin_um(int k, const MpcObstacle& o) const {
   return o.radius_um + s_.bot_radius_um + s_.n_sigma * sig;
 }
 
-Eigen::MatrixX2d MpcPlanner::predict(const Eigen::Vector2d& p0, const Eigen::Vector2d& bias,
+Eigen::MatrixX2d MpcPlanner::predict(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& bias,
                                      const Eigen::VectorXd& u) const {
   const int H = s_.horizon;
+  if (bias.rows() != 1 && bias.rows() != H) throw std::invalid_argument("MpcPlanner: bias must have 1 or horizon rows");
   Eigen::MatrixX2d p(H + 1, 2);
   p.row(0) = p0.transpose();
-  for (int k = 0; k < H; ++k) p.row(k + 1) = p.row(k) + s_.dt_s * (eval(u(2 * k), u(2 * k + 1)).v + bias).transpose();
+  for (int k = 0; k < H; ++k) p.row(k + 1) = p.row(k) + s_.dt_s * (eval(u(2 * k), u(2 * k + 1)).v + bias_at(bias, k)).transpose();
   return p;
 }
 
-double MpcPlanner::cost(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias,
+double MpcPlanner::cost(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
                         const Eigen::VectorXd& u) const {
   Eigen::VectorXd g;
   Eigen::MatrixXd gn;
   return linearise(p0, ref, bias, u, g, gn);  // empty grad and gn: the value only
 }
 
-double MpcPlanner::linearise(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias,
+double MpcPlanner::linearise(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
                              const Eigen::VectorXd& u, Eigen::VectorXd& grad, Eigen::MatrixXd& gn) const {
   const int H = s_.horizon, n = 2 * H;
+  if (bias.rows() != 1 && bias.rows() != H) throw std::invalid_argument("MpcPlanner: bias must have 1 or horizon rows");
+  if (ref.rows() != H || u.size() != n) throw std::invalid_argument("MpcPlanner: ref needs horizon rows and u 2 x horizon values");
   const bool want = grad.size() == n || gn.rows() == n;  // cost() passes empty ones: value only
   if (want) {
     grad.setZero(n);
@@ -244,15 +251,18 @@ double MpcPlanner::linearise(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& 
     const double a = u(2 * k), f = u(2 * k + 1);
     const MpcEval e = eval(a, f);
     B[k] = dt * e.dv;
-    p += dt * (e.v + bias);
+    p += dt * (e.v + bias_at(bias, k));
     // smoothness and variance: residuals on u_k (and u_{k−1}) only
-    const double da = a - a_prev, df = f - f_prev;
+    const bool tied = k > 0 || !free_start_;  // smoothness from the last command (none after coils off)
+    const double da = tied ? a - a_prev : 0.0, df = tied ? f - f_prev : 0.0;
     J += s_.w_dalpha * da * da + s_.w_df * df * df + kv * e.var;
     if (want) {
       grad(2 * k) += 2 * s_.w_dalpha * da + kv * e.dvar(0);
       grad(2 * k + 1) += 2 * s_.w_df * df + kv * e.dvar(1);
-      gn(2 * k, 2 * k) += s_.w_dalpha;
-      gn(2 * k + 1, 2 * k + 1) += s_.w_df;
+      if (tied) {
+        gn(2 * k, 2 * k) += s_.w_dalpha;
+        gn(2 * k + 1, 2 * k + 1) += s_.w_df;
+      }
       if (k > 0) {
         grad(2 * k - 2) -= 2 * s_.w_dalpha * da;
         grad(2 * k - 1) -= 2 * s_.w_df * df;
@@ -317,6 +327,12 @@ void MpcPlanner::project(Eigen::VectorXd& u) const {
   for (int k = 0; k < s_.horizon; ++k) {
     double& a = u(2 * k);
     double& f = u(2 * k + 1);
+    if (k == 0 && free_start_) {  // no last command: bounds only
+      f = std::clamp(f, s_.f_min_hz, s_.f_max_hz);
+      a_prev = a;
+      f_prev = f;
+      continue;
+    }
     a = std::clamp(a, a_prev - s_.dalpha_max_rad, a_prev + s_.dalpha_max_rad);
     const double lo = std::max(s_.f_min_hz, f_prev - s_.df_max_hz), hi = std::min(s_.f_max_hz, f_prev + s_.df_max_hz);
     if (lo <= hi) {
@@ -329,11 +345,11 @@ void MpcPlanner::project(Eigen::VectorXd& u) const {
   }
 }
 
-void MpcPlanner::cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias) {
+void MpcPlanner::cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias) {
   // eq. 7 along the reference: the heading of each frame's needed rolling velocity
   Eigen::Vector2d prev = p0;
   for (int k = 0; k < s_.horizon; ++k) {
-    const Eigen::Vector2d w = (ref.row(k).transpose() - prev) / s_.dt_s - drift_ - bias;
+    const Eigen::Vector2d w = (ref.row(k).transpose() - prev) / s_.dt_s - drift_ - bias_at(bias, k);
     prev = ref.row(k).transpose();
     u_(2 * k) = w.norm() > 1e-9 ? std::atan2(w(1), w(0)) : prev_alpha_;
     u_(2 * k + 1) = w.norm() / a0_est_;
@@ -348,9 +364,10 @@ void MpcPlanner::cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& r
   project(u_);
 }
 
-MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias) {
+MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias) {
   const int H = s_.horizon, n = 2 * H;
   if (ref.rows() != H) throw std::invalid_argument("MpcPlanner.step: ref must have horizon rows");
+  if (bias.rows() != 1 && bias.rows() != H) throw std::invalid_argument("MpcPlanner.step: bias must have 1 or horizon rows");
   if (!p0.allFinite() || !ref.allFinite() || !bias.allFinite())
     throw std::invalid_argument("MpcPlanner.step: position, reference or bias is not finite");
   int iters = s_.iterations;
@@ -389,6 +406,7 @@ MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& re
     if (J_old - J < 1e-9 * (1 + J)) break;
   }
   warm_ = true;
+  free_start_ = false;
   MpcResult r;
   r.alpha_rad = u_(0);
   r.f_hz = u_(1);

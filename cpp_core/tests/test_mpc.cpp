@@ -100,25 +100,29 @@ TEST(Mpc, GradientMatchesFiniteDifferencesWithObstaclesActive) {
     const int H = 8;
     ubot::MpcPlanner p(model(use_f), settings(use_f, H));
     const auto ref = circle_ref(H, 1.0 / 30);
-    const Eigen::Vector2d p0(0.3, -0.2), bias(0.4, -0.1);
+    const Eigen::Vector2d p0(0.3, -0.2);
+    const Eigen::RowVector2d bias(0.4, -0.1);
     Eigen::VectorXd u(2 * H);
     for (int k = 0; k < H; ++k) u.segment<2>(2 * k) << 0.1 * k - 0.3, 6.1 + 0.4 * k;
     const auto path = p.predict(p0, bias, u);
     // two obstacles whose margins the predicted path crosses
     p.set_obstacles({{path(3, 0) + 1.0, path(3, 1) + 0.5, 0.5}, {path(6, 0) - 0.8, path(6, 1), 1.0}});
-    Eigen::VectorXd g(2 * H);
-    Eigen::MatrixXd gn(2 * H, 2 * H);
-    p.linearise(p0, ref, bias, u, g, gn);
-    for (int i = 0; i < 2 * H; ++i) {
-      const double h = 1e-6;
-      Eigen::VectorXd up = u, um = u;
-      up(i) += h;
-      um(i) -= h;
-      const double fd = (p.cost(p0, ref, bias, up) - p.cost(p0, ref, bias, um)) / (2 * h);
-      EXPECT_NEAR(g(i), fd, 1e-4 * (1 + std::abs(fd))) << "use_f " << use_f << " i " << i;
+    for (double f_last : {7.0, 0.0}) {  // from a last command, and from coils off (first frame untied)
+      p.reset(-0.2, f_last);
+      Eigen::VectorXd g(2 * H);
+      Eigen::MatrixXd gn(2 * H, 2 * H);
+      p.linearise(p0, ref, bias, u, g, gn);
+      for (int i = 0; i < 2 * H; ++i) {
+        const double h = 1e-6;
+        Eigen::VectorXd up = u, um = u;
+        up(i) += h;
+        um(i) -= h;
+        const double fd = (p.cost(p0, ref, bias, up) - p.cost(p0, ref, bias, um)) / (2 * h);
+        EXPECT_NEAR(g(i), fd, 1e-4 * (1 + std::abs(fd))) << "use_f " << use_f << " f_last " << f_last << " i " << i;
+      }
+      EXPECT_LT((gn - gn.transpose()).norm(), 1e-9);
+      EXPECT_GT(gn.ldlt().vectorD().minCoeff(), -1e-9);  // positive semi-definite
     }
-    EXPECT_LT((gn - gn.transpose()).norm(), 1e-9);
-    EXPECT_GT(gn.ldlt().vectorD().minCoeff(), -1e-9);  // positive semi-definite
   }
 }
 
@@ -132,7 +136,8 @@ TEST(Mpc, MatchesBruteForceOnASmallProblem) {
     ubot::MpcPlanner p(model(false), s);
     Eigen::MatrixX2d ref(2, 2);
     ref << 1.1 * std::cos(turn), 1.1 * std::sin(turn), 2.0 * std::cos(turn + 0.6), 2.0 * std::sin(turn + 0.6);
-    const Eigen::Vector2d p0(0, 0), bias(0, 0);
+    const Eigen::Vector2d p0(0, 0);
+    const Eigen::RowVector2d bias(0, 0);
     p.reset(turn, 10.0);
     p.step(p0, ref, bias);
     ubot::MpcPlanner judge(model(false), s);  // the cost as it was before the step (from the same last command)
@@ -165,7 +170,7 @@ TEST(Mpc, KeepsBoundsAndRateLimits) {
   for (int frame = 0; frame < 60; ++frame) {
     Eigen::MatrixX2d ref(30, 2);
     for (int k = 0; k < 30; ++k) ref.row(k) << -3.0 * (frame + k + 1), 2.0 * (frame + k + 1);  // fast, backwards
-    const auto r = p.step(pos, ref, Eigen::Vector2d::Zero());
+    const auto r = p.step(pos, ref, Eigen::RowVector2d::Zero());
     EXPECT_GE(r.f_hz, s.f_min_hz - 1e-12);
     EXPECT_LE(r.f_hz, s.f_max_hz + 1e-12);
     EXPECT_LE(std::abs(r.f_hz - f_prev), s.df_max_hz + 1e-12);
@@ -197,7 +202,7 @@ TEST(Mpc, GoesAroundAnObstacleOnThePath) {
   for (int frame = 0; frame < 75; ++frame) {
     Eigen::MatrixX2d ref(30, 2);
     for (int k = 0; k < 30; ++k) ref.row(k) << speed * s.dt_s * (frame + k + 1), 0.0;
-    const auto r = p.step(pos, ref, Eigen::Vector2d::Zero());
+    const auto r = p.step(pos, ref, Eigen::RowVector2d::Zero());
     pos += s.dt_s * p.eval(r.alpha_rad, r.f_hz).v;
     clearance = std::min(clearance, (pos - Eigen::Vector2d(cell.x_um, cell.y_um)).norm() - cell.radius_um - s.bot_radius_um);
     end_err = (pos - Eigen::Vector2d(speed * s.dt_s * (frame + 1), 0.0)).norm();

@@ -7,6 +7,7 @@ only from those above it in this list (docs/architecture.md):
 * ``vision`` (tracker, frames, renderer, lab files);
 * ``sim`` (rig physics, Gymnasium env) and ``learn`` (the mismatch model);
 * ``control`` (controllers, references);
+* ``policies`` (the controllers as objects: ``from_model``, ``reset``, ``act``);
 * ``experiment`` (schedules, Table-I metrics, report), ``twin`` (coil plant, lockstep world);
 * ``loop`` (``ubot run``), then ``demo``, then ``cli``.
 """

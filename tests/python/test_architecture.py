@@ -23,6 +23,7 @@ LAYERS = (
     ("ubot.vision",),
     ("ubot.sim", "ubot.learn"),
     ("ubot.control",),
+    ("ubot.policies",),
     ("ubot.experiment", "ubot.twin"),
     ("ubot.loop",),
     ("ubot.demo",),

@@ -1,9 +1,9 @@
 // Receding-horizon planner on the learned model (docs/planner.md).
 //
 // State: the bot's position p (µm, camera frame). Dynamics over H frames of dt_s:
-//   p_{k+1} = p_k + dt · (v(α_k, f_k) + b),
+//   p_{k+1} = p_k + dt · (v(α_k, f_k) + b_k),
 // v the learned model's mean (MismatchModel::velocity_derivs; a fixed-f model is scaled
-// by eq. 2, v(α, f) = (f/f0)·(v(α, f0) − D̂) + D̂), b a velocity bias the caller estimates.
+// by eq. 2, v(α, f) = (f/f0)·(v(α, f0) − D̂) + D̂), b_k a velocity bias the caller estimates.
 // Cost, over the plan u = [α_0, f_0, …, α_{H−1}, f_{H−1}]:
 //   Σ_k w_pos |p_k − r_k|²                                  (k = 1..H, tracking)
 // + Σ_k κ dt² |σ(α_k, f_k)|²                                (the model's latent variance)
@@ -71,28 +71,30 @@ class MpcPlanner {
   const MpcSettings& settings() const { return s_; }
   void set_obstacles(std::vector<MpcObstacle> obstacles) { obstacles_ = std::move(obstacles); }
   const std::vector<MpcObstacle>& obstacles() const { return obstacles_; }
-  // Forget the plan: the next step starts cold, from (alpha, f) as the last command.
+  // Forget the plan: the next step starts cold, from (alpha, f) as the last command; f <= 0
+  // (coils off) leaves the first command free of the rate limits and the smoothness cost.
   void reset(double alpha_rad, double f_hz);
 
-  // One frame: position now p0 (µm), reference r_1..r_H (H×2 µm), velocity bias (µm/s).
+  // One frame: position now p0 (µm), reference r_1..r_H (H×2 µm), velocity bias (µm/s; one
+  // row for all frames, or one per frame).
   // Returns the first command of the optimised plan (α not wrapped: the plan's own).
-  MpcResult step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias);
+  MpcResult step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias);
 
   // The pieces, public for the tests and the bindings.
   MpcEval eval(double alpha_rad, double f_hz) const;
-  double cost(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias,
+  double cost(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
               const Eigen::VectorXd& u) const;
   // Exact gradient of cost() (2·Jᵀr) and the Gauss–Newton matrix JᵀJ.
-  double linearise(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias,
+  double linearise(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
                    const Eigen::VectorXd& u, Eigen::VectorXd& grad, Eigen::MatrixXd& gn) const;
-  Eigen::MatrixX2d predict(const Eigen::Vector2d& p0, const Eigen::Vector2d& bias, const Eigen::VectorXd& u) const;
+  Eigen::MatrixX2d predict(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& bias, const Eigen::VectorXd& u) const;
   void project(Eigen::VectorXd& u) const;  // onto the bounds and rate limits, from the last command
   const Eigen::VectorXd& plan() const { return u_; }
   double last_alpha_rad() const { return prev_alpha_; }
   double last_f_hz() const { return prev_f_; }
 
  private:
-  void cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::Vector2d& bias);
+  void cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias);
   double margin_um(int k, const MpcObstacle& o) const;
 
   MismatchModel model_;
@@ -110,7 +112,7 @@ class MpcPlanner {
   int n_alpha_ = 0, n_f_ = 0;
   Eigen::MatrixXd var_tab_;  // n_alpha × n_f
   Eigen::VectorXd u_;
-  bool warm_ = false;
+  bool warm_ = false, free_start_ = false;
   double prev_alpha_ = 0, prev_f_ = 0;
 };
 

@@ -1,0 +1,59 @@
+"""The feed-forward controllers and the closed loop on them.
+
+* ``Baseline``: eq. 7 on the reference's velocity, f fixed (open loop);
+* ``Corrected``: eq. 14's global heading on the learned model, f fixed (open loop);
+* ``Feedback``: ``v = v_ref + K (p_ref − p)`` through eq. 14 with f setting the speed too
+  (``Steering(vary_f=True)``), the closed loop of ``ubot run follow``.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from ..control.steering import Steering
+from .base import Policy, PolicyError, PolicySettings
+
+
+class Baseline(Policy):
+    """Eq. 7, open loop: ``α = atan2(v_ref − D̂)`` at the fixed f."""
+
+    name = "baseline"
+    method = "baseline"
+
+    def _reset(self) -> None:
+        self._steer = Steering(self.model, self.settings.f_hz, self.method)
+
+    def _command(self, t_s, p_um):
+        return self._steer(self.reference.velocity(t_s))
+
+
+class Corrected(Baseline):
+    """Eq. 14, open loop: the heading whose learned velocity is closest to ``v_ref``."""
+
+    name = "corrected"
+    method = "corrected"
+
+
+@dataclasses.dataclass
+class FeedbackSettings(PolicySettings):
+    gain_per_s: float = 8.0  # K: position error to velocity (1/s)
+    method: str = "corrected"  # the feed-forward inverse: corrected (eq. 14) or baseline (eq. 7)
+
+
+class Feedback(Policy):
+    """Closed loop on the learned feed-forward: ``v = v_ref + K (p_ref − p)``, f free in 0.25–1.5 f_hz."""
+
+    Settings = FeedbackSettings
+    name = "feedback"
+
+    def __init__(self, model, **settings):
+        super().__init__(model, **settings)
+        s = self.settings
+        if not (s.gain_per_s >= 0):
+            raise PolicyError(f"Feedback: gain_per_s must be >= 0, got {s.gain_per_s!r}")
+        if s.method not in ("corrected", "baseline"):
+            raise PolicyError(f"Feedback: method must be corrected or baseline, got {s.method!r}")
+        self._steer = Steering(model, s.f_hz, s.method, vary_f=True)
+
+    def _command(self, t_s, p_um):
+        v = self.reference.velocity(t_s) + self.settings.gain_per_s * (self.reference_at(t_s) - p_um)
+        return self._steer(v)

@@ -1,0 +1,144 @@
+"""``Mpc``: the receding-horizon planner of the C++ core (``ubot._core.MpcPlanner``) as a policy.
+
+Per frame: a state estimate (position and a velocity bias, a fixed-gain observer on the
+model's own prediction), the reference over the next H frames, the plan re-optimised
+from the last one shifted by a frame, its first command applied.  The cost, constraints
+and settings are in docs/planner.md.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .. import HAVE_CORE
+from ..control.headings import core_model
+from ..control.steering import VARY_F_RANGE
+from .base import Policy, PolicyError, PolicySettings
+
+
+@dataclasses.dataclass
+class MpcSettings(PolicySettings):
+    horizon_s: float = 1.0        # look-ahead (H = horizon_s / dt_s frames)
+    dt_s: float = 1.0 / 30.0      # frame interval the plan is made in
+    f_min_hz: float = 0.0         # 0: 0.25·f_hz (a fixed-f model) or the model's lowest learned f
+    f_max_hz: float = 0.0         # 0: 1.5·f_hz or the model's highest learned f
+    df_max_hz: float = 0.5        # rate limit on f, per frame
+    dalpha_max_rad: float = 0.6   # rate limit on α, per frame
+    kappa: float = 0.0            # weight of the model's variance (eq. 14's κ)
+    w_df: float = 2e-3            # smoothness, µm² per Hz²
+    w_dalpha: float = 2e-2        # smoothness, µm² per rad²
+    w_obs: float = 1e3            # obstacle margin violated, per µm²
+    bot_radius_um: float = 12.0
+    n_sigma: float = 2.0          # obstacle margin: this many position std beyond the radii
+    position_sigma_um: float = 0.1   # tracking noise std
+    diffusion_um2_s: float = 0.02    # Brownian D (the margin grows with it along the horizon)
+    iterations: int = 3           # Levenberg–Marquardt iterations per frame
+    observer_position_gain: float = 0.4  # weight of the measured position against the prediction
+    observer_bias_gain: float = 0.05     # how fast the velocity bias follows the prediction error
+    bias_bins: int = 24           # the bias is a periodic table over the heading (1: one constant bias)
+    table: bool = True            # model mean as an exact-derivative Hermite table (fast)
+
+
+class Mpc(Policy):
+    """Receding-horizon control on the learned model's mean (C++ core), obstacles as circles."""
+
+    Settings = MpcSettings
+    name = "mpc"
+
+    def __init__(self, model, **settings):
+        super().__init__(model, **settings)
+        if not HAVE_CORE:
+            raise PolicyError("Mpc needs the C++ core (ubot._core), which is not built")
+        from .. import _core
+
+        s = self.settings
+        f_is_input = bool(getattr(model, "f_is_input", False))
+        lo, hi = (tuple(float(v) for v in model.f_train_hz) if f_is_input
+                  else (VARY_F_RANGE[0] * s.f_hz, VARY_F_RANGE[1] * s.f_hz))
+        c = _core.MpcSettings()
+        c.horizon = max(1, int(round(s.horizon_s / s.dt_s)))
+        c.dt_s = s.dt_s
+        c.f_min_hz = s.f_min_hz or lo
+        c.f_max_hz = s.f_max_hz or hi
+        c.f_model_hz = 0.0 if f_is_input else float(model.f_fixed_hz)
+        for k in ("df_max_hz", "dalpha_max_rad", "kappa", "w_df", "w_dalpha", "w_obs", "bot_radius_um", "n_sigma",
+                  "position_sigma_um", "diffusion_um2_s", "iterations", "table"):
+            setattr(c, k, getattr(s, k))
+        if not (isinstance(s.bias_bins, int) and 1 <= s.bias_bins <= 4096):
+            raise PolicyError(f"Mpc: bias_bins must be an integer in [1, 4096], got {s.bias_bins!r}")
+        for k in ("observer_position_gain", "observer_bias_gain"):
+            if not (0 <= getattr(s, k) <= 1):
+                raise PolicyError(f"Mpc: {k} must be in [0, 1], got {getattr(s, k)!r}")
+        try:
+            c.validate()
+        except ValueError as e:
+            raise PolicyError(f"Mpc: {e}") from None
+        self.core_settings = c
+        self.planner = _core.MpcPlanner(core_model(model, need_std=s.kappa > 0), c)
+        self.horizon = c.horizon
+
+    def set_obstacles(self, obstacles) -> None:
+        """Replace the obstacles between frames ((M, 3) x_um, y_um, radius_um), e.g. from detection."""
+        from .base import load_obstacles
+
+        self.obstacles_um = load_obstacles(obstacles)
+        self.planner.set_obstacles(self.obstacles_um)
+
+    def _reset(self) -> None:
+        self.planner.set_obstacles(self.obstacles_um)
+        self.planner.reset(0.0, 0.0)  # coils off: the first command is free of the rate limits
+        self._p_hat = None
+        self._bias_tab = np.zeros((self.settings.bias_bins, 2))
+        self._last = None  # (t, command) of the previous frame
+        self.last_cost = math.nan
+
+    def _bins(self, alpha_rad):
+        """Table rows and weights of headings (linear interpolation, periodic)."""
+        n = self.settings.bias_bins
+        t = (np.asarray(alpha_rad, float) + math.pi) / (2 * math.pi) * n
+        j0 = np.floor(t).astype(int)
+        w = t - j0
+        return j0 % n, (j0 + 1) % n, w
+
+    def bias_um_s(self, alpha_rad) -> np.ndarray:
+        """The estimated velocity bias (N, 2) µm/s at headings (the model's remaining error)."""
+        j0, j1, w = self._bins(np.atleast_1d(alpha_rad))
+        return (1 - w)[:, None] * self._bias_tab[j0] + w[:, None] * self._bias_tab[j1]
+
+    def _observe(self, t_s: float, p_um: np.ndarray) -> np.ndarray:
+        if self._p_hat is None or self._last is None:
+            self._p_hat = p_um.copy()
+            return self._p_hat
+        t_prev, a, f = self._last
+        dt = max(t_s - t_prev, 0.0)
+        v = self.planner.eval(a, f)[0]
+        pred = self._p_hat + dt * (v + self.bias_um_s(a)[0])
+        innov = p_um - pred
+        s = self.settings
+        self._p_hat = pred + s.observer_position_gain * innov
+        if dt > 0:
+            j0, j1, w = self._bins(a)
+            self._bias_tab[j0] += s.observer_bias_gain * (1 - w) * innov / dt
+            self._bias_tab[j1] += s.observer_bias_gain * w * innov / dt
+        return self._p_hat
+
+    def _command(self, t_s, p_um):
+        p = self._observe(t_s, p_um)
+        r = self.reference
+        t = t_s + np.arange(1, self.horizon + 1) * self.settings.dt_s
+        tc = np.clip(t, 0.0, r.duration_s)
+        ref = self._start + np.column_stack([np.interp(tc + r.t_s[0], r.t_s, r.points_um[:, 0]),
+                                             np.interp(tc + r.t_s[0], r.t_s, r.points_um[:, 1])])
+        # past the end the plan keeps the last segment's velocity (the run stops there anyway)
+        ref += (t - tc)[:, None] * (r.points_um[-1] - r.points_um[-2]) / (r.t_s[-1] - r.t_s[-2])
+        if self._last is None:
+            bias = np.zeros((1, 2))
+        else:  # each step's bias at the heading the last plan, one frame on, has there
+            alpha = self.planner.plan[0::2]
+            bias = self.bias_um_s(np.append(alpha[1:], alpha[-1]))
+        a, f, cost, _it = self.planner.step(p, ref, bias)
+        self.last_cost = cost
+        self._last = (t_s, a, f)
+        return math.remainder(a, 2 * math.pi), f

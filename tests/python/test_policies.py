@@ -1,0 +1,152 @@
+"""ubot.policies on a plant that is not ubot's simulator: a Gymnasium env built here.
+
+The plant rolls at ``g(α)·f`` in a direction rotated from α, with a drift and tracking
+noise; nothing of ``ubot.sim`` is used (a subprocess checks it is never imported).
+"""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import textwrap
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+from ubot import HAVE_CORE
+from ubot.io import runlog
+from ubot.learn import fit_from_log
+from ubot.policies import POLICIES, Baseline, Corrected, Feedback, Mpc, PolicyError
+
+DT_S = 1.0 / 30.0
+
+
+class SkewedRoller(gym.Env):
+    """Action Box(3) [α rad, γ rad, f Hz]; observation Box(2) the tracked position (µm)."""
+
+    def __init__(self, noise_um=0.05):
+        self.action_space = spaces.Box(np.array([-math.pi, -math.pi, 0.0]), np.array([math.pi, math.pi, 30.0]), dtype=np.float64)
+        self.observation_space = spaces.Box(-1e6, 1e6, shape=(2,), dtype=np.float64)
+        self.noise_um = noise_um
+
+    @staticmethod
+    def velocity(alpha, f):
+        g = 3.4 * (1.0 + 0.25 * math.cos(2 * alpha + 0.4))  # µm per turn, heading-dependent
+        d = alpha + 0.2 + 0.1 * math.sin(alpha)  # rolls off its commanded heading
+        return g * f * np.array([math.cos(d), math.sin(d)]) + np.array([0.8, -0.5])
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.p = np.zeros(2)
+        return self._obs(), {"position_um": self.p.copy()}
+
+    def _obs(self):
+        return self.p + self.np_random.normal(0.0, self.noise_um, 2)
+
+    def step(self, action):
+        a, _g, f = (float(v) for v in action)
+        self.p = self.p + DT_S * self.velocity(a, f) + self.np_random.normal(0.0, 0.03, 2)
+        return self._obs(), 0.0, False, False, {"position_um": self.p.copy()}
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory):
+    env = SkewedRoller()
+    obs, _ = env.reset(seed=1)
+    rows = {k: [] for k in ("t", "x", "y", "alpha", "f", "gamma", "phase")}
+    sched = [(0.0, 0.0, "idle")] * 60 + [(-math.pi + 2 * math.pi * ((k / 300) % 1), 10.0, "learn") for k in range(900)]
+    for k, (a, f, ph) in enumerate(sched + [(0.0, 0.0, "learn")]):
+        for key, v in zip(rows, (k * DT_S, obs[0], obs[1], a, f, math.pi / 2, ph)):
+            rows[key].append(v)
+        obs, *_ = env.step([a, math.pi / 2, f])
+    log = runlog.from_columns(source="<skewed roller>", **{k: np.array(v, dtype=object if k == "phase" else float)
+                                                          for k, v in rows.items()})
+    path = tmp_path_factory.mktemp("policies") / "model.json"
+    fit_from_log(log).save(path)
+    return path
+
+
+def follow(policy, reference="circle", obstacles=(), seed=3):
+    env = SkewedRoller()
+    obs, info = env.reset(seed=seed)
+    policy.reset(reference, obstacles)
+    truth, refs = [], []
+    k = 0
+    while True:
+        a, g, f = policy.act(k * DT_S, obs)
+        if policy.done:
+            break
+        assert env.action_space.contains(np.array([a, g, f])), (a, g, f)
+        obs, _r, _te, _tr, info = env.step([a, g, f])
+        k += 1
+        truth.append(info["position_um"])
+        refs.append(policy.reference_at(k * DT_S))
+    truth, refs = np.array(truth), np.array(refs)
+    return float(np.sqrt(np.mean(np.sum((truth - refs) ** 2, 1)))), truth
+
+
+@pytest.mark.skipif(not HAVE_CORE, reason="the MPC needs the C++ core")
+def test_every_policy_follows_on_a_foreign_plant_in_order(model_path):
+    rms = {name: follow(cls.from_model(model_path, path_size_um=60.0))[0] for name, cls in POLICIES.items()}
+    assert rms["corrected"] < rms["baseline"]
+    assert rms["feedback"] < 0.5 * rms["corrected"]
+    # this plant's own diffusion (0.03 µm per frame and axis) and tracking noise bound
+    # every controller from below: MPC is better than feedback, not by 2x here
+    assert rms["mpc"] < 0.85 * rms["feedback"], rms
+    assert rms["mpc"] < 0.1 * rms["corrected"], rms
+
+
+@pytest.mark.skipif(not HAVE_CORE, reason="the MPC needs the C++ core")
+def test_mpc_goes_around_a_cell_that_feedback_runs_into(model_path):
+    cell = np.array([[0.0, 60.0, 5.0]])  # on the circle's far side (diameter 60, from the origin)
+    bot_r = 2.0
+
+    def clearance(track):
+        return float(np.min(np.linalg.norm(track - cell[0, :2], axis=1)) - cell[0, 2] - bot_r)
+
+    _, fb = follow(Feedback.from_model(model_path, path_size_um=60.0), obstacles=cell)
+    rms, mpc = follow(Mpc.from_model(model_path, path_size_um=60.0, bot_radius_um=bot_r), obstacles=cell)
+    assert clearance(fb) < 0
+    assert clearance(mpc) > 0
+    assert rms < 3.0
+
+
+def test_settings_and_inputs_are_checked_by_name(model_path, tmp_path):
+    with pytest.raises(PolicyError, match="horizon"):
+        Corrected.from_model(model_path, horizon=3)
+    with pytest.raises(PolicyError, match="gain_per_s"):
+        Feedback.from_model(model_path, gain_per_s=-1.0)
+    pol = Baseline.from_model(model_path)
+    with pytest.raises(PolicyError, match="reset"):
+        pol.act(0.0, [0, 0])
+    with pytest.raises(PolicyError, match="t_s must increase"):
+        pol.reset(np.array([[0, 0, 0], [0, 1, 1.0]]))
+    with pytest.raises(PolicyError, match="row 2"):
+        pol.reset("line", obstacles=[(0, 0, 1), (0, 0, -1)])
+    csv = tmp_path / "ref.csv"
+    csv.write_text("t_s,x_um,y_um\n0,0,0\n1,10,0\n2,10,10\n")
+    pol.reset(str(csv))
+    assert pol.act(5.0, [1.0, 2.0])[2] > 0 and pol.act(5.5, [1.0, 2.0])[2] > 0
+    assert pol.act(7.5, [1.0, 2.0])[2] == 0.0 and pol.done  # past the end: coils off
+    if HAVE_CORE:
+        with pytest.raises(PolicyError, match="df_max_hz"):
+            Mpc.from_model(model_path, df_max_hz=0.0)
+
+
+def test_policies_never_import_the_simulator(model_path):
+    code = textwrap.dedent(f"""
+        import sys
+        import numpy as np
+        from ubot.policies import POLICIES
+        for name, cls in POLICIES.items():
+            pol = cls.from_model({str(model_path)!r}).reset("figure8")
+            for k in range(5):
+                pol.act(k / 30, np.array([0.1 * k, 0.0]))
+        bad = sorted(m for m in sys.modules if m.startswith("ubot.sim"))
+        assert not bad, bad
+        print("ok")
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
