@@ -9,7 +9,10 @@
 4. ``trials`` baseline runs (eq. 7 headings) and ``trials`` corrected runs (eq. 14) on the
    mismatched rig, each trial with its own noise seed, from the same start.
 5. A report folder: figures, ``metrics.json``, the Table-I-style table, ``report.html``.
-6. With ``twin``: the same experiment through the whole chain (``ubot run experiment
+6. With ``planner="mpc"``: every controller of ``ubot.policies`` (eq. 7, eq. 14, feedback,
+   MPC) follows a figure-8 and an obstacle course on the same rig and model
+   (``planner.png``, ``metrics["planner"]``).
+7. With ``twin``: the same experiment through the whole chain (``ubot run experiment
    --twin``: the firmware in simavr, the coil plant, the synthetic microscope, the tracker,
    the C++ core), beside the simulation.
 
@@ -52,6 +55,7 @@ class DemoConfig(ExperimentSettings):
     figures: bool = True
     twin: bool = False  # also run the experiment through the whole chain (ubot run --twin)
     twin_trials: int = 3  # trials per controller in the twin (each is 10 s of emulated firmware)
+    planner: str = ""  # "mpc": also every controller of ubot.policies on a figure-8 and an obstacle course
 
 
 def _check(cfg: DemoConfig) -> None:
@@ -61,6 +65,8 @@ def _check(cfg: DemoConfig) -> None:
         raise ValueError("demo: trials >= 1, run_steps >= 2, learn_steps >= 10 and idle_steps >= 2 are needed")
     if cfg.twin and cfg.kappa:
         raise ValueError("demo --twin does not take --kappa (the loop solves eq. 14 without the uncertainty term)")
+    if cfg.planner not in ("", "mpc"):
+        raise ValueError(f"demo: planner must be 'mpc' or empty, got {cfg.planner!r}")
     if cfg.twin and cfg.twin_trials < 1:
         raise ValueError("demo: twin_trials >= 1 is needed")
 
@@ -160,6 +166,11 @@ def run(**kwargs) -> dict:
         "timings": timings,
         "build": report.build_info(),
     }
+    if cfg.planner:  # the policies on paths (ubot.policies; docs/planner.md)
+        from .experiment.tracking import planner_comparison
+
+        bar.set_postfix_str("planner")
+        metrics["planner"] = planner_comparison(env, model, rig, out if cfg.figures else None, seed=cfg.seed)
     if cfg.figures:
         metrics["figures"] = report.write_demo_report(out, cfg, metrics, model, p_des, v_des, results, logs0, learn_log,
                                                       rig=rig)

@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import sys
 
-from . import core, firmware, run, vision
+from . import bench, core, firmware, run, vision
 from .common import EXIT_INTERRUPTED, CommandFailed, OneLineParser, UsageError, known_usage_errors
 
 __all__ = ["build_parser", "main"]
 
-COMMAND_MODULES = (core, vision, firmware, run)
+COMMAND_MODULES = (core, vision, firmware, run, bench)
 
 
 def build_parser() -> OneLineParser:
@@ -36,7 +36,7 @@ def build_parser() -> OneLineParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    name = " ".join(["ubot", args.command] + [getattr(args, a) for a in ("firmware_command",) if getattr(args, a, None)])
+    name = " ".join(["ubot", args.command] + [getattr(args, a) for a in ("firmware_command", "bench_command") if getattr(args, a, None)])
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

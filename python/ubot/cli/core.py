@@ -25,9 +25,14 @@ def cmd_demo(args) -> int:
         out_dir=args.out, seed=args.seed, trials=args.trials, idle_steps=args.idle_steps,
         learn_steps=args.learn_steps, run_steps=args.run_steps, f_hz=args.f, reference=args.reference,
         rig_seed=args.rig_seed, kappa=args.kappa, free_f=args.free_f, progress=not args.quiet,
-        twin=args.twin, twin_trials=args.twin_trials,
+        twin=args.twin, twin_trials=args.twin_trials, planner=args.planner or "",
     )
     say(format_table(metrics))
+    if "planner" in metrics:
+        for ref, scores in metrics["planner"]["scores"].items():
+            say(f"planner, {ref}: " + ", ".join(
+                f"{ctl} rms {sc['rms_path_error_um']:.2f} um" + (f" ({sc['collisions']} collisions)" if ref == "course" else "")
+                for ctl, sc in scores.items()))
     if args.twin:
         if "error" in metrics["twin"]:
             raise CommandFailed(f"twin: {metrics['twin']['error']}")
@@ -220,6 +225,9 @@ def add_commands(sub) -> None:
                    help="also run the experiment through the whole chain: the firmware in simavr drives a simulated "
                         "rig filmed by a synthetic microscope, tracked, controlled by the C++ core (ubot run --twin)")
     d.add_argument("--twin-trials", type=int, default=3, help="trials per controller in the twin (default: %(default)s)")
+    d.add_argument("--planner", choices=["mpc"], default=None,
+                   help="also every controller (eq. 7, eq. 14, feedback, MPC) on a figure-8 and an obstacle course "
+                        "(planner.png; docs/planner.md)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=cmd_demo)
 

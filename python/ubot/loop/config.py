@@ -20,6 +20,7 @@ from ..sim.physics import RIG_KINDS
 MODES = ("experiment", "follow")
 F_LIMIT_HZ = 50.0  # the frequency limit ubot run sets in the firmware (SET_LIMITS f_max)
 METHODS = ("corrected", "baseline")
+PLANNERS = ("baseline", "corrected", "feedback", "mpc")  # the names of ubot.policies.POLICIES
 
 
 class ConfigError(ValueError):
@@ -60,6 +61,8 @@ class RunConfig(ExperimentSettings):
     method: str = "corrected"
     feedback_gain_per_s: float = 0.0  # 0: open loop (the paper); > 0: closed loop
     vary_f: bool = True  # closed loop: f sets the speed too (within 0.25..1.5 f_hz), to catch up or wait
+    planner: str = ""  # a policy of ubot.policies (baseline, corrected, feedback, mpc); empty: from method and gain
+    obstacles: str = ""  # follow: cells to avoid (mpc): a CSV x_um,y_um,radius_um (camera frame, µm)
     # -- digital twin
     twin: bool = False
     rig: str = "mismatched"
@@ -103,6 +106,8 @@ HELP = {
     "method": "follow: corrected (eq. 14) or baseline (eq. 7)",
     "feedback_gain_per_s": "follow: position feedback gain K, 1/s (0: open loop)",
     "vary_f": "follow, closed loop: f sets the speed too (0.25-1.5 × f_hz)",
+    "planner": "follow: baseline, corrected, feedback or mpc (ubot.policies; docs/planner.md); empty: method and gain",
+    "obstacles": "follow: cells to avoid (mpc): a CSV x_um,y_um,radius_um, camera frame µm",
     "twin": "digital twin: emulated firmware, simulated rig, synthetic microscope",
     "rig": "twin: mismatched or nominal rig",
     "rig_seed": "twin: a random off-model rig from this seed (-1: --rig)",
@@ -224,6 +229,21 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
             raise ConfigError(f"{where}: 'path' {e}") from None
     if cfg.mode == "follow" and cfg.model and not Path(cfg.model).is_file():
         bad("model", "is not a file")
+    if cfg.planner and cfg.planner not in PLANNERS:
+        bad("planner", f"must be one of {', '.join(PLANNERS)} (or empty)")
+    if cfg.planner == "mpc" and cfg.mode == "follow" and not cfg.model:
+        bad("planner", "mpc needs a trained model (--model)")
+    if cfg.obstacles == "detect":
+        bad("obstacles", "'detect' (cells found in the frame) is not built yet: give a CSV file with x_um,y_um,radius_um")
+    if cfg.obstacles:
+        if not Path(cfg.obstacles).is_file():
+            bad("obstacles", "must be an existing CSV file with x_um,y_um,radius_um")
+        from ..policies import load_obstacles
+
+        try:
+            load_obstacles(cfg.obstacles)
+        except ValueError as e:
+            raise ConfigError(f"{where}: 'obstacles' {e}") from None
 
 
 def to_json(cfg: RunConfig) -> str:

@@ -7,8 +7,9 @@ run with eq. 14's) → coils off.  The runs are open loop, as in the paper: the 
 come from the desired velocity alone; the heading is solved frame by frame by the C++
 core.  Trial phases carry ``trial`` (0, 1, …) and the desired velocity ``vx_des, vy_des``.
 
-``follow``: trace a reference path from where the bot is, open loop or with the outer
-position feedback ``v = v_ref + K (p_ref − p)`` on top of the learned feed-forward.
+``follow``: trace a reference path from where the bot is with a ``ubot.policies`` object:
+open loop (eq. 7, eq. 14), the outer position feedback ``v = v_ref + K (p_ref − p)`` on
+top of the learned feed-forward, or the MPC (``--planner mpc``, obstacles from a file).
 """
 from __future__ import annotations
 
@@ -16,17 +17,18 @@ import math
 
 import numpy as np
 
-from ..control import references
 from ..control.references import reference_headings
 from ..control.steering import Steering, nominal_model
 from ..io import runlog
 from ..learn.model import MismatchModel
 from ..learn.train import fit_from_log
+from ..policies import POLICIES, Feedback, Mpc, Policy, load_obstacles
 from ..sim.physics import RigParams, nominal_velocity
 from .config import RunConfig
 from .session import Session
 
 RETURN_GAIN_PER_S = 3.0
+FOLLOW_GAIN_PER_S = 15.0  # feedback's K when --planner feedback is given without a gain
 RETURN_F_MIN_HZ = 1.0
 
 
@@ -79,22 +81,36 @@ def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print) -> 
     return {"model": str(model_path), "returned_home": returns, "v_des_um_s": v_des}
 
 
+def follow_policy(cfg: RunConfig, model: MismatchModel | None = None) -> Policy:
+    """The ``ubot.policies`` object ``ubot run follow`` steers with: ``cfg.planner``, or (empty)
+    eq. 7 / eq. 14 open loop, or feedback when ``feedback_gain_per_s`` > 0 (the classic flags)."""
+    if model is None:
+        model = MismatchModel.load(cfg.model) if cfg.model else nominal_model(cfg.f_hz)
+    method = cfg.method if cfg.model else "baseline"
+    name = cfg.planner or ("feedback" if cfg.feedback_gain_per_s > 0 else method)
+    common = {"f_hz": cfg.f_hz, "path_size_um": cfg.path_size_um, "gamma_rad": cfg.gamma_rad,
+              "speed_um_s": model.a0_hat_um * cfg.f_hz}
+    if name == "feedback":
+        return Feedback(model, **common, gain_per_s=cfg.feedback_gain_per_s or FOLLOW_GAIN_PER_S, method=method,
+                        vary_f=cfg.vary_f)
+    if name == "mpc":
+        return Mpc(model, **common, dt_s=1.0 / cfg.fps, bot_radius_um=cfg.bot_diameter_um / 2)
+    return POLICIES[name](model, **common)
+
+
 def run_follow(s: Session, cfg: RunConfig) -> dict:
     """Follow ``cfg.path`` from the bot's position; returns the reference used."""
-    model = MismatchModel.load(cfg.model) if cfg.model else nominal_model(cfg.f_hz)
-    method = cfg.method if cfg.model else "baseline"
-    steer = Steering(model, cfg.f_hz, method, vary_f=cfg.vary_f and cfg.feedback_gain_per_s > 0)
-    speed = model.a0_hat_um * cfg.f_hz
-    ref = references.load(cfg.path, cfg.path_size_um, speed)
-    start, t0 = s.position_um.copy(), s.frame.t_s
+    policy = follow_policy(cfg)
+    policy.reset(cfg.path, load_obstacles(cfg.obstacles) if cfg.obstacles else ())
+    start = s.position_um.copy()
     while True:
-        t = s.frame.t_s - t0
-        if t > ref.duration_s:
+        a, _g, f = policy.act(s.frame.t_s, s.position_um)
+        if policy.done:
             break
-        p_ref = start + ref.position(t)
-        v = ref.velocity(t) + cfg.feedback_gain_per_s * (p_ref - s.position_um)
-        a, f = steer(v)
+        p_ref, v = policy.reference_at(policy.t_ref_s), policy.v_des_um_s
         s.act("follow", a, f, vx_des=v[0], vy_des=v[1], x_ref=p_ref[0], y_ref=p_ref[1])
-    p_end = start + ref.position(ref.duration_s)
+    p_end = start + policy.reference.position(policy.reference.duration_s)
     s.act("follow", 0.0, 0.0, x_ref=p_end[0], y_ref=p_end[1])
-    return {"reference": ref.name, "duration_s": ref.duration_s, "speed_um_s": speed, "method": method}
+    return {"reference": policy.reference.name, "duration_s": policy.reference.duration_s,
+            "speed_um_s": policy.speed_um_s, "method": cfg.method if cfg.model else "baseline", "planner": policy.name,
+            "obstacles": policy.obstacles_um.tolist()}

@@ -36,7 +36,8 @@ def load_obstacles(obstacles) -> np.ndarray:
         where = "obstacles"
     bad = np.flatnonzero(~np.isfinite(arr).all(1) | (arr[:, 2] < 0)) if len(arr) else []
     if len(bad):
-        raise PolicyError(f"{where}: row {bad[0] + 1}: an obstacle needs finite x_um, y_um and radius_um >= 0")
+        at = f"line {bad[0] + 2}" if where != "obstacles" else f"row {bad[0] + 1}"  # a file's line: after its header
+        raise PolicyError(f"{where}: {at}: an obstacle needs finite x_um, y_um and radius_um >= 0")
     return arr
 
 
@@ -93,6 +94,8 @@ class Policy:
         self.obstacles_um = np.zeros((0, 3))
         self._start = self._t0 = None
         self.done = False
+        self.t_ref_s = 0.0
+        self.v_des_um_s = np.zeros(2)
 
     @classmethod
     def from_model(cls, model_path, **settings) -> "Policy":
@@ -130,9 +133,12 @@ class Policy:
             if self._start is None:
                 self._start = p.copy()
         t = float(t_s) - self._t0
+        self.t_ref_s = t
         if t > self.reference.duration_s:
             self.done = True
+            self.v_des_um_s = np.zeros(2)
             return 0.0, self.settings.gamma_rad, 0.0
+        self.v_des_um_s = self.reference.velocity(t)  # the velocity asked for (feedback adds its correction)
         a, f = self._command(t, p)
         return float(a), self.settings.gamma_rad, float(f)
 

@@ -37,10 +37,12 @@ class Corrected(Baseline):
 class FeedbackSettings(PolicySettings):
     gain_per_s: float = 8.0  # K: position error to velocity (1/s)
     method: str = "corrected"  # the feed-forward inverse: corrected (eq. 14) or baseline (eq. 7)
+    vary_f: bool = True  # f sets the speed too (0.25-1.5 f_hz), to catch up or wait
 
 
 class Feedback(Policy):
-    """Closed loop on the learned feed-forward: ``v = v_ref + K (p_ref − p)``, f free in 0.25–1.5 f_hz."""
+    """Closed loop on the learned feed-forward: ``v = v_ref + K (p_ref − p)``, f free in 0.25–1.5 f_hz
+    (``vary_f``)."""
 
     Settings = FeedbackSettings
     name = "feedback"
@@ -52,8 +54,9 @@ class Feedback(Policy):
             raise PolicyError(f"Feedback: gain_per_s must be >= 0, got {s.gain_per_s!r}")
         if s.method not in ("corrected", "baseline"):
             raise PolicyError(f"Feedback: method must be corrected or baseline, got {s.method!r}")
-        self._steer = Steering(model, s.f_hz, s.method, vary_f=True)
+        self._steer = Steering(model, s.f_hz, s.method, vary_f=s.vary_f)
 
     def _command(self, t_s, p_um):
         v = self.reference.velocity(t_s) + self.settings.gain_per_s * (self.reference_at(t_s) - p_um)
+        self.v_des_um_s = v
         return self._steer(v)

@@ -35,8 +35,8 @@ class MpcSettings(PolicySettings):
     position_sigma_um: float = 0.1   # tracking noise std
     diffusion_um2_s: float = 0.02    # Brownian D (the margin grows with it along the horizon)
     iterations: int = 3           # Levenberg–Marquardt iterations per frame
-    observer_position_gain: float = 0.4  # weight of the measured position against the prediction
-    observer_bias_gain: float = 0.05     # how fast the velocity bias follows the prediction error
+    observer_position_gain: float = 0.3  # weight of the measured position against the prediction
+    observer_bias_gain: float = 0.03     # how fast the velocity bias follows the prediction error
     bias_bins: int = 24           # the bias is a periodic table over the heading (1: one constant bias)
     table: bool = True            # model mean as an exact-derivative Hermite table (fast)
 

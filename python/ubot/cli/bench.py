@@ -1,0 +1,47 @@
+"""Commands that measure: ``bench tracking`` (the controllers over many sampled rigs)."""
+from __future__ import annotations
+
+from .common import UsageError
+
+
+def cmd_bench_tracking(args) -> int:
+    from ..experiment import tracking
+
+    if args.rigs < 1:
+        raise UsageError(f"--rigs must be >= 1, got {args.rigs}")
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    kwargs = {"rigs": args.rigs, "seed": args.seed, "jobs": args.jobs, "feedback_gain_per_s": args.feedback_gain,
+              "learn_steps": args.learn_steps}
+    for key in ("references", "controllers", "bots"):
+        if getattr(args, key):
+            kwargs[key] = tuple(getattr(args, key).split(","))
+    if args.scales:
+        kwargs["scales"] = tuple(float(s) for s in args.scales.split(","))
+    tracking.run(out_dir=args.out, force=args.force, progress=not args.quiet, **kwargs)
+    return 0
+
+
+def add_commands(sub) -> None:
+    from ..experiment.tracking import BOTS, CONTROLLERS, REFERENCES
+
+    b = sub.add_parser("bench", help="benchmarks: bench tracking", description="Benchmarks that print numbers.")
+    bs = b.add_subparsers(dest="bench_command", metavar="BENCH", required=True)
+    t = bs.add_parser("tracking", help="controllers over sampled rigs, references and Brownian motion",
+                      description="Sampled rigs (scales 1 and 2) x references (circle, figure8, square, an obstacle "
+                                  "course) x controllers (eq. 7, eq. 14, feedback, MPC) after one learning phase per "
+                                  "rig, Brownian motion of a 24 um and a 2 um bot; Table-I metrics, rms path error, "
+                                  "collisions, minimum clearance; printed and written as JSON.")
+    t.add_argument("--rigs", type=int, default=2, help="rigs per scale (default: %(default)s)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the rigs and the noise (default: %(default)s)")
+    t.add_argument("-o", "--out", default=None, help="folder for tracking.json (default: print only)")
+    t.add_argument("--force", action="store_true", help="replace an existing tracking.json")
+    t.add_argument("--jobs", type=int, default=2, help="parallel rigs (joblib; default: %(default)s)")
+    t.add_argument("--feedback-gain", type=float, default=15.0, help="feedback's K, 1/s (default: %(default)s)")
+    t.add_argument("--learn-steps", type=int, default=1800, help="learning frames per rig (default: %(default)s)")
+    t.add_argument("--references", default="", help=f"comma list of {', '.join(REFERENCES)} (default: all)")
+    t.add_argument("--controllers", default="", help=f"comma list of {', '.join(CONTROLLERS)} (default: all)")
+    t.add_argument("--bots", default="", help=f"comma list of {', '.join(BOTS)} (default: all)")
+    t.add_argument("--scales", default="", help="comma list of RigParams.sample scales (default: 1,2)")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=cmd_bench_tracking)

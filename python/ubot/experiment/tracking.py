@@ -1,0 +1,308 @@
+"""The tracking benchmark (``ubot bench tracking``): sampled rigs × references × controllers.
+
+Grid: ``RigParams.sample`` rigs at scales 1 and 2, with the default 24 µm bot's Brownian
+motion and with a 2 µm bot's (D ≈ 0.2 µm²/s: the same rig, the diffusion of the smaller
+sphere) × the references ``circle``, ``figure8``, ``square`` and ``course`` (the square
+with cells on and near it) × the controllers of ``ubot.policies`` — eq. 7, eq. 14 (open
+loop), feedback, MPC — each after the same learning phase on its rig.  Beside them the
+ceiling where it applies: ``oracle``, the true plant's best command for each reference
+velocity (``ubot.sim.oracle.best_commands``, open loop at the fixed f like eq. 14), and
+``oracle_fb``, the feedback loop steering with the true plant's best command (f free in
+the same range as feedback's): what feedback would reach with a perfect model.
+
+Per cell: Table-I metrics, rms path error (true positions against the reference),
+collisions (entries into a cell's radius plus the bot's) and the minimum clearance (µm).
+
+Every (rig, Brownian) task is independent: ``run`` maps them with joblib on one machine.
+On a cluster the same ``_task`` maps with Ray (``ray.remote(_task)``) or Dask
+(``client.map(_task, tasks)``); only ``run``'s map changes.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..io.files import atomic_write_text, check_outputs
+from ..learn.train import fit_from_log
+from ..policies import POLICIES
+from ..sim.env import RollingUbotEnv
+from ..policies import Feedback
+from ..sim.oracle import best_commands
+from ..sim.physics import RigParams, true_velocity
+from .metrics import trial_errors
+from .schedules import simulate_learning
+
+REFERENCES = ("circle", "figure8", "square", "course")
+CONTROLLERS = ("baseline", "corrected", "feedback", "mpc")
+SCALES = (1.0, 2.0)
+BOTS = {"24um": 1.0, "2um": 12.0}  # Brownian D multiplier: Stokes–Einstein D ∝ 1/radius
+PATH_SIZE_UM = 100.0
+# The obstacle course: the square (side 100 µm, from the origin) with cells (x, y, r µm)
+# on it and beside it (closer than a cell's radius plus the bot's).
+COURSE_CELLS_UM = ((50.0, 0.0, 5.0), (108.0, 50.0, 5.0), (50.0, 100.0, 4.0), (-9.0, 60.0, 5.0), (50.0, 50.0, 6.0))
+
+
+@dataclasses.dataclass
+class TrackingSettings:
+    rigs: int = 2                 # rigs per scale
+    seed: int = 0
+    scales: tuple = SCALES
+    bots: tuple = tuple(BOTS)
+    references: tuple = REFERENCES
+    controllers: tuple = CONTROLLERS
+    feedback_gain_per_s: float = 15.0  # the best of 4, 8, 15, 25, 30 on a scale-1 rig (docs/planner.md)
+    learn_steps: int = 1800
+    jobs: int = 2
+    mpc: dict = dataclasses.field(default_factory=dict)  # extra Mpc settings
+
+
+class OracleFeedback(Feedback):
+    """Feedback whose inverse is the true plant's (``best_commands`` on a grid cached per rig)."""
+
+    name = "oracle_fb"
+
+    def __init__(self, model, rig: RigParams, **settings):
+        super().__init__(model, **settings)
+        lo, hi = self._steer.f_range
+        a, f = np.meshgrid(-np.pi + 2 * np.pi * np.arange(2048) / 2048, np.linspace(lo, hi, 48))
+        self._grid = np.column_stack([a.ravel(), f.ravel()])
+        self._v = true_velocity(a.ravel(), self.settings.gamma_rad, f.ravel(), rig)
+
+    def _command(self, t_s, p_um):
+        v = self.reference.velocity(t_s) + self.settings.gain_per_s * (self.reference_at(t_s) - p_um)
+        return self._grid[int(np.argmin(((self._v - v) ** 2).sum(1)))]
+
+
+def _rig(seed: int, scale: float, bot: str) -> RigParams:
+    rig = RigParams.sample(np.random.default_rng(seed), scale)
+    return dataclasses.replace(rig, viscosity_pa_s=rig.viscosity_pa_s / BOTS[bot])
+
+
+def _obstacles(reference: str) -> np.ndarray:
+    return np.array(COURSE_CELLS_UM) if reference == "course" else np.zeros((0, 3))
+
+
+def _episode(env, policy, reference: str, obstacles, seed: int, oracle=None):
+    """Run one reference; returns true positions (n+1, 2), reference (n+1, 2), its velocity (n, 2), dt."""
+    obs, info = env.reset(seed=seed)
+    policy.reset("square" if reference == "course" else reference, obstacles)
+    dt = env.unwrapped.dt_s
+    p, r, v = [info["position_um"]], [], []
+    k = 0
+    while True:
+        t = k * dt
+        a, g, f = policy.act(t, obs[:2])
+        if policy.done:
+            break
+        r.append(policy.reference_at(t))
+        v.append(policy.reference.velocity(t))
+        if oracle is not None:
+            a, f = oracle[0][k], oracle[1][k]
+        obs, _r, _te, _tr, info = env.step([a, g, f])
+        p.append(info["position_um"])
+        k += 1
+    r.append(policy.reference_at(k * dt))
+    return np.array(p), np.array(r), np.array(v), dt
+
+
+def _score(p, r, v, dt, obstacles, bot_radius_um) -> dict:
+    m = trial_errors(p, r, v, dt)
+    out = {k: m[k] for k in ("final_position_error_um", "median_vx_error_um_s", "median_vy_error_um_s")}
+    out["rms_path_error_um"] = float(np.sqrt(np.mean(np.sum((p - r) ** 2, axis=1))))
+    if len(obstacles):
+        d = np.linalg.norm(p[:, None, :] - obstacles[None, :, :2], axis=2) - obstacles[None, :, 2] - bot_radius_um
+        inside = d < 0
+        out["collisions"] = int(np.sum(inside[1:] & ~inside[:-1]) + np.sum(inside[0]))
+        out["min_clearance_um"] = float(d.min())
+    else:
+        out["collisions"], out["min_clearance_um"] = 0, None
+    return out
+
+
+def _task(task: dict) -> list:
+    """One rig (and Brownian motion): learn once, then every reference × controller."""
+    s = task["settings"]
+    rig = _rig(task["rig_seed"], task["scale"], task["bot"])
+    env = RollingUbotEnv(rig=rig)
+    log = simulate_learning(env, learn_steps=s["learn_steps"], seed=task["rig_seed"])
+    model = fit_from_log(log, random_state=0)
+    rows = []
+    settings = {"path_size_um": PATH_SIZE_UM}
+    for ref in s["references"]:
+        obstacles = _obstacles(ref)
+        for ctl in list(s["controllers"]) + ["oracle", "oracle_fb"]:
+            extra = {}
+            if ctl == "feedback":
+                extra = {"gain_per_s": s["feedback_gain_per_s"]}
+            elif ctl == "mpc":
+                extra = {"bot_radius_um": rig.radius_um, "diffusion_um2_s": rig.diffusion_um2_s,
+                         "position_sigma_um": rig.tracking_noise_um, **s["mpc"]}
+            oracle = None
+            if ctl == "oracle_fb":
+                if "feedback" not in s["controllers"]:
+                    continue
+                policy = OracleFeedback(model, rig, **settings, gain_per_s=s["feedback_gain_per_s"])
+            elif ctl == "oracle":
+                if ref == "course" or "corrected" not in s["controllers"]:
+                    continue
+                pol = POLICIES["corrected"](model, **settings).reset(ref)
+                p, r, v, dt = _episode(env, pol, ref, obstacles, seed=task["run_seed"])
+                oracle = best_commands(v, rig, model.gamma_rad, pol.settings.f_hz)[:2]
+                policy = POLICIES["corrected"](model, **settings)
+            else:
+                policy = POLICIES[ctl](model, **settings, **extra)
+            t0 = time.perf_counter()
+            p, r, v, dt = _episode(env, policy, ref, obstacles, seed=task["run_seed"], oracle=oracle)
+            wall = time.perf_counter() - t0
+            row = {"scale": task["scale"], "bot": task["bot"], "rig_seed": task["rig_seed"], "reference": ref,
+                   "controller": ctl, **_score(p, r, v, dt, obstacles, rig.radius_um),
+                   "frames": len(v), "ms_per_frame": 1e3 * wall / max(len(v), 1)}
+            if ctl in ("feedback", "oracle_fb"):
+                row["gain_per_s"] = s["feedback_gain_per_s"]
+            rows.append(row)
+    return rows
+
+
+def summarise(rows: list) -> list:
+    """Means over rigs per (bot, scale, reference, controller)."""
+    keys = sorted({(r["bot"], r["scale"], r["reference"], r["controller"]) for r in rows},
+                  key=lambda k: (list(BOTS).index(k[0]), k[1], REFERENCES.index(k[2]),
+                                 (CONTROLLERS + ("oracle", "oracle_fb")).index(k[3])))
+    out = []
+    for bot, scale, ref, ctl in keys:
+        sel = [r for r in rows if (r["bot"], r["scale"], r["reference"], r["controller"]) == (bot, scale, ref, ctl)]
+        clear = [r["min_clearance_um"] for r in sel if r["min_clearance_um"] is not None]
+        out.append({"bot": bot, "scale": scale, "reference": ref, "controller": ctl, "rigs": len(sel),
+                    **{k: float(np.mean([r[k] for r in sel])) for k in
+                       ("rms_path_error_um", "final_position_error_um", "median_vx_error_um_s", "median_vy_error_um_s")},
+                    "collisions": int(sum(r["collisions"] for r in sel)),
+                    "min_clearance_um": float(min(clear)) if clear else None})
+    return out
+
+
+def format_table(summary: list) -> str:
+    head = (f"{'bot':>5} {'scale':>5} {'reference':<9} {'controller':<10} {'rms µm':>8} {'final µm':>9} "
+            f"{'|vx| µm/s':>9} {'|vy| µm/s':>9} {'coll':>4} {'clear µm':>8}")
+    lines = [head, "-" * len(head)]
+    for s in summary:
+        clear = "" if s["min_clearance_um"] is None else f"{s['min_clearance_um']:8.2f}"
+        lines.append(f"{s['bot']:>5} {s['scale']:5.1f} {s['reference']:<9} {s['controller']:<10} "
+                     f"{s['rms_path_error_um']:8.3f} {s['final_position_error_um']:9.3f} {s['median_vx_error_um_s']:9.3f} "
+                     f"{s['median_vy_error_um_s']:9.3f} {s['collisions']:4d} {clear:>8}")
+    return "\n".join(lines)
+
+
+def ratios(summary: list) -> list:
+    """MPC's rms against feedback's and eq. 14's per (bot, scale, reference) (no course)."""
+    idx = {(s["bot"], s["scale"], s["reference"], s["controller"]): s["rms_path_error_um"] for s in summary}
+    out = []
+    for (bot, scale, ref, ctl), rms in idx.items():
+        if ctl != "mpc" or ref == "course":
+            continue
+        fb, cor = idx.get((bot, scale, ref, "feedback")), idx.get((bot, scale, ref, "corrected"))
+        ofb = idx.get((bot, scale, ref, "oracle_fb"))
+        out.append({"bot": bot, "scale": scale, "reference": ref,
+                    "mpc_over_feedback": rms / fb if fb else None, "mpc_over_corrected": rms / cor if cor else None,
+                    "mpc_over_oracle_feedback": rms / ofb if ofb else None})
+    return out
+
+
+def run(out_dir=None, force: bool = False, progress: bool = True, say=print, **kwargs) -> dict:
+    """Run the benchmark; returns {"settings", "rows", "summary", "ratios"} (and writes
+    ``tracking.json`` in ``out_dir`` if given)."""
+    s = TrackingSettings(**kwargs)
+    if s.rigs < 1:
+        raise ValueError(f"rigs must be >= 1, got {s.rigs}")
+    for name, allowed, given in (("reference", REFERENCES, s.references), ("controller", CONTROLLERS, s.controllers),
+                                 ("bot", tuple(BOTS), s.bots)):
+        bad = [g for g in given if g not in allowed]
+        if bad:
+            raise ValueError(f"unknown {name} {bad[0]!r}: choose from {', '.join(allowed)}")
+    out_path = Path(out_dir) / "tracking.json" if out_dir else None
+    if out_path is not None:
+        check_outputs([out_path], force)
+    sd = dataclasses.asdict(s)
+    tasks = [{"settings": sd, "scale": float(sc), "bot": bot, "rig_seed": s.seed * 1000 + i + int(100 * sc),
+              "run_seed": s.seed * 1000 + 7 + i}
+             for sc in s.scales for i in range(s.rigs) for bot in s.bots]
+    from joblib import Parallel, delayed
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    rows = []
+    bar = tqdm(total=len(tasks), desc="ubot bench tracking", unit="rig", disable=None if progress else True)
+    for part in Parallel(n_jobs=s.jobs, return_as="generator_unordered")(delayed(_task)(t) for t in tasks):
+        rows.extend(part)
+        bar.update()
+    bar.close()
+    summary = summarise(rows)
+    result = {"settings": sd, "rows": rows, "summary": summary, "ratios": ratios(summary),
+              "wall_s": time.perf_counter() - t0}
+    say(format_table(summary))
+    for q in result["ratios"]:
+        say(f"{q['bot']:>5} scale {q['scale']:.0f} {q['reference']:<8} " + "  ".join(
+            f"MPC/{k} {q[key]:.3f}" for k, key in (("feedback", "mpc_over_feedback"), ("eq.14", "mpc_over_corrected"),
+                                                  ("oracle feedback", "mpc_over_oracle_feedback")) if q[key] is not None))
+    if out_path is not None:
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out_path, json.dumps(result, indent=2, default=float) + "\n", overwrite=force)
+        say(f"wrote {out_path}")
+    return result
+
+
+def planner_comparison(env, model, rig: RigParams, out_dir=None, references=("figure8", "course"),
+                       feedback_gain_per_s: float = 15.0, seed: int = 0) -> dict:
+    """Every controller on ``references`` of one rig (``ubot demo --planner mpc``): scores
+    per reference and controller, and (with ``out_dir``) ``planner.png``: the path, the
+    obstacles and each controller's trajectory."""
+    settings = {"path_size_um": PATH_SIZE_UM}
+    mpc = {"bot_radius_um": rig.radius_um, "diffusion_um2_s": rig.diffusion_um2_s,
+           "position_sigma_um": rig.tracking_noise_um}
+    out, tracks = {}, {}
+    for ref in references:
+        obstacles = _obstacles(ref)
+        out[ref], tracks[ref] = {}, {}
+        for ctl in CONTROLLERS:
+            extra = {"gain_per_s": feedback_gain_per_s} if ctl == "feedback" else mpc if ctl == "mpc" else {}
+            pol = POLICIES[ctl](model, **settings, **extra)
+            p, r, v, dt = _episode(env, pol, ref, obstacles, seed=seed)
+            out[ref][ctl] = _score(p, r, v, dt, obstacles, rig.radius_um)
+            tracks[ref][ctl] = p
+        tracks[ref]["reference"] = r
+    result = {"scores": out, "feedback_gain_per_s": feedback_gain_per_s}
+    if out_dir is not None:
+        result["figure"] = _planner_figure(Path(out_dir) / "planner.png", tracks, rig.radius_um)
+    return result
+
+
+def _planner_figure(path: Path, tracks: dict, bot_radius_um: float) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .figures import save
+
+    fig, axes = plt.subplots(1, len(tracks), figsize=(6 * len(tracks), 5.5))
+    axes = np.atleast_1d(axes)
+    colors = {"baseline": "tab:gray", "corrected": "tab:orange", "feedback": "tab:blue", "mpc": "tab:green"}
+    for ax, (ref, tr) in zip(axes, tracks.items()):
+        ax.plot(*tr["reference"].T, "k--", lw=1, label="reference")
+        for x, y, r in _obstacles(ref):
+            ax.add_patch(plt.Circle((x, y), r, color="tab:red", alpha=0.5))
+            ax.add_patch(plt.Circle((x, y), r + bot_radius_um, color="tab:red", fill=False, ls=":", lw=0.8))
+        for ctl, c in colors.items():
+            if ctl in tr:
+                ax.plot(*tr[ctl].T, color=c, lw=1.2, label=ctl)
+        ax.set_title(f"{ref}" + (" (cells; dotted: cell radius + bot radius)" if ref == "course" else ""))
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (µm)")
+        ax.set_ylabel("y (µm)")
+    axes[0].legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    return save(fig, path)

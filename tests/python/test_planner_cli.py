@@ -1,0 +1,86 @@
+"""The planner from the user's side: ``ubot bench tracking``, ``ubot demo --planner mpc``,
+``ubot run follow --planner/--obstacles`` settings, on ubot's simulator."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ubot import HAVE_CORE
+from ubot.experiment import tracking
+from ubot.loop.config import ConfigError, resolve
+from ubot.loop.programs import follow_policy
+from ubot.policies import Corrected, Feedback, Mpc
+
+pytestmark = pytest.mark.skipif(not HAVE_CORE, reason="the MPC needs the C++ core")
+
+
+def _ubot(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "ubot.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_bench_tracking_writes_json_and_refuses_to_overwrite(tmp_path):
+    args = ["bench", "tracking", "--rigs", "1", "--scales", "1", "--bots", "24um", "--references", "circle,course",
+            "--controllers", "corrected,feedback,mpc", "--learn-steps", "600", "--jobs", "1", "--quiet", "-o", tmp_path]
+    r = _ubot(*args)
+    assert r.returncode == 0, r.stderr
+    res = json.loads((tmp_path / "tracking.json").read_text())
+    cells = {(s["reference"], s["controller"]): s for s in res["summary"]}
+    assert set(cells) == {("circle", c) for c in ("corrected", "feedback", "mpc", "oracle", "oracle_fb")} | {
+        ("course", c) for c in ("corrected", "feedback", "mpc", "oracle_fb")}
+    for key in ("rms_path_error_um", "final_position_error_um", "median_vx_error_um_s", "median_vy_error_um_s"):
+        assert np.isfinite(cells[("circle", "mpc")][key])
+    # closed loop beats open loop; on the course the MPC keeps clear of every cell and feedback does not
+    assert cells[("circle", "mpc")]["rms_path_error_um"] < 0.2 * cells[("circle", "corrected")]["rms_path_error_um"]
+    assert cells[("course", "mpc")]["collisions"] == 0 and cells[("course", "mpc")]["min_clearance_um"] > 0
+    assert cells[("course", "feedback")]["collisions"] > 0
+    assert "MPC/feedback" in r.stdout and "course" in r.stdout
+    again = _ubot(*args)
+    assert again.returncode == 2 and "exists already" in again.stderr and again.stderr.count("\n") == 1
+    bad = _ubot("bench", "tracking", "--references", "spiral", "--quiet")
+    assert bad.returncode == 2 and "unknown reference 'spiral'" in bad.stderr
+
+
+def test_score_counts_collisions_and_clearance():
+    cells = np.array([[10.0, 0.0, 2.0]])
+    p = np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0], [15.0, 0.0], [10.0, 0.5], [30.0, 0.0]])
+    r = p.copy()
+    v = np.zeros((len(p) - 1, 2))
+    s = tracking._score(p, r, v, 1.0, cells, 3.0)
+    assert s["collisions"] == 2 and s["min_clearance_um"] == pytest.approx(-5.0) and s["rms_path_error_um"] == 0
+
+
+def test_run_follow_settings_pick_the_policy(model_file, tmp_path):
+    base = {"mode": "follow", "twin": True, "model": str(model_file)}
+    assert isinstance(follow_policy(resolve(overrides=base)), Corrected)
+    fb = follow_policy(resolve(overrides={**base, "feedback_gain_per_s": 4.0}))
+    assert isinstance(fb, Feedback) and fb.settings.gain_per_s == 4.0
+    mpc = follow_policy(resolve(overrides={**base, "planner": "mpc", "fps": 20.0, "bot_diameter_um": 10.0}))
+    assert isinstance(mpc, Mpc) and mpc.horizon == 20 and mpc.settings.bot_radius_um == 5.0
+    cells = tmp_path / "cells.csv"
+    cells.write_text("x_um,y_um,radius_um\n10,20,4\n")
+    resolve(overrides={**base, "planner": "mpc", "obstacles": str(cells)})
+    for over, msg in (({"planner": "spline"}, "'planner' must be one of"),
+                      ({"planner": "mpc", "model": ""}, "mpc needs a trained model"),
+                      ({"obstacles": str(tmp_path / "none.csv")}, "'obstacles' must be an existing CSV"),
+                      ({"obstacles": "detect"}, "not built yet")):
+        with pytest.raises(ConfigError, match=msg):
+            resolve(overrides={**base, **over})
+    cells.write_text("x_um,y_um,radius_um\n10,20,-4\n")
+    with pytest.raises(ConfigError, match="line 2"):
+        resolve(overrides={**base, "obstacles": str(cells)})
+
+
+@pytest.mark.slow
+def test_demo_planner_mpc_draws_every_controller(tmp_path):
+    r = _ubot("demo", "--planner", "mpc", "--trials", "2", "--learn-steps", "900", "--quiet", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    scores = m["planner"]["scores"]
+    assert set(scores) == {"figure8", "course"} and set(scores["course"]) == {"baseline", "corrected", "feedback", "mpc"}
+    assert scores["course"]["mpc"]["collisions"] == 0
+    assert scores["figure8"]["mpc"]["rms_path_error_um"] < scores["figure8"]["corrected"]["rms_path_error_um"]
+    assert (tmp_path / "planner.png").stat().st_size > 10_000
+    assert "planner, course:" in r.stdout
