@@ -235,3 +235,34 @@ def test_demo_twin_reports_both_side_by_side(fw_build, tmp_path):
     assert tw["coils_off"]["by"] == "host" and (out / "twin" / "run_log.csv").exists()
     assert (out / "twin_trajectories.png").stat().st_size > 10_000
     assert "Digital twin: the same experiment" in (out / "report.html").read_text()
+
+
+def test_follow_with_the_mpc_around_a_cell(experiment, tmp_path):
+    # The figure-8 through the whole chain with the MPC, a cell beside the path: the run
+    # keeps clear of it, beats open loop, and the loop stays within its frame budget.
+    model = experiment[0] / "model.json"
+    cells = tmp_path / "cells.csv"
+    cells.write_text("x_um,y_um,radius_um\n")  # filled in below, once the start is known
+    rms = {}
+    for planner in ("corrected", "mpc"):
+        out = tmp_path / f"follow-{planner}"
+        args = ["run", "follow", "--twin", "--path", "figure8", "--path-size-um", "60", "--model", model,
+                "--planner", planner, "--quiet", "--out", out]
+        if planner == "mpc":
+            log0 = runlog.read(tmp_path / "follow-corrected" / "run_log.csv")
+            m = log0.phase_mask("follow")
+            # a cell on the reference's quarter point (a lemniscate 60 µm wide from the start)
+            x0, y0 = log0.extra["x_ref"][m][0], log0.extra["y_ref"][m][0]
+            cells.write_text(f"x_um,y_um,radius_um\n{x0 + 30.0:.3f},{y0:.3f},4\n")
+            args += ["--obstacles", cells]
+        r = _ubot(*args)
+        assert r.returncode == 0, r.stderr
+        rep = json.loads((out / "report.json").read_text())
+        assert rep["follow"]["planner"] == planner
+        rms[planner] = rep["follow_metrics"]["rms_error_um"]
+    assert rms["mpc"] < 0.5 * rms["corrected"], rms
+    assert rep["latency"]["p99_ms"] < rep["latency"]["frame_budget_ms"]
+    log = runlog.read(tmp_path / "follow-mpc" / "run_log.csv")
+    x, y, r_cell = (float(v) for v in cells.read_text().splitlines()[1].split(","))
+    d = np.hypot(log.extra["x_true"] - x, log.extra["y_true"] - y) - r_cell - 12.0
+    assert d.min() > 0
