@@ -6,7 +6,8 @@ sphere) × the references ``circle``, ``figure8``, ``square`` and ``course`` (th
 with cells on and near it) × the controllers of ``ubot.policies`` — eq. 7, eq. 14 (open
 loop), feedback, MPC — each after the same learning phase on its rig.  Beside them the
 ceiling where it applies: ``oracle``, the true plant's best command for each reference
-velocity (``ubot.sim.oracle.best_commands``, open loop at the fixed f like eq. 14), and
+velocity (``ubot.sim.oracle.best_commands``, open loop over the learned f range as eq. 14
+is solved for (α, f) on a model with f as input), and
 ``oracle_fb``, the feedback loop steering with the true plant's best command (f free in
 the same range as feedback's): what feedback would reach with a perfect model.
 
@@ -42,6 +43,7 @@ CONTROLLERS = ("baseline", "corrected", "feedback", "mpc")
 SCALES = (1.0, 2.0)
 BOTS = {"24um": 1.0, "2um": 12.0}  # Brownian D multiplier: Stokes–Einstein D ∝ 1/radius
 PATH_SIZE_UM = 100.0
+F_HZ = 10.0  # the field frequency the references are traced at (speed â0·F_HZ)
 # The obstacle course: the square (side 100 µm, from the origin) with cells (x, y, r µm)
 # on it and beside it (closer than a cell's radius plus the bot's).
 COURSE_CELLS_UM = ((50.0, 0.0, 5.0), (108.0, 50.0, 5.0), (50.0, 100.0, 4.0), (-9.0, 60.0, 5.0), (50.0, 50.0, 6.0))
@@ -57,6 +59,9 @@ class TrackingSettings:
     controllers: tuple = CONTROLLERS
     feedback_gain_per_s: float = 15.0  # the best of 4, 8, 15, 25, 30 on a scale-1 rig (docs/planner.md)
     learn_steps: int = 1800
+    # the learning phase sweeps α at these f (the model takes f as input): with one f, a fixed-f
+    # model scaled by eq. 2 sends feedback and MPC past the step-out of rigs that have it near f
+    learn_f_hz: tuple = (5.0, 7.5, 10.0, 12.5)
     jobs: int = 2
     mpc: dict = dataclasses.field(default_factory=dict)  # extra Mpc settings
 
@@ -129,10 +134,12 @@ def _task(task: dict) -> list:
     s = task["settings"]
     rig = _rig(task["rig_seed"], task["scale"], task["bot"])
     env = RollingUbotEnv(rig=rig)
-    log = simulate_learning(env, learn_steps=s["learn_steps"], seed=task["rig_seed"])
+    f_values = tuple(s["learn_f_hz"]) if len(s["learn_f_hz"]) > 1 else None
+    log = simulate_learning(env, learn_steps=s["learn_steps"], f_hz=float(s["learn_f_hz"][0]), f_values_hz=f_values,
+                            seed=task["rig_seed"])
     model = fit_from_log(log, random_state=0)
     rows = []
-    settings = {"path_size_um": PATH_SIZE_UM}
+    settings = {"path_size_um": PATH_SIZE_UM, "f_hz": F_HZ if model.f_is_input else model.f_fixed_hz}
     for ref in s["references"]:
         obstacles = _obstacles(ref)
         for ctl in list(s["controllers"]) + ["oracle", "oracle_fb"]:
@@ -152,7 +159,8 @@ def _task(task: dict) -> list:
                     continue
                 pol = POLICIES["corrected"](model, **settings).reset(ref)
                 p, r, v, dt = _episode(env, pol, ref, obstacles, seed=task["run_seed"])
-                oracle = best_commands(v, rig, model.gamma_rad, pol.settings.f_hz)[:2]
+                f_range = tuple(model.f_train_hz) if model.f_is_input else None  # as eq. 14 has it
+                oracle = best_commands(v, rig, model.gamma_rad, pol.settings.f_hz, f_range)[:2]
                 policy = POLICIES["corrected"](model, **settings)
             else:
                 policy = POLICIES[ctl](model, **settings, **extra)
@@ -260,7 +268,7 @@ def planner_comparison(env, model, rig: RigParams, out_dir=None, references=("fi
     """Every controller on ``references`` of one rig (``ubot demo --planner mpc``): scores
     per reference and controller, and (with ``out_dir``) ``planner.png``: the path, the
     obstacles and each controller's trajectory."""
-    settings = {"path_size_um": PATH_SIZE_UM}
+    settings = {"path_size_um": PATH_SIZE_UM, "f_hz": F_HZ if model.f_is_input else model.f_fixed_hz}
     mpc = {"bot_radius_um": rig.radius_um, "diffusion_um2_s": rig.diffusion_um2_s,
            "position_sigma_um": rig.tracking_noise_um}
     out, tracks = {}, {}
