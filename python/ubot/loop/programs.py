@@ -94,7 +94,10 @@ def follow_policy(cfg: RunConfig, model: MismatchModel | None = None) -> Policy:
         return Feedback(model, **common, gain_per_s=cfg.feedback_gain_per_s or FOLLOW_GAIN_PER_S, method=method,
                         vary_f=cfg.vary_f)
     if name == "mpc":
-        return Mpc(model, **common, dt_s=1.0 / cfg.fps, bot_radius_um=cfg.bot_diameter_um / 2)
+        # a model learned at one f knows nothing above it, and a rig may step out just there
+        # (the twin's mismatched rig does above ~10.5 Hz at some headings): f only slows down
+        f_max = {} if model.f_is_input else {"f_max_hz": cfg.f_hz}
+        return Mpc(model, **common, **f_max, dt_s=1.0 / cfg.fps, bot_radius_um=cfg.bot_diameter_um / 2)
     return POLICIES[name](model, **common)
 
 
