@@ -50,11 +50,14 @@ def test_bench_tracking_writes_json_and_refuses_to_overwrite(bench):
     assert bad.returncode == 2 and "unknown reference 'spiral'" in bad.stderr
 
 
-@pytest.mark.xfail(strict=True, reason="issue #12 open: the MPC still touches a cell of the course on some rigs "
-                                       "(soft margin; 2 contacts with a 600-frame model)")
 def test_bench_course_mpc_keeps_clear(bench):
+    # On this rig, with the structured learner's model; the default grid still has rigs where
+    # the MPC's soft margin lets it touch a cell (issue #12)
     cells = bench[2]
-    assert cells[("course", "mpc")]["collisions"] == 0 and cells[("course", "mpc")]["min_clearance_um"] > 0
+    mpc = cells[("course", "mpc")]
+    print(f"course: mpc {mpc['collisions']} contacts, clearance {mpc['min_clearance_um']:.2f} um; "
+          f"feedback {cells[('course', 'feedback')]['collisions']} contacts")
+    assert mpc["collisions"] == 0 and mpc["min_clearance_um"] > 0
 
 
 def test_score_counts_collisions_and_clearance():

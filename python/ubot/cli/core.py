@@ -65,7 +65,11 @@ def cmd_simulate(args) -> int:
         if not parts:
             raise UsageError("nothing to run (give --idle-steps, --learn-steps or --commands)")
         sched = schedules.concat(*parts)
-    log = schedules.rollout(env, sched, seed=args.seed, source=args.output)
+    bar = _progress_bar(len(sched["alpha"]), "ubot simulate", args.quiet)
+    try:
+        log = schedules.rollout(env, sched, seed=args.seed, source=args.output, bar=bar)
+    finally:
+        bar.close()
     runlog.write(args.output, log, overwrite=args.force)
     say(f"wrote {args.output}: {len(log)} rows, {log.t[-1]:.2f} s")
     return 0
@@ -297,6 +301,7 @@ def add_commands(sub) -> None:
     s.add_argument("--rig-seed", type=int, default=None, help="random mismatched rig from this seed")
     s.add_argument("--no-mismatch", action="store_true", help="the exact nominal model, no noise")
     s.add_argument("--force", action="store_true", help="replace the output file if it exists")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_simulate)
 
     t = sub.add_parser("train", help="train the mismatch model on a run log",

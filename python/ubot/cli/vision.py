@@ -39,8 +39,17 @@ def cmd_report_fit(a) -> int:
         folds = (int(a.folds),)
     else:
         raise UsageError(f"--folds must be 'all', 0, 1 or 2, got {a.folds!r}")
+    from tqdm import tqdm
+
     logs = load_logs(a.log, robot=a.robot, objective=a.objective, um_per_px=a.um_per_px)
-    say(format_report(report_fit(logs, folds=folds, span=a.span), span=a.span))
+    # one fit per robot and fold; a bar on terminals only (disable=None), none with --quiet
+    bar = tqdm(total=len(logs) * len(folds), desc="ubot report-fit", unit="fit", leave=False,
+               disable=True if a.quiet else None)
+    try:
+        reports = report_fit(logs, folds=folds, span=a.span, bar=bar)
+    finally:
+        bar.close()
+    say(format_report(reports, span=a.span))
     return 0
 
 
@@ -154,6 +163,7 @@ def add_commands(subparsers) -> None:
     g.add_argument("--um-per-px", type=positive_float, help="for a workbook: pixel scale, um per px")
     p.add_argument("--folds", default="all", help="'all' (default: the 3 offsets, pooled) or 0, 1, 2")
     p.add_argument("--span", type=int, default=1, help="velocity estimator span (odd, rows; default 1)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_report_fit)
 
     p = subparsers.add_parser(

@@ -111,13 +111,14 @@ def command_schedule(alpha_rad, f_hz, phase: str, gamma_rad: float = GAMMA_VERTI
 
 
 def rollout(env, schedule: dict, seed: int | None = None, t0_s: float = 0.0, reset: bool = True,
-            observed: bool = True, source: str = "<simulation>") -> runlog.RunLog:
+            observed: bool = True, source: str = "<simulation>", bar=None) -> runlog.RunLog:
     """Play ``schedule`` on ``env``; row k holds the position at the start of command k.
 
     ``observed=True`` logs the camera's (noisy) position, as a rig would; ``False`` the
     simulator's true position; with ``observed`` the true one is kept in the extra columns
     ``x_true, y_true`` (µm).  A last row at the end time holds the final position and
     the coils-off command (α = 0, f = 0) that a run ends with, in the last phase.
+    ``bar`` (a tqdm-like object) is advanced once per command.
     """
     if reset:
         obs, info = env.reset(seed=seed, options={"t_s": t0_s} if t0_s else None)
@@ -133,6 +134,8 @@ def rollout(env, schedule: dict, seed: int | None = None, t0_s: float = 0.0, res
         truth[k] = info["position_um"]
         obs, _r, _term, _trunc, info = env.step([schedule["alpha"][k], schedule["gamma"][k], schedule["f"][k]])
         obs = obs[:2]
+        if bar is not None:
+            bar.update()
     xy[n] = obs if observed else info["position_um"]
     truth[n] = info["position_um"]
     off = {"alpha": 0.0, "f": 0.0, "gamma": schedule["gamma"][-1]}

@@ -126,16 +126,20 @@ def _med(x) -> float:
     return float(np.median(x)) if len(x) else math.nan
 
 
-def report_fit(logs, folds=FOLDS, span: int = 1, **fit_kw) -> list:
+def report_fit(logs, folds=FOLDS, span: int = 1, bar=None, **fit_kw) -> list:
     """Held-out comparison for each ``(name, log)``; the folds' errors are pooled.
 
     Returns one dict per log: ``learned``, ``parametric`` (pooled median errors on
     commanded rows, µm/s), ``idle_learned``, ``idle_parametric``, ``n``, ``n_idle`` and
-    per-fold details.
+    per-fold details.  ``bar`` (a tqdm-like object) is advanced once per fit.
     """
     reports = []
     for name, log in logs:
-        per = [fit_heldout(log, fold=k, span=span, **fit_kw) for k in folds]
+        per = []
+        for k in folds:
+            per.append(fit_heldout(log, fold=k, span=span, **fit_kw))
+            if bar is not None:
+                bar.update()
         pooled = {(part, m): np.concatenate([p[part][m] for p in per])
                   for part in ("learn", "idle") for m in ("err_learned", "err_parametric")}
         reports.append({
