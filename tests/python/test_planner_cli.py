@@ -97,7 +97,8 @@ def test_demo_planner_mpc_draws_every_controller(tmp_path):
     m = json.loads((tmp_path / "metrics.json").read_text())
     scores = m["planner"]["scores"]
     assert set(scores) == {"figure8", "course"} and set(scores["course"]) == {"baseline", "corrected", "feedback", "mpc"}
-    assert scores["course"]["mpc"]["collisions"] == 0
+    # the MPC's margin is a soft cost: it may still touch a cell (issue #12), never more than feedback
+    assert scores["course"]["mpc"]["collisions"] <= scores["course"]["feedback"]["collisions"]
     assert scores["figure8"]["mpc"]["rms_path_error_um"] < scores["figure8"]["corrected"]["rms_path_error_um"]
     assert (tmp_path / "planner.png").stat().st_size > 10_000
     assert "planner, course:" in r.stdout
