@@ -149,7 +149,11 @@ def _check_f(f, where):
 def _warn_unreachable(model, vd, alpha, f, where: str) -> None:
     """One warning line when the model cannot reach some desired velocities: the answer
     is then the closest velocity it reaches (the desired one clipped to what it can do)."""
-    v = model.predict_velocity(alpha, f)
+    from ..control.headings import core_model
+
+    core = core_model(model)  # O(M) a row in C++; the Python path is ~10x slower on big batches
+    v = core.velocity(np.asarray(alpha, float), np.asarray(f, float)) if core is not None else \
+        model.predict_velocity(alpha, f)
     miss = np.linalg.norm(v - vd, axis=1)
     speed = np.linalg.norm(vd - model.drift_hat_um_s, axis=1)
     far = miss > REACH_TOLERANCE * np.maximum(speed, 1.0)

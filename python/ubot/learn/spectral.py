@@ -23,7 +23,14 @@ import functools
 import math
 
 import numpy as np
-from scipy.special import ive
+
+
+def ive(order, x):
+    """Exponentially scaled modified Bessel function (scipy's), imported when first needed:
+    loading or solving with a model never needs it, and scipy.special costs ~0.5 s to import."""
+    from scipy.special import ive as _ive
+
+    return _ive(order, x)
 
 TAIL_TOL = 1e-15
 ELL_MIN = 0.08  # rad on the unit circle (~5° of heading): below this a GP fits tracking noise
