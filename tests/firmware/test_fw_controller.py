@@ -33,7 +33,9 @@ def model(tmp_path_factory):
     env = RollingUbotEnv()
     log = experiment.rollout(env, experiment.concat(experiment.idle_schedule(30), experiment.learn_schedule(200, 10.0, 1)), seed=0)
     path = tmp_path_factory.mktemp("model") / "m.json"
-    learn.fit_from_log(log, hyperparameter_points=100).save(path)
+    # the paper's learner: a version-1 file, whose keys MODEL_KEYS below damage (version-2
+    # files are damaged by tests/python/test_fuzz_inputs.py, through the same C++ loader)
+    learn.fit_from_log(log, learner="paper", hyperparameter_points=100).save(path)
     return path
 
 
