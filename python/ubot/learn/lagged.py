@@ -78,12 +78,18 @@ def frequency_groups(log: runlog.RunLog, mask: np.ndarray):
 
 
 def candidate_rows(log: runlog.RunLog, window_frames: float) -> np.ndarray:
-    """Rows usable for every lag up to ``window_frames``: phase idle/learn, a velocity,
-    the window in the log, and no two different frequencies inside the window."""
+    """Rows usable for every lag up to ``window_frames``: phase idle/learn with the next row
+    idle/learn too, a velocity, the window in the log, and no two different frequencies
+    inside the window."""
     v = _velocity(log)
     n = len(log)
     w = int(math.floor(window_frames)) + 1
-    ok = (log.phase_mask("idle") | log.phase_mask("learn")) & np.isfinite(v).all(1)
+    usable = log.phase_mask("idle") | log.phase_mask("learn")
+    ok = usable & np.isfinite(v).all(1)
+    # and the next row in the same block: a block's last row gets its velocity from a row
+    # that ubot run had not yet written when it trained, so without this the run's model
+    # and `ubot train` on the finished log would differ
+    ok &= np.append(usable[1:], False)
     ok &= np.arange(n) - w >= 0
     _vals, grp = frequency_groups(log, log.phase_mask("learn"))
     # groups over the window [k − w, k]: min and max of the non-negative ones must agree
