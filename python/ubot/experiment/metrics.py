@@ -135,6 +135,17 @@ def _positions(log: runlog.RunLog) -> np.ndarray:
     return log.positions_um
 
 
+def run_errors(t_s, p_um, v_des_um_s, idx) -> dict:
+    """Table-I metrics of the run on rows ``idx`` (field on) of whole-log arrays; the row
+    after the last one holds where the run ended.  Adds the desired path ``desired_um``."""
+    rows = np.append(idx, idx[-1] + 1)
+    p = p_um[rows]
+    dt = np.diff(t_s[rows])
+    v_des = v_des_um_s[idx]
+    p_des = p[0] + np.vstack([np.zeros(2), np.cumsum(v_des * dt[:, None], axis=0)])
+    return {**trial_errors(p, p_des, v_des, dt), "desired_um": p_des}
+
+
 def trial_metrics(log: runlog.RunLog, methods=METHODS) -> dict:
     """{method: [per-trial dict]} for the trial phases of an experiment log."""
     p_all = _positions(log)
@@ -148,12 +159,8 @@ def trial_metrics(log: runlog.RunLog, methods=METHODS) -> dict:
             idx = np.flatnonzero(in_m & (trial == i) & (log.f > 0))
             if len(idx) < 2 or idx[-1] + 1 >= len(log):
                 continue
-            rows = np.append(idx, idx[-1] + 1)  # the row after the run holds where it ended
-            p = p_all[rows]
-            dt = np.diff(log.t[rows])
-            v_des = np.column_stack([log.extra["vx_des"][idx], log.extra["vy_des"][idx]])
-            p_des = p[0] + np.vstack([np.zeros(2), np.cumsum(v_des * dt[:, None], axis=0)])
-            out[m].append({"trial": int(i), **trial_errors(p, p_des, v_des, dt), "desired_um": p_des})
+            v_des = np.column_stack([log.extra["vx_des"], log.extra["vy_des"]])
+            out[m].append({"trial": int(i), **run_errors(log.t, p_all, v_des, idx)})
     return out
 
 

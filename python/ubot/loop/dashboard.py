@@ -213,17 +213,14 @@ class Dashboard:
 
 
 def _trial_metrics(rows) -> dict:
-    from ..experiment.metrics import trial_errors
+    from ..experiment.metrics import run_errors
 
     (method, trial), data = rows[0][0], np.array([r[1:] for r in rows], dtype=float)
     t, p, v_des, f = data[:, 0], data[:, 1:3], data[:, 3:5], data[:, 5]
-    run = np.flatnonzero(f > 0)
+    run = np.flatnonzero(f[:-1] > 0)  # the last row is where the run ended
     if len(run) < 2:
         return {"method": method, "trial": trial, "frames": int(len(rows))}
-    idx = np.append(run, min(run[-1] + 1, len(t) - 1))
-    dt = np.diff(t[idx])
-    p_des = p[idx][0] + np.vstack([np.zeros(2), np.cumsum(v_des[run] * dt[:, None], axis=0)])
-    e = trial_errors(p[idx], p_des, v_des[run], dt)
+    e = run_errors(t, p, v_des, run)
     return {"method": method, "trial": trial, "frames": int(len(run)),
             **{k: v for k, v in e.items() if not isinstance(v, np.ndarray)}}
 
