@@ -18,7 +18,7 @@ add_library(ubot_core STATIC
   src/heading_solver.cpp
   src/mismatch_model.cpp
   src/spectral_axis.cpp
-  src/mpc.cpp
+  src/mpc.cpp src/mpc_route.cpp
 )
 target_include_directories(ubot_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(ubot_core PUBLIC Eigen3::Eigen PRIVATE nlohmann_json::nlohmann_json)

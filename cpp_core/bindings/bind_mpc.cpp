@@ -18,6 +18,7 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("dalpha_max_rad", &ubot::MpcSettings::dalpha_max_rad)
       .def_readwrite("f_model_hz", &ubot::MpcSettings::f_model_hz)
       .def_readwrite("w_pos", &ubot::MpcSettings::w_pos)
+      .def_readwrite("w_terminal", &ubot::MpcSettings::w_terminal)
       .def_readwrite("w_df", &ubot::MpcSettings::w_df)
       .def_readwrite("w_dalpha", &ubot::MpcSettings::w_dalpha)
       .def_readwrite("kappa", &ubot::MpcSettings::kappa)
@@ -27,6 +28,9 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("position_sigma_um", &ubot::MpcSettings::position_sigma_um)
       .def_readwrite("diffusion_um2_s", &ubot::MpcSettings::diffusion_um2_s)
       .def_readwrite("iterations", &ubot::MpcSettings::iterations)
+      .def_readwrite("velocity_sigma_um_s", &ubot::MpcSettings::velocity_sigma_um_s)
+      .def_readwrite("delay_frames", &ubot::MpcSettings::delay_frames)
+      .def_readwrite("detours", &ubot::MpcSettings::detours)
       .def_readwrite("table", &ubot::MpcSettings::table)
       .def_readwrite("table_alpha", &ubot::MpcSettings::table_alpha)
       .def_readwrite("table_f", &ubot::MpcSettings::table_f)
@@ -90,5 +94,9 @@ void bind_mpc(py::module_& m) {
           py::arg("u"))
       .def_property_readonly("plan", [](const ubot::MpcPlanner& p) { return Eigen::VectorXd(p.plan()); })
       .def_property_readonly("last_alpha_rad", &ubot::MpcPlanner::last_alpha_rad)
-      .def_property_readonly("last_f_hz", &ubot::MpcPlanner::last_f_hz);
+      .def_property_readonly("last_f_hz", &ubot::MpcPlanner::last_f_hz)
+      .def_property_readonly("route_obstacle", &ubot::MpcPlanner::route_obstacle)
+      .def_property_readonly("route_side", &ubot::MpcPlanner::route_side)
+      .def_property_readonly("route_costs", &ubot::MpcPlanner::route_costs)
+      .def_property_readonly("detour_taken", &ubot::MpcPlanner::detour_taken);
 }

@@ -48,6 +48,7 @@ void MpcSettings::validate() const {
   require(std::isfinite(dalpha_max_rad) && dalpha_max_rad > 0, "dalpha_max_rad must be > 0");
   require(std::isfinite(f_model_hz) && f_model_hz >= 0, "f_model_hz must be >= 0");
   require(std::isfinite(w_pos) && w_pos > 0, "w_pos must be > 0");
+  require(std::isfinite(w_terminal) && w_terminal >= 0, "w_terminal must be >= 0");
   require(std::isfinite(w_df) && w_df >= 0 && std::isfinite(w_dalpha) && w_dalpha >= 0, "w_df, w_dalpha must be >= 0");
   require(std::isfinite(kappa) && kappa >= 0, "kappa must be >= 0");
   require(std::isfinite(w_obs) && w_obs >= 0, "w_obs must be >= 0");
@@ -55,6 +56,8 @@ void MpcSettings::validate() const {
   require(std::isfinite(n_sigma) && n_sigma >= 0, "n_sigma must be >= 0");
   require(std::isfinite(position_sigma_um) && position_sigma_um >= 0, "position_sigma_um must be >= 0");
   require(std::isfinite(diffusion_um2_s) && diffusion_um2_s >= 0, "diffusion_um2_s must be >= 0");
+  require(std::isfinite(velocity_sigma_um_s) && velocity_sigma_um_s >= 0, "velocity_sigma_um_s must be >= 0");
+  require(std::isfinite(delay_frames) && delay_frames >= 0 && delay_frames <= 100, "delay_frames must be in [0, 100]");
   require(iterations >= 1 && iterations <= 100, "iterations must be in [1, 100]");
   require(table_alpha >= 16 && table_alpha <= 1 << 16, "table_alpha must be in [16, 65536]");
   require(table_f >= 2 && table_f <= 4096, "table_f must be in [2, 4096]");
@@ -167,6 +170,7 @@ MpcEval MpcPlanner::eval_model(double a, double f) const {
 
 void MpcPlanner::reset(double alpha_rad, double f_hz) {
   warm_ = false;
+  route_obstacle_ = -1;
   free_start_ = !(f_hz > 0);  // coils off: the first command is not rate-limited from it
   prev_alpha_ = alpha_rad;
   prev_f_ = f_hz;
@@ -209,7 +213,11 @@ MpcEval MpcPlanner::eval(double a, double f) const {
 }
 
 double MpcPlanner::margin_um(int k, const MpcObstacle& o) const {
-  const double sig = std::sqrt(s_.position_sigma_um * s_.position_sigma_um + 2.0 * s_.diffusion_um2_s * k * s_.dt_s);
+  // p0 is already a prediction delay_frames ahead (the commands in flight): the spread grows
+  // from the last measurement.  The model's velocity error counts over the frames no re-plan
+  // can correct (those in flight and the next), not over the whole horizon: the loop is closed.
+  const double tk = (k + s_.delay_frames) * s_.dt_s, sv = s_.velocity_sigma_um_s * (1 + s_.delay_frames) * s_.dt_s;
+  const double sig = std::sqrt(s_.position_sigma_um * s_.position_sigma_um + 2.0 * s_.diffusion_um2_s * tk + sv * sv);
   return o.radius_um + s_.bot_radius_um + s_.n_sigma * sig;
 }
 
@@ -284,7 +292,9 @@ double MpcPlanner::linearise(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& 
     // residuals on p_{k+1}: tracking and obstacles, each r = w·g(p), dr/du_j = w·∇g·B_j (j ≤ k)
     const int step = k + 1;
     const Eigen::Vector2d e_pos = p - ref.row(k).transpose();
-    J += s_.w_pos * e_pos.squaredNorm();
+    // the last step also stands for what follows the horizon: an error left there persists
+    const double wp = step == H ? s_.w_pos * (1.0 + s_.w_terminal) : s_.w_pos;
+    J += wp * e_pos.squaredNorm();
     if (!want) {
       for (const auto& o : obstacles_) {
         const double d = (p - Eigen::Vector2d(o.x_um, o.y_um)).norm(), viol = margin_um(step, o) - d;
@@ -296,7 +306,7 @@ double MpcPlanner::linearise(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& 
     Eigen::Matrix<double, Eigen::Dynamic, 2> G(2 + obstacles_.size(), 2);
     Eigen::VectorXd rv(2 + obstacles_.size());
     int m = 0;
-    const double sw = std::sqrt(s_.w_pos);
+    const double sw = std::sqrt(wp);
     G.row(m) << sw, 0;
     rv(m++) = sw * e_pos(0);
     G.row(m) << 0, sw;
@@ -345,55 +355,46 @@ void MpcPlanner::project(Eigen::VectorXd& u) const {
   }
 }
 
-void MpcPlanner::cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias) {
+void MpcPlanner::cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
+                            Eigen::VectorXd& u) const {
   // eq. 7 along the reference: the heading of each frame's needed rolling velocity
+  u.resize(2 * s_.horizon);
   Eigen::Vector2d prev = p0;
   for (int k = 0; k < s_.horizon; ++k) {
     const Eigen::Vector2d w = (ref.row(k).transpose() - prev) / s_.dt_s - drift_ - bias_at(bias, k);
     prev = ref.row(k).transpose();
-    u_(2 * k) = w.norm() > 1e-9 ? std::atan2(w(1), w(0)) : prev_alpha_;
-    u_(2 * k + 1) = w.norm() / a0_est_;
+    u(2 * k) = w.norm() > 1e-9 ? std::atan2(w(1), w(0)) : prev_alpha_;
+    u(2 * k + 1) = w.norm() / a0_est_;
   }
   // keep the heading continuous with the last command (the plan's α is not wrapped)
   double a_prev = prev_alpha_;
   for (int k = 0; k < s_.horizon; ++k) {
-    double& a = u_(2 * k);
+    double& a = u(2 * k);
     a -= kTwoPi * std::round((a - a_prev) / kTwoPi);
     a_prev = a;
   }
-  project(u_);
+  project(u);
 }
 
-MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias) {
-  const int H = s_.horizon, n = 2 * H;
-  if (ref.rows() != H) throw std::invalid_argument("MpcPlanner.step: ref must have horizon rows");
-  if (bias.rows() != 1 && bias.rows() != H) throw std::invalid_argument("MpcPlanner.step: bias must have 1 or horizon rows");
-  if (!p0.allFinite() || !ref.allFinite() || !bias.allFinite())
-    throw std::invalid_argument("MpcPlanner.step: position, reference or bias is not finite");
-  int iters = s_.iterations;
-  if (!warm_) {
-    cold_start(p0, ref, bias);
-    iters *= 4;
-  } else {  // shift the last plan by one frame
-    for (int k = 0; k + 1 < H; ++k) u_.segment<2>(2 * k) = u_.segment<2>(2 * k + 2);
-    project(u_);
-  }
+double MpcPlanner::refine(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
+                          Eigen::VectorXd& u, int iters, int& done) const {
+  const int n = 2 * s_.horizon;
   Eigen::VectorXd grad(n), trial(n);
   Eigen::MatrixXd gn(n, n);
-  double J = linearise(p0, ref, bias, u_, grad, gn);
+  double J = linearise(p0, ref, bias, u, grad, gn);
   double lambda = 1e-3;
-  int done = 0;
+  done = 0;
   for (int it = 0; it < iters; ++it, ++done) {
     const double scale = gn.diagonal().maxCoeff();
     bool improved = false;
     for (int tries = 0; tries < 6 && !improved; ++tries) {
       Eigen::MatrixXd M = gn;
       M.diagonal().array() += lambda * (scale + 1e-12) + 1e-12;
-      trial = u_ - M.llt().solve(0.5 * grad);
+      trial = u - M.llt().solve(0.5 * grad);
       project(trial);
       const double Jt = cost(p0, ref, bias, trial);
       if (Jt < J) {
-        u_ = trial;
+        u = trial;
         improved = true;
         lambda = std::max(lambda * 0.3, 1e-7);
       } else {
@@ -402,9 +403,29 @@ MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& re
     }
     if (!improved) break;
     const double J_old = J;
-    J = linearise(p0, ref, bias, u_, grad, gn);
+    J = linearise(p0, ref, bias, u, grad, gn);
     if (J_old - J < 1e-9 * (1 + J)) break;
   }
+  return J;
+}
+
+MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias) {
+  const int H = s_.horizon;
+  if (ref.rows() != H) throw std::invalid_argument("MpcPlanner.step: ref must have horizon rows");
+  if (bias.rows() != 1 && bias.rows() != H) throw std::invalid_argument("MpcPlanner.step: bias must have 1 or horizon rows");
+  if (!p0.allFinite() || !ref.allFinite() || !bias.allFinite())
+    throw std::invalid_argument("MpcPlanner.step: position, reference or bias is not finite");
+  int iters = s_.iterations;
+  if (!warm_) {
+    cold_start(p0, ref, bias, u_);
+    iters *= 4;
+  } else {  // shift the last plan by one frame
+    for (int k = 0; k + 1 < H; ++k) u_.segment<2>(2 * k) = u_.segment<2>(2 * k + 2);
+    project(u_);
+  }
+  int done = 0;
+  double J = refine(p0, ref, bias, u_, iters, done);
+  J = choose_route(p0, ref, bias, J, done);
   warm_ = true;
   free_start_ = false;
   MpcResult r;

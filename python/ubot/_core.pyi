@@ -60,6 +60,7 @@ class MpcSettings:
     dalpha_max_rad: float
     f_model_hz: float
     w_pos: float
+    w_terminal: float
     w_df: float
     w_dalpha: float
     kappa: float
@@ -68,7 +69,10 @@ class MpcSettings:
     n_sigma: float
     position_sigma_um: float
     diffusion_um2_s: float
+    velocity_sigma_um_s: float
+    delay_frames: float
     iterations: int
+    detours: bool
     table: bool
     table_alpha: int
     table_f: int
@@ -80,6 +84,10 @@ class MpcPlanner:
     plan: np.ndarray
     last_alpha_rad: float
     last_f_hz: float
+    route_obstacle: int
+    route_side: int
+    route_costs: np.ndarray
+    detour_taken: bool
     def __init__(self, model: Model, settings: MpcSettings) -> None: ...
     def set_obstacles(self, xyr_um: np.ndarray) -> None: ...
     def reset(self, alpha_rad: float, f_hz: float) -> None: ...

@@ -5,15 +5,18 @@
 // v the learned model's mean (MismatchModel::velocity_derivs; a fixed-f model is scaled
 // by eq. 2, v(α, f) = (f/f0)·(v(α, f0) − D̂) + D̂), b_k a velocity bias the caller estimates.
 // Cost, over the plan u = [α_0, f_0, …, α_{H−1}, f_{H−1}]:
-//   Σ_k w_pos |p_k − r_k|²                                  (k = 1..H, tracking)
+//   Σ_k w_pos |p_k − r_k|² + w_terminal·w_pos |p_H − r_H|²   (k = 1..H, tracking)
 // + Σ_k κ dt² |σ(α_k, f_k)|²                                (the model's latent variance)
 // + Σ_k w_df (f_k − f_{k−1})² + w_dalpha (α_k − α_{k−1})²   (smoothness, from the last command)
 // + Σ_k Σ_o w_obs · max(0, m_{k,o} − |p_k − c_o|)²          (obstacles, soft)
-// with the margin m_{k,o} = R_o + bot radius + n_sigma · sqrt(σ_track² + 2 D k dt).
+// with the margin m_{k,o} = R_o + bot radius + n_sigma · sqrt(σ_track² + 2 D t_k + (σ_v t_c)²),
+// t_k = (k + delay_frames)·dt the time since the last measurement, σ_v the model's velocity
+// error and t_c = (1 + delay_frames)·dt the time before a re-plan can correct it.
 // Hard constraints, kept by projection after every step: f_min ≤ f_k ≤ f_max,
 // |f_k − f_{k−1}| ≤ df_max, |α_k − α_{k−1}| ≤ dalpha_max.
 // Method: Levenberg–Marquardt (Gauss–Newton) on the exact residual Jacobian, warm-started
-// from the previous plan shifted by one frame.  The library holds no pybind11 code.
+// from the previous plan shifted by one frame; near a cell on the reference, the side to
+// pass it on is chosen by a top-speed pursuit of each side's detour (detours).  The library holds no pybind11 code.
 #pragma once
 
 #include <Eigen/Dense>
@@ -31,15 +34,19 @@ struct MpcSettings {
   double dalpha_max_rad = 0.6;   // per frame
   double f_model_hz = 0.0;       // > 0: a fixed-f model learned at this f (scaled by eq. 2); 0: f is an input
   double w_pos = 1.0;            // per µm²
+  double w_terminal = 10.0;      // the last step's tracking weighs (1 + w_terminal)·w_pos: the error left after the horizon
   double w_df = 2e-3;            // µm² per Hz²
   double w_dalpha = 2e-2;        // µm² per rad²
   double kappa = 0.0;            // eq. 14's κ: weight of σ² (µm²/s²) against velocity error²
-  double w_obs = 1e3;            // per µm² of margin violated
+  double w_obs = 3e3;            // per µm² of margin violated
   double bot_radius_um = 12.0;
   double n_sigma = 2.0;          // margin: this many position std
   double position_sigma_um = 0.1;  // position uncertainty now (tracking)
   double diffusion_um2_s = 0.0;    // Brownian growth of it along the horizon
+  double velocity_sigma_um_s = 0.0;  // the model's velocity error std: the position std grows by it × time
+  double delay_frames = 0.0;       // p0 is a prediction this far ahead of the measurement (commands in flight)
   int iterations = 3;              // LM iterations per warm-started frame (×4 from cold)
+  bool detours = true;             // choose the side of the nearest cell on the reference by a top-speed pursuit of each
   // The model's mean as a cubic Hermite table on its exact values and derivatives (α
   // periodic, and f when it is an input): O(1) per evaluation whatever the model's size.
   bool table = true;
@@ -92,9 +99,30 @@ class MpcPlanner {
   const Eigen::VectorXd& plan() const { return u_; }
   double last_alpha_rad() const { return prev_alpha_; }
   double last_f_hz() const { return prev_f_; }
+  // The route past the nearest cell on the reference: its index (−1: none), the turn chosen
+  // about it, each detour's pursuit cost (left, right of the reference's chord); and whether
+  // the last step restarted the plan on the chosen route.
+  int route_obstacle() const { return route_obstacle_; }
+  int route_side() const { return route_turn_; }  // +1: past the cell counter-clockwise, −1: clockwise
+  Eigen::Vector2d route_costs() const { return Eigen::Vector2d(route_cost_[0], route_cost_[1]); }
+  bool detour_taken() const { return detour_taken_; }
 
  private:
-  void cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias);
+  void cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
+                  Eigen::VectorXd& u) const;
+  // The reference pushed out of obstacle o's margin on one side (+1 left of its chord, −1
+  // right; normal: the unit vector it is pushed along); false when the reference keeps clear of o.
+  bool detour_reference(const Eigen::MatrixX2d& ref, const MpcObstacle& o, int side, Eigen::MatrixX2d& guide,
+                        Eigen::Vector2d& normal) const;
+  // Levenberg–Marquardt from u (in place), at most iters steps; returns the cost.
+  // The route past the nearest cell the reference crosses (mpc_route.cpp): may restart the
+  // plan u_ on the chosen side; returns the plan's cost.
+  double choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
+                      double J, int& done);
+  // Tracking cost of a point pursuing guide (H×2) at the bot's top speed from p0.
+  double pursuit_cost(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& guide) const;
+  double refine(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
+                Eigen::VectorXd& u, int iters, int& done) const;
   double margin_um(int k, const MpcObstacle& o) const;
 
   MismatchModel model_;
@@ -113,6 +141,11 @@ class MpcPlanner {
   Eigen::MatrixXd var_tab_;  // n_alpha × n_f
   Eigen::VectorXd u_;
   bool warm_ = false, free_start_ = false;
+  bool detour_taken_ = false;
+  int route_obstacle_ = -1, route_side_ = 0;  // the cell whose side is chosen (−1: none), and the detour (0: +1, 1: −1 of its chord)
+  int route_turn_ = 1;  // the chosen route's turn about the cell: +1 counter-clockwise, −1 clockwise
+  double route_cost_[2] = {0, 0};
+  long frame_ = 0;  // steps taken: which side a detour tries
   double prev_alpha_ = 0, prev_f_ = 0;
 };
 

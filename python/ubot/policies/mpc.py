@@ -27,18 +27,22 @@ class MpcSettings(PolicySettings):
     df_max_hz: float = 0.5        # rate limit on f, per frame
     dalpha_max_rad: float = 0.6   # rate limit on α, per frame
     kappa: float = 0.0            # weight of the model's variance (eq. 14's κ)
+    w_terminal: float = 10.0      # the horizon's last step weighs 1 + this: the error it leaves persists
     w_df: float = 2e-3            # smoothness, µm² per Hz²
     w_dalpha: float = 2e-2        # smoothness, µm² per rad²
-    w_obs: float = 1e3            # obstacle margin violated, per µm²
+    w_obs: float = 3e3            # obstacle margin violated, per µm²
     bot_radius_um: float = 12.0
     n_sigma: float = 2.0          # obstacle margin: this many position std beyond the radii
     position_sigma_um: float = 0.1   # tracking noise std
     diffusion_um2_s: float = 0.02    # Brownian D (the margin grows with it along the horizon)
+    velocity_sigma_um_s: float = 4.0  # the model's velocity error std, over the frames before a re-plan acts
     iterations: int = 3           # Levenberg–Marquardt iterations per frame
+    detours: bool = True          # choose the side of the nearest cell on the reference by a top-speed pursuit
     observer_position_gain: float = 0.3  # weight of the measured position against the prediction
     observer_bias_gain: float = 0.03     # how fast the velocity bias follows the prediction error
     bias_bins: int = 24           # the bias is a periodic table over the heading (1: one constant bias)
     table: bool = True            # model mean as an exact-derivative Hermite table (fast)
+    lag_s: float | None = None    # command-to-motion delay (s); None: the model's (its lag_s)
 
 
 class Mpc(Policy):
@@ -63,8 +67,8 @@ class Mpc(Policy):
         c.f_min_hz = s.f_min_hz or lo
         c.f_max_hz = s.f_max_hz or hi
         c.f_model_hz = 0.0 if f_is_input else float(model.f_fixed_hz)
-        for k in ("df_max_hz", "dalpha_max_rad", "kappa", "w_df", "w_dalpha", "w_obs", "bot_radius_um", "n_sigma",
-                  "position_sigma_um", "diffusion_um2_s", "iterations", "table"):
+        for k in ("df_max_hz", "dalpha_max_rad", "kappa", "w_terminal", "w_df", "w_dalpha", "w_obs", "bot_radius_um", "n_sigma",
+                  "position_sigma_um", "diffusion_um2_s", "velocity_sigma_um_s", "iterations", "detours", "table"):
             setattr(c, k, getattr(s, k))
         if not (isinstance(s.bias_bins, int) and 1 <= s.bias_bins <= 4096):
             raise PolicyError(f"Mpc: bias_bins must be an integer in [1, 4096], got {s.bias_bins!r}")
@@ -75,8 +79,15 @@ class Mpc(Policy):
             c.validate()
         except ValueError as e:
             raise PolicyError(f"Mpc: {e}") from None
+        lag = model.lag_s if s.lag_s is None else s.lag_s
+        if not (math.isfinite(lag) and 0 <= lag <= 2.0):
+            raise PolicyError(f"Mpc: lag_s must be in [0, 2] s, got {lag!r}")
+        # the commands sent but not yet rolling: the plan starts where they will have taken the bot
+        self.lag_frames = int(round(lag / s.dt_s))
+        c.delay_frames = float(self.lag_frames)
         self.core_settings = c
         self.planner = _core.MpcPlanner(core_model(model, need_std=s.kappa > 0), c)
+        self._drift = np.asarray(model.drift_hat_um_s, float)
         self.horizon = c.horizon
 
     def set_obstacles(self, obstacles) -> None:
@@ -92,6 +103,7 @@ class Mpc(Policy):
         self._p_hat = None
         self._bias_tab = np.zeros((self.settings.bias_bins, 2))
         self._last = None  # (t, command) of the previous frame
+        self._sent = []    # (alpha, f) of the last lag_frames + 1 commands, oldest first
         self.last_cost = math.nan
 
     def _bins(self, alpha_rad):
@@ -111,9 +123,10 @@ class Mpc(Policy):
         if self._p_hat is None or self._last is None:
             self._p_hat = p_um.copy()
             return self._p_hat
-        t_prev, a, f = self._last
+        t_prev = self._last[0]
+        a, f = self._sent[0] if len(self._sent) > self.lag_frames else (0.0, 0.0)  # the command rolling last frame
         dt = max(t_s - t_prev, 0.0)
-        v = self.planner.eval(a, f)[0]
+        v = self.planner.eval(a, f)[0] if f > 0 else self._drift
         pred = self._p_hat + dt * (v + self.bias_um_s(a)[0])
         innov = p_um - pred
         s = self.settings
@@ -124,10 +137,18 @@ class Mpc(Policy):
             self._bias_tab[j1] += s.observer_bias_gain * w * innov / dt
         return self._p_hat
 
+    def _pending(self, p: np.ndarray) -> np.ndarray:
+        """Where the commands already sent but not yet rolling (the lag) take the bot from p."""
+        dt = self.settings.dt_s
+        for a, f in self._sent[-self.lag_frames:] if self.lag_frames else ():
+            p = p + dt * ((self.planner.eval(a, f)[0] + self.bias_um_s(a)[0]) if f > 0 else self._drift)
+        return p
+
     def _command(self, t_s, p_um):
-        p = self._observe(t_s, p_um)
+        p = self._pending(self._observe(t_s, p_um))
         r = self.reference
-        t = t_s + np.arange(1, self.horizon + 1) * self.settings.dt_s
+        # the plan's first command rolls lag_frames from now: its reference is that much later
+        t = t_s + np.arange(1 + self.lag_frames, self.horizon + 1 + self.lag_frames) * self.settings.dt_s
         tc = np.clip(t, 0.0, r.duration_s)
         ref = self._start + np.column_stack([np.interp(tc + r.t_s[0], r.t_s, r.points_um[:, 0]),
                                              np.interp(tc + r.t_s[0], r.t_s, r.points_um[:, 1])])
@@ -141,4 +162,5 @@ class Mpc(Policy):
         a, f, cost, _it = self.planner.step(p, ref, bias)
         self.last_cost = cost
         self._last = (t_s, a, f)
+        self._sent = (self._sent + [(a, f)])[-(self.lag_frames + 1):]
         return math.remainder(a, 2 * math.pi), f
