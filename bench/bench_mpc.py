@@ -47,17 +47,19 @@ def main() -> None:
     args = ap.parse_args()
     env = RollingUbotEnv(rig_seed=args.seed)
     model = fit_from_log(simulate_learning(env, seed=args.seed))
-    print(f"model: {model.axes[0].inputs.shape[0]} GP points; load {os.getloadavg()[0]:.2f} (1-min average) "
+    print(f"model: {model.training.get('learner', '?')} learner, {model.training.get('n_rows', '?')} rows; load {os.getloadavg()[0]:.2f} (1-min average) "
           f"on {os.cpu_count()} cores")
     report_load = lambda: print(f"load now {os.getloadavg()[0]:.2f}")  # noqa: E731
     cells = np.array([[30.0 * np.cos(k), 20.0 + 25.0 * np.sin(k), 4.0] for k in range(args.obstacles)])
     print("step: MpcPlanner.step wall time; cpu: its thread's CPU time (the waits of a loaded machine left out); "
           "act: the whole Mpc.act, wall")
-    print(f"{'H':>4} {'table':>5} {'step p50 ms':>11} {'p99 ms':>7} {'max ms':>7} {'cpu p50 ms':>10} {'cpu p99 ms':>10} "
+    print(f"{'H':>4} {'table':>5} {'detours':>7} {'step p50 ms':>11} {'p99 ms':>7} {'max ms':>7} {'cpu p50 ms':>10} {'cpu p99 ms':>10} "
           f"{'act p99 ms':>10} {'frames':>6}")
-    for table in (True, False):
+    # detours off: Gauss–Newton on the warm plan only; on (the default): a second plan on the
+    # route past the other side of the nearest cell the reference crosses
+    for table, detours in ((True, False), (True, True), (False, True)):
         for h in args.horizons:
-            pol = Mpc(model, horizon_s=h / 30.0, path_size_um=100.0, table=table)
+            pol = Mpc(model, horizon_s=h / 30.0, path_size_um=100.0, table=table, detours=detours)
             obs, _ = env.reset(seed=args.seed)
             pol.reset("figure8", cells)
             step_ms, cpu_ms, act_ms = [], [], []
@@ -70,11 +72,9 @@ def main() -> None:
                     break
                 obs, *_ = env.step([a, g, f])
             s, c = np.array(step_ms[1:]), np.array(cpu_ms[1:])  # the first frame starts cold
-            print(f"{h:4d} {str(table):>5} {np.percentile(s, 50):11.3f} {np.percentile(s, 99):7.3f} {s.max():7.3f} "
+            print(f"{h:4d} {str(table):>5} {str(detours):>7} {np.percentile(s, 50):11.3f} {np.percentile(s, 99):7.3f} {s.max():7.3f} "
                   f"{np.percentile(c, 50):10.3f} {np.percentile(c, 99):10.3f} "
                   f"{np.percentile(act_ms[1:], 99):10.3f} {len(s):6d}")
-
-
     report_load()
 
 
