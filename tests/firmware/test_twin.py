@@ -237,12 +237,10 @@ def test_demo_twin_reports_both_side_by_side(fw_build, tmp_path):
     assert "Digital twin: the same experiment" in (out / "report.html").read_text()
 
 
-@pytest.mark.xfail(strict=False, reason="issue #12 open: with the structured learner's model (the twin "
-                                        "experiment's), the MPC lost the path in the twin (rms 19.7 um against "
-                                        "2.75 um for eq. 14 open loop); it was built and tuned on the paper learner's")
 def test_follow_with_the_mpc_around_a_cell(experiment, tmp_path):
     # The figure-8 through the whole chain with the MPC, a cell on the path: the run keeps
-    # clear of it and beats open loop (latency is reported by ubot run, not asserted here).
+    # clear of it and close to the best any collision-free path can do (latency is reported
+    # by ubot run, not asserted here).
     model = experiment[0] / "model.json"
     cells = tmp_path / "cells.csv"
     cells.write_text("x_um,y_um,radius_um\n")  # filled in below, once the start is known
@@ -263,9 +261,17 @@ def test_follow_with_the_mpc_around_a_cell(experiment, tmp_path):
         rep = json.loads((out / "report.json").read_text())
         assert rep["follow"]["planner"] == planner
         rms[planner] = rep["follow_metrics"]["rms_error_um"]
-    assert rms["mpc"] < 0.5 * rms["corrected"], rms
     assert rep["latency"]["frames"] > 100
-    log = runlog.read(tmp_path / "follow-mpc" / "run_log.csv")
     x, y, r_cell = (float(v) for v in cells.read_text().splitlines()[1].split(","))
-    d = np.hypot(log.extra["x_true"] - x, log.extra["y_true"] - y) - r_cell - 12.0
-    assert d.min() > 0
+    clear = {}
+    for planner in rms:
+        log = runlog.read(tmp_path / f"follow-{planner}" / "run_log.csv")
+        m = log.phase_mask("follow")
+        clear[planner] = float(np.min(np.hypot(log.extra["x_true"][m] - x, log.extra["y_true"][m] - y))) - r_cell - 12.0
+    # the cell sits on the path: open loop runs into it, and no collision-free path can keep
+    # closer to the reference than the projection bound; the MPC keeps clear, on the short
+    # way round (the long way loses the path: about 20 um rms)
+    ref = np.column_stack([log.extra["x_ref"][m], log.extra["y_ref"][m]])
+    bound = float(np.sqrt(np.mean(np.clip(r_cell + 12.0 - np.hypot(ref[:, 0] - x, ref[:, 1] - y), 0, None) ** 2)))
+    assert clear["corrected"] < 0 and clear["mpc"] > 0, clear
+    assert rms["mpc"] < 1.6 * bound, (rms, bound)

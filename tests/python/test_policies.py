@@ -150,3 +150,37 @@ def test_policies_never_import_the_simulator(model_path):
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+
+
+def _projection_bound_um(refs, cell, clearance_um):
+    """rms distance from the reference to the nearest point outside the cell's reach: no
+    collision-free path can follow the reference more closely than this."""
+    d = np.linalg.norm(refs - cell[:2], axis=1)
+    return float(np.sqrt(np.mean(np.clip(clearance_um - d, 0.0, None) ** 2)))
+
+
+@pytest.mark.skipif(not HAVE_CORE, reason="the MPC needs the C++ core")
+def test_mpc_takes_the_short_way_round_a_cell_on_a_path_run_at_top_speed(model_path):
+    # A 24 µm bot on a figure-8 60 µm wide, a cell on its tip, f capped at the reference's
+    # own: the bot cannot catch up a lost second.  Passing the cell on the outside loses the
+    # path; inside it costs only what the cell forces (the projection bound).
+    bot_r, f_hz = 12.0, 10.0
+    kw = dict(path_size_um=60.0, bot_radius_um=bot_r, f_hz=f_hz, f_max_hz=f_hz)
+    probe = Mpc.from_model(model_path, **kw)
+    probe.reset("figure8")
+    probe.act(0.0, np.zeros(2))
+    tip = probe.reference_at(0.25 * probe.reference.duration_s)  # the right tip of the 8
+    cell = np.array([[tip[0], tip[1], 4.0]])
+    rms = {}
+    for detours in (True, False):
+        rms[detours], track = follow(Mpc.from_model(model_path, detours=detours, **kw), "figure8", cell)
+        if detours:
+            assert np.min(np.linalg.norm(track - cell[0, :2], axis=1)) - cell[0, 2] - bot_r > 0
+    pol = Mpc.from_model(model_path, **kw)
+    pol.reset("figure8")
+    pol.act(0.0, np.zeros(2))
+    refs = np.array([pol.reference_at(k * DT_S) for k in range(1, int(pol.reference.duration_s / DT_S))])
+    bound = _projection_bound_um(refs, cell[0], cell[0, 2] + bot_r)
+    assert bound > 3.0  # the cell really blocks the path
+    assert rms[True] < 1.6 * bound, (rms, bound)
+    assert rms[False] > 2.0 * rms[True], (rms, bound)
