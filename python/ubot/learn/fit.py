@@ -101,10 +101,12 @@ def _starts(s0: float, use_f: bool):
 
 
 def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bool = True,
-        fixed_noise: bool = False) -> FitResult:
+        fixed_noise: bool = False, coarse: bool = False) -> FitResult:
     """Fit the noise and each axis' kernel parameters by maximum marginal likelihood.
 
-    ``noise0`` are starting variances (one per ``noise.terms``); ``fixed_noise`` keeps them.
+    ``noise0`` are starting variances (one per ``noise.terms``); ``fixed_noise`` keeps them;
+    ``coarse`` stops the noise search early (a first look, e.g. for the lag profile, whose
+    result starts the final fit).
     """
     use_f = design.n_groups > 1
     counter = [0]
@@ -158,7 +160,8 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
     for _round in range(3):
         if not fixed_noise:
             res = minimize(outer, log_noise, jac=True, method="L-BFGS-B", bounds=nb,
-                           options={"maxiter": 100, "ftol": 1e-13, "gtol": 1e-6})
+                           options={"maxiter": 100, "ftol": 1e-9, "gtol": 1e-3} if coarse
+                           else {"maxiter": 100, "ftol": 1e-13, "gtol": 1e-6})
             log_noise = res.x
         stats, posts = inner(log_noise, full=False)
         if not (restarts and multimodal[0]):

@@ -72,7 +72,7 @@ def estimate_lag(log: runlog.RunLog, terms=("tracking", "process"), max_frames: 
         tr0 = lagged.build(log, 0.0, rows=rows, window_frames=max_frames, terms=terms, prep=prep)
         bar.set_postfix_str("first fit")
         first = fitmod.fit(tr0.design, tr0.noise, tr0.y, initial_noise(tr0.y, tr0.noise.dt, tr0.noise.adjacent),
-                           restarts=False)
+                           restarts=False, coarse=True)
     bar.update()
     bar.set_postfix_str("lag profile")
     thetas = [p.theta for p in first.posts]
@@ -89,7 +89,7 @@ def estimate_lag(log: runlog.RunLog, terms=("tracking", "process"), max_frames: 
                           bounds=(lo, hi), method="bounded", options={"xatol": 0.01})
     lag = float(res.x) if -res.fun >= prof[i] else float(grid[i])
     bar.update()
-    return {"lag_frames": lag, "grid_frames": grid, "profile": prof, "rows": rows}
+    return {"lag_frames": lag, "grid_frames": grid, "profile": prof, "rows": rows, "first": first}
 
 
 def blas_threads(threads: int | None):
@@ -135,7 +135,8 @@ def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar):
     bar.set_postfix_str(f"fit at lag {lag_frames:.2f} frames")
     tr = lagged.build(log, lag_frames, rows=rows, window_frames=max_lag_frames if rows is not None else None,
                       terms=terms, prep=prep)
-    n0 = initial_noise(tr.y, tr.noise.dt, tr.noise.adjacent)
+    # the first fit's noise (at lag 0, the same rows) starts the final fit: the lag moves it little
+    n0 = est["first"].noise_theta if lag == "auto" else initial_noise(tr.y, tr.noise.dt, tr.noise.adjacent)
     if terms == ("white",):
         n0 = (float(np.var(tr.y)),)
     res = fitmod.fit(tr.design, tr.noise, tr.y, n0, restarts=restarts)
