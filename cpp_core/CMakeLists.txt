@@ -19,6 +19,7 @@ add_library(ubot_core STATIC
   src/mismatch_model.cpp
   src/spectral_axis.cpp
   src/mpc.cpp
+  src/multibot.cpp
 )
 target_include_directories(ubot_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(ubot_core PUBLIC Eigen3::Eigen PRIVATE nlohmann_json::nlohmann_json)
@@ -64,7 +65,8 @@ endif()
 if(UBOT_BUILD_PYTHON)
   find_package(Python COMPONENTS Interpreter Development.Module REQUIRED)
   find_package(pybind11 CONFIG REQUIRED)
-  pybind11_add_module(_core bindings/module.cpp bindings/bind_io.cpp bindings/bind_model.cpp bindings/bind_mpc.cpp bindings/bind_solver.cpp)
+  pybind11_add_module(_core bindings/module.cpp bindings/bind_io.cpp bindings/bind_model.cpp bindings/bind_mpc.cpp bindings/bind_multibot.cpp
+                    bindings/bind_solver.cpp)
   target_link_libraries(_core PRIVATE ubot_core)
   ubot_tune(_core)
   target_compile_definitions(_core PRIVATE UBOT_VERSION="${PROJECT_VERSION}" UBOT_GIT_COMMIT="${UBOT_GIT_COMMIT}")
@@ -73,7 +75,8 @@ endif()
 
 if(BUILD_TESTING)
   ubot_require(GTest libgtest-dev)
-  add_executable(ubot_core_tests tests/test_gp_model.cpp tests/test_model_loading.cpp tests/test_mpc.cpp tests/test_solver.cpp)
+  add_executable(ubot_core_tests tests/test_gp_model.cpp tests/test_model_loading.cpp tests/test_mpc.cpp tests/test_multibot.cpp
+                 tests/test_solver.cpp)
   target_link_libraries(ubot_core_tests PRIVATE ubot_core GTest::gtest_main nlohmann_json::nlohmann_json)
   include(GoogleTest)
   gtest_discover_tests(ubot_core_tests DISCOVERY_TIMEOUT 60)

@@ -10,6 +10,7 @@ namespace py = pybind11;
 void bind_io(py::module_& m);
 void bind_model(py::module_& m);
 void bind_mpc(py::module_& m);
+void bind_multibot(py::module_& m);
 void bind_solver(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
@@ -23,5 +24,6 @@ PYBIND11_MODULE(_core, m) {
   bind_io(m);
   bind_model(m);
   bind_mpc(m);
+  bind_multibot(m);
   bind_solver(m);
 }
