@@ -64,30 +64,6 @@ def rollout_bots(env, schedule: dict, seed: int | None = 0, reset: bool = True, 
                                 x_true=truth[:, b, 0], y_true=truth[:, b, 1], **cols) for b in range(nb)]
 
 
-def combined_log(logs: list) -> runlog.RunLog:
-    """One multi-bot run log: bot 0 in ``x, y``, bot k in ``x_robot<k>, y_robot<k>`` (what ``ubot
-    train`` splits into one model per bot)."""
-    base = logs[0]
-    extra = {f"{a}_robot{k}": getattr(lg, a) for k, lg in enumerate(logs) if k for a in ("x", "y")}
-    return runlog.from_columns(source=base.source, **{k: getattr(base, k) for k in runlog.REQUIRED_COLUMNS}, **extra)
-
-
-def split_log(log: runlog.RunLog) -> list:
-    """The per-bot logs of a multi-bot run log (``x_robot<k>, y_robot<k>`` columns; bot 0 is
-    ``x, y``); a single-bot log gives itself."""
-    ids = sorted({int(k[len("x_robot"):]) for k in log.extra if k.startswith("x_robot") and k[7:].isdigit()})
-    out = [log]
-    for k in ids:
-        if f"y_robot{k}" not in log.extra:
-            raise runlog.RunLogError(f"{log.source}: column 'x_robot{k}' has no 'y_robot{k}' beside it")
-        cols = {c: getattr(log, c) for c in runlog.REQUIRED_COLUMNS}
-        cols.update(x=log.extra[f"x_robot{k}"], y=log.extra[f"y_robot{k}"])
-        out.append(runlog.from_columns(source=f"{log.source} (robot {k})", **cols))
-    if ids and ids != list(range(1, len(ids) + 1)):
-        raise runlog.RunLogError(f"{log.source}: robot columns {ids} are not numbered 1..{len(ids)}")
-    return out
-
-
 def learn_models(env, seed: int = 0, idle_steps: int = 100, learn_steps: int = 2400, learn_f_hz=LEARN_F_HZ,
                  positions_um=None) -> tuple:
     """(models, logs): one learning phase for every bot of ``env``, one model per bot."""
