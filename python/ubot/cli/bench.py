@@ -1,4 +1,5 @@
-"""Commands that measure: ``bench tracking`` (the controllers over many sampled rigs)."""
+"""Commands that measure: ``bench tracking`` (the controllers over many sampled rigs) and
+``bench multibot`` (two bots, one field, their own goals)."""
 from __future__ import annotations
 
 from .common import UsageError
@@ -22,10 +23,28 @@ def cmd_bench_tracking(args) -> int:
     return 0
 
 
+def cmd_bench_multibot(args) -> int:
+    from ..experiment import multibot
+
+    if args.cases < 1:
+        raise UsageError(f"--cases must be >= 1, got {args.cases}")
+    if args.learn_steps < 400:
+        raise UsageError(f"--learn-steps must be >= 400, got {args.learn_steps}")
+    try:
+        f = tuple(float(v) for v in args.learn_f.split(","))
+    except ValueError:
+        raise UsageError(f"--learn-f: need a comma list of frequencies (Hz), got {args.learn_f!r}") from None
+    if len(f) < 2 or min(f) <= 0:
+        raise UsageError(f"--learn-f: need at least two frequencies > 0 Hz, got {args.learn_f!r}")
+    multibot.run(cases=args.cases, seed=args.seed, learn_steps=args.learn_steps, learn_f_hz=f, out_dir=args.out,
+                 force=args.force, progress=not args.quiet)
+    return 0
+
+
 def add_commands(sub) -> None:
     from ..experiment.tracking import BOTS, CONTROLLERS, REFERENCES
 
-    b = sub.add_parser("bench", help="benchmarks: bench tracking", description="Benchmarks that print numbers.")
+    b = sub.add_parser("bench", help="benchmarks: bench tracking, bench multibot", description="Benchmarks that print numbers.")
     bs = b.add_subparsers(dest="bench_command", metavar="BENCH", required=True)
     t = bs.add_parser("tracking", help="controllers over sampled rigs, references and Brownian motion",
                       description="Sampled rigs (scales 1 and 2) x references (circle, figure8, square, an obstacle "
@@ -45,3 +64,16 @@ def add_commands(sub) -> None:
     t.add_argument("--scales", default="", help="comma list of RigParams.sample scales (default: 1,2)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=cmd_bench_tracking)
+    m = bs.add_parser("multibot", help="two bots under one field, each to its own goal",
+                      description="Two bots on one simulated rig (30 %% larger, half the step-out frequency) learn "
+                                  "their models from one sweep, then the C++ planner steers both to random goals "
+                                  "within 200 um, cases in a row; success rate, time to goal beside the true plant's "
+                                  "minimum time, final errors (docs/multibot.md).")
+    m.add_argument("--cases", type=int, default=50, help="cases (default: %(default)s)")
+    m.add_argument("--seed", type=int, default=0, help="seed of the noise and the goals (default: %(default)s)")
+    m.add_argument("--learn-steps", type=int, default=2400, help="learning frames (default: %(default)s)")
+    m.add_argument("--learn-f", default="4,12", help="learning frequencies, Hz (default: %(default)s)")
+    m.add_argument("-o", "--out", default=None, help="folder for multibot.json and multibot.png (default: print only)")
+    m.add_argument("--force", action="store_true", help="replace existing outputs")
+    m.add_argument("--quiet", action="store_true", help="no progress bar")
+    m.set_defaults(func=cmd_bench_multibot)
