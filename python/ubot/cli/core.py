@@ -83,15 +83,29 @@ def _progress_bar(total: int, desc: str, quiet: bool):
 
 
 def cmd_train(args) -> int:
+    from ..io import multilog, runlog
+    from ..io.files import check_outputs, per_robot_path
+
+    log = runlog.read(args.log)
+    bots = multilog.split(log)
+    if len(bots) > 1:  # a multi-bot log: one model per bot id
+        outs = [str(per_robot_path(args.output, k, True)) for k in range(len(bots))]
+        check_outputs(outs, args.force)
+        for k, (bot_log, out) in enumerate(zip(bots, outs)):
+            say(f"robot {k}:")
+            _train_one(args, bot_log, out)
+        return 0
+    check_outputs([args.output], args.force)
+    _train_one(args, log, args.output)
+    return 0
+
+
+def _train_one(args, log, output) -> None:
     import warnings
 
-    from ..io import runlog
-    from ..io.files import check_outputs
     from ..learn.learner import PROGRESS_STEPS, FitWarning
     from ..learn.train import fit_from_log
 
-    check_outputs([args.output], args.force)
-    log = runlog.read(args.log)
     if args.learner == "paper":
         model = fit_from_log(log, learner="paper", span=args.span, n_restarts_optimizer=args.restarts,
                              random_state=args.seed)
@@ -103,11 +117,11 @@ def cmd_train(args) -> int:
         bar.close()
         for w in caught:
             say(f"warning: {w.message}")
-    model.save(args.output, overwrite=args.force)
+    model.save(output, overwrite=args.force)
     ls = ", ".join("[" + " ".join(f"{v:.3g}" for v in ax.length_scale) + "]" for ax in model.axes)
     f_desc = (f"f input over [{model.f_train_hz[0]:g}, {model.f_train_hz[1]:g}] Hz" if model.f_is_input
               else f"f = {model.f_fixed_hz:g} Hz")
-    say(f"wrote {args.output} (model file version {model.version}, {args.learner} learner): a0_hat = "
+    say(f"wrote {output} (model file version {model.version}, {args.learner} learner): a0_hat = "
         f"{model.a0_hat_um:.4g} µm, D_hat = ({model.drift_hat_um_s[0]:.3g}, {model.drift_hat_um_s[1]:.3g}) µm/s, "
         f"{model.axes[0].n_terms} GP terms, {f_desc}, length scales {ls}")
     if model.version == 2:
@@ -121,7 +135,6 @@ def cmd_train(args) -> int:
         h = train_heldout(log, model)
         say(f"held-out (every third 2 s block, rms |v_pred - v_meas| over {h['window_s']:g} s windows): "
             f"learned {h['learned_um_s']:.3f} µm/s, paper's eq. 2 model {h['parametric_um_s']:.3f} µm/s")
-    return 0
 
 
 def _free_f_solver(model, args):
@@ -313,7 +326,9 @@ def add_commands(sub) -> None:
                                    "The structured learner (default) uses every row with tracking + process noise and the "
                                    "command lag, all by marginal likelihood; --learner paper is the paper's method.")
     t.add_argument("log", help="run log CSV")
-    t.add_argument("-o", "--output", required=True, help="model JSON to write")
+    t.add_argument("-o", "--output", required=True,
+                   help="model JSON to write (a multi-bot log, with x_robot1, y_robot1, ...: one per bot, "
+                        "OUT_robot0.json, OUT_robot1.json, ... or {robot} in the name replaced by the bot id)")
     t.add_argument("--learner", default="structured", choices=["structured", "paper"],
                    help="structured GP (file version 2, default) or the paper's scikit-learn GP (version 1)")
     t.add_argument("--lag", type=_lag_arg, default="auto",
