@@ -24,17 +24,30 @@ PUMP_STEP_S = 1e-3
 
 
 class TwinWorld:
-    """Emulator + coil plant + synthetic microscope; ``port`` is the firmware's serial port."""
+    """Emulator + coil plant + synthetic microscope; ``port`` is the firmware's serial port.
+
+    ``bot_rigs`` (one ``RigParams`` per bot, ``ubot.sim.multi.bot_rig``) and ``starts_um``
+    put several bots under the same coils: each has its own plant fed the same drives,
+    they touch as hard spheres, the microscope films them all, and ``capture`` returns
+    every true position ((N, 2)) instead of one."""
 
     def __init__(self, rig: RigParams, seed: int = 0, unit_drive: float = 0.8, stream_every: int = 4,
                  render_cfg: RenderConfig | None = None, calibration: Calibration | None = None,
-                 start_um=(0.0, 0.0), elf=None, emulator=None):
+                 start_um=(0.0, 0.0), elf=None, emulator=None, bot_rigs=None, starts_um=None):
         self.rig = rig
         self.render_cfg = render_cfg or RenderConfig()
         c = self.render_cfg
         self.calibration = calibration or Calibration.from_objective(10.0, origin_px=(c.width / 2, c.height / 2))
         self.microscope = Microscope(self.render_cfg, seed=seed, calibration=self.calibration)
-        self.plant = CoilPlant(rig, unit_drive=unit_drive, position_um=start_um, seed=seed + 7919)
+        self.multi = bot_rigs is not None
+        rigs = list(bot_rigs) if self.multi else [rig]
+        starts = list(starts_um) if starts_um is not None else [start_um] * len(rigs)
+        if len(starts) != len(rigs):
+            raise ValueError(f"TwinWorld: {len(rigs)} bots but {len(starts)} start positions")
+        self.plants = [CoilPlant(r, unit_drive=unit_drive, position_um=p, seed=seed + 7919 + k)
+                       for k, (r, p) in enumerate(zip(rigs, starts))]
+        self.plant = self.plants[0]
+        self._radii_um = np.array([r.radius_um for r in rigs])
         self.emu = Emulator.start(elf=elf, emulator=emulator, speed=0)
         try:
             self.freq_hz = self.emu.freq_hz
@@ -66,14 +79,22 @@ class TwinWorld:
         s = np.asarray(r["samples"], dtype=float).reshape(-1, 7)
         if len(s):
             t = (s[:, 0] - self.cycle0) / self.freq_hz
-            self.plant.advance(t, s[:, 1:])
+            for plant in self.plants:
+                plant.advance(t, s[:, 1:])
             on = np.flatnonzero(np.any(s[:, 1:] != 0.0, axis=1))
             if len(on):
                 self.last_on_s = float(t[on[-1]])
                 self.coils_off_at_s = float(t[on[-1] + 1]) if on[-1] + 1 < len(t) else None
             elif self.last_on_s is not None and self.coils_off_at_s is None:
                 self.coils_off_at_s = float(t[0])
-        self.plant.drift_and_diffuse(t_s - self.t_s)
+        for plant in self.plants:
+            plant.drift_and_diffuse(t_s - self.t_s)
+        if self.multi:
+            from ..sim.multi import resolve_contacts
+
+            pos = resolve_contacts([p.position_um for p in self.plants], self._radii_um)
+            for plant, q in zip(self.plants, pos):
+                plant.position_um = [float(q[0]), float(q[1])]
         self.t_s = t_s
         if r.get("last_rx_cycle"):
             self.last_rx_s = self._seconds(r["last_rx_cycle"])
@@ -85,9 +106,12 @@ class TwinWorld:
         return self.last_on_s is not None and self.coils_off_at_s is None
 
     def capture(self) -> tuple:
-        """A frame of the bot where it is now, and its true position (µm)."""
+        """A frame of the bot where it is now, and its true position (µm; (N, 2) with several bots)."""
         p = tuple(self.plant.position_um)
         self._captured = ((self._captured or (p, p))[1], p)
+        if self.multi:
+            every = np.array([q.position_um for q in self.plants])
+            return self.microscope.render_um(every), every
         return self.microscope.render_um([p]), p
 
     def drop_debris_ahead(self, ahead_diameters: float = 1.6, side_diameters: float = 0.35) -> dict:
