@@ -40,7 +40,7 @@ class StopRequested(Exception):
 class Session:
     def __init__(self, source, tracker: Tracker, calibration: Calibration, commander: Commander,
                  log: runlog.RunLogAppender, gamma_rad: float, lost_frames_max: int, on_frame=None, view=None,
-                 a0_um: float = 0.0, lost_total_max: int = -1, dashboard=None, stop=None):
+                 a0_um: float = 0.0, lost_total_max: int = -1, dashboard=None, stop=None, n_bots: int = 1):
         self.source = source
         self.tracker = tracker
         self.calibration = calibration
@@ -53,6 +53,9 @@ class Session:
         self.dashboard = dashboard  # ubot.loop.dashboard.Dashboard: shown every frame
         self.stop = stop  # a threading.Event: set, the run ends at the next frame
         self.has_truth = "x_true" in log.columns
+        self.n_bots = int(n_bots)  # > 1: every bot's position is logged (x_robot<k>, y_robot<k>)
+        self.positions_um = None
+        self.row_defaults = {}  # further columns of every row (a program's own, e.g. the goals)
         self.latency_ms: list[float] = []
         self.lost_frames = 0
         self.lost_total_max = int(lost_total_max)
@@ -82,9 +85,10 @@ class Session:
             self.t_host = time.time()
             if self.on_frame is not None:
                 self.on_frame(frame)
-            px = self.tracker.update(frame.image, command_px=self._command_px(frame.t_s))[0]
+            px_all = self.tracker.update(frame.image, command_px=self._command_px(frame.t_s))
+            px = px_all[0]
             self._t_prev = frame.t_s
-            if np.all(np.isfinite(px)):
+            if np.all(np.isfinite(px_all)):
                 break
             missed += 1
             self.lost_frames += 1
@@ -98,7 +102,23 @@ class Session:
                 raise TrackingLost(f"{self.source.name}: the tracker lost the bot {what} "
                                    f"(t={frame.t_s:.3f} s); the coils were off meanwhile")
         self.frame = frame
-        self.position_um = self.calibration.to_um(px)[0]
+        self.positions_um = self.calibration.to_um(px_all)
+        self.position_um = self.positions_um[0]
+
+    def _bots(self, row: dict, frame) -> dict:
+        """The other bots' positions (and true ones) in a row of a multi-bot run."""
+        for k, v in self.row_defaults.items():
+            row.setdefault(k, v)
+        if self.n_bots > 1:
+            for k in range(1, self.n_bots):
+                row[f"x_robot{k}"], row[f"y_robot{k}"] = self.positions_um[k]
+                if self.has_truth:
+                    row[f"x_true_robot{k}"], row[f"y_true_robot{k}"] = frame.truth_um[k]
+            if self.has_truth:
+                row["x_true"], row["y_true"] = frame.truth_um[0]
+        elif self.has_truth:
+            row["x_true"], row["y_true"] = frame.truth_um
+        return row
 
     def _log_lost(self, frame) -> None:
         if self.position_um is None:  # never seen yet: nothing to log a row at
@@ -108,9 +128,7 @@ class Session:
                "t_host_s": self.t_host, "trial": -1, "vx_des": 0.0, "vy_des": 0.0, "x_ref": 0.0, "y_ref": 0.0,
                "tracked": 0.0, "track_status": float(self.tracker.status()[0]), "t_camera_s": _camera_time(frame),
                "camera_frame": _camera_frame(frame)}
-        if self.has_truth:
-            row["x_true"], row["y_true"] = frame.truth_um
-        self.log.append(**row)
+        self.log.append(**self._bots(row, frame))
 
     def _check_stop(self) -> None:
         if self.stop is not None and self.stop.is_set():
@@ -132,9 +150,7 @@ class Session:
         row.update({"trial": -1, "vx_des": 0.0, "vy_des": 0.0, "x_ref": 0.0, "y_ref": 0.0, "tracked": 1.0,
                     "track_status": 1.0})
         row.update(extra)
-        if self.has_truth:
-            row["x_true"], row["y_true"] = fr.truth_um
-        self.log.append(**row)
+        self.log.append(**self._bots(row, fr))
         self.latency_ms.append(latency)
         if self.view is not None:
             self.view.show(fr, self.position_um, row)
@@ -172,3 +188,11 @@ def _camera_frame(frame) -> float:
 EXTRA_COLUMNS = ("trial", "vx_des", "vy_des", "x_ref", "y_ref", "latency_ms", "t_host_s", "tracked", "track_status",
                  "t_camera_s", "camera_frame")
 TRUTH_COLUMNS = ("x_true", "y_true")
+
+
+def bot_columns(n_bots: int, truth: bool) -> tuple:
+    """The extra columns of a multi-bot run's log: bot k's position (and true one), k >= 1."""
+    cols = ()
+    for k in range(1, n_bots):
+        cols += (f"x_robot{k}", f"y_robot{k}") + ((f"x_true_robot{k}", f"y_true_robot{k}") if truth else ())
+    return cols
