@@ -29,7 +29,8 @@ def add_commands(sub) -> None:
                     "run_log.csv. On the rig give --port and --camera; --twin runs the emulated firmware on a "
                     "simulated rig filmed by a synthetic microscope. Settings: --config FILE (TOML or JSON) and "
                     "flags; the resolved ones are written to config.json beside the log (docs/run.md).")
-    r.add_argument("mode", choices=MODES, help="experiment: the paper's protocol; follow: trace --path")
+    r.add_argument("mode", choices=MODES, help="experiment: the paper's protocol; follow: trace --path; goals: "
+                                               "several bots to their own goals (--bots, --goals)")
     r.add_argument("--config", help="settings file (.toml or .json)")
     for f in fields(RunConfig):
         if f.name in ("mode", "out_dir"):
@@ -71,7 +72,10 @@ def cmd_run(args) -> int:
                                            "command watchdog does"), file=sys.stderr)
         return EXIT_INTERRUPTED
     except RunError as exc:
-        raise CommandFailed(str(exc)) from None
+        from ..policies.multibot import NotSeparable
+
+        # the learned models show the bots cannot be separated: a refusal, not a failure
+        raise CommandFailed(str(exc), exit_code=2 if isinstance(exc.__cause__, NotSeparable) else 1) from None
     print(format_summary(report))
     return 0
 

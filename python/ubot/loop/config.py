@@ -20,7 +20,7 @@ from ..sim.physics import RIG_KINDS
 from ..vision.cameras import CameraError, parse_roi, parse_spec
 from .dashboard import DashboardError, is_loopback, parse_address
 
-MODES = ("experiment", "follow")
+MODES = ("experiment", "follow", "goals")
 F_LIMIT_HZ = 50.0  # the frequency limit ubot run sets in the firmware (SET_LIMITS f_max)
 DUTY_CEILING = DUTY_ABS_MAX_Q15 / Q15_ONE  # the firmware's duty ceiling (0.95): ubot run's duty limit
 METHODS = ("corrected", "baseline")
@@ -78,6 +78,14 @@ class RunConfig(ExperimentSettings):
     rig_seed: int = -1  # >= 0: a random off-model rig
     twin_unplug_at_s: float = -1.0  # >= 0: cut the serial line then (fault injection)
     twin_debris_at_s: float = -1.0  # >= 0: drop debris that looks like the bot onto its path then
+    # -- goals mode: several bots, one field, each to its own goal (docs/multibot.md)
+    bots: int = 1  # bots the tracker follows (goals: >= 2)
+    goals: str = ""  # goals: CSV with robot, dx_um, dy_um (or x_um, y_um) [, case]
+    models: str = ""  # goals: one model per bot, comma-separated (empty: learn them in the run)
+    learn_f: str = "4,12"  # goals: learning frequencies, Hz, both sides of the step-outs
+    goal_tolerance_um: float = 3.0  # goals: a case ends when every bot is this close
+    goal_timeout_s: float = 120.0  # goals: a case gives up after this
+    bot_spacing_um: float = 100.0  # twin, goals: the bots start this far apart along x
 
 
 _FIELDS = {f.name: f for f in fields(RunConfig)}
@@ -127,6 +135,15 @@ HELP = {
     "rig": "twin: mismatched or nominal rig",
     "rig_seed": "twin: a random off-model rig from this seed (-1: --rig)",
     "twin_unplug_at_s": "twin: cut the serial line at this frame time, s (fault injection)",
+    "bots": "bots the tracker follows (goals: 2 or more; the twin's second bot is 30 % larger with half the "
+            "step-out frequency)",
+    "goals": "goals: CSV with columns robot, dx_um, dy_um (from where the bot is when its case starts) or "
+             "x_um, y_um (camera frame); optional case (several cases in a row)",
+    "models": "goals: one model per bot (ubot train), comma-separated in the tracker's order; empty: learn them",
+    "learn_f": "goals: learning frequencies, Hz, comma-separated (both sides of the step-outs)",
+    "goal_tolerance_um": "goals: a case ends when every bot is this close to its goal, µm",
+    "goal_timeout_s": "goals: a case gives up after this, s",
+    "bot_spacing_um": "twin, goals: the bots start this far apart along x, µm",
     "twin_debris_at_s": "twin: drop debris of the bot's size and contrast onto its path at this time, s (fault injection)",
 }
 
@@ -265,6 +282,15 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
         bad("planner", f"must be one of {', '.join(PLANNERS)} (or empty)")
     if cfg.planner == "mpc" and cfg.mode == "follow" and not cfg.model:
         bad("planner", "mpc needs a trained model (--model)")
+    if not 1 <= cfg.bots <= 8:
+        bad("bots", "must be 1..8")
+    if cfg.mode == "goals":
+        from .goals import GoalsError, check_goals_config
+
+        try:
+            check_goals_config(cfg, where, F_LIMIT_HZ)
+        except GoalsError as e:
+            raise ConfigError(str(e)) from None
     if cfg.obstacles == "detect":
         bad("obstacles", "'detect' (cells found in the frame) is not built yet: give a CSV file with x_um,y_um,radius_um")
     if cfg.obstacles:

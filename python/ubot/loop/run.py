@@ -32,10 +32,10 @@ from ..vision.calibration import Calibration
 from ..vision.detect import TrackerConfig
 from ..vision.cameras import CameraSettings, open_camera, parse_roi
 from ..vision.tracker import Tracker
-from . import programs
+from . import goals, programs
 from .commander import Commander
 from .config import DUTY_CEILING, F_LIMIT_HZ, RunConfig, to_json
-from .session import EXTRA_COLUMNS, TRUTH_COLUMNS, Session, StopRequested
+from .session import EXTRA_COLUMNS, TRUTH_COLUMNS, Session, StopRequested, bot_columns
 
 WATCHDOG_GRACE_S = 0.1  # the twin runs this long past the watchdog before judging the coils
 
@@ -91,10 +91,21 @@ class _Rig:
             d_px = 2 * rig.radius_um / scale.um_per_px
             rcfg = RenderConfig(diameter_px=d_px)
             self.cal = Calibration(um_per_px=scale.um_per_px, origin_px=(rcfg.width / 2, rcfg.height / 2))
-            self.world = TwinWorld(rig, seed=cfg.seed, unit_drive=cfg.amplitude, render_cfg=rcfg, calibration=self.cal)
+            several = {}
+            if cfg.bots > 1:  # the twin's bots: ubot.sim.multi's pair (and more like the second)
+                from ..sim.multi import bot_rig, default_pair
+
+                pair = default_pair()
+                bots = [pair[min(k, 1)] for k in range(cfg.bots)]
+                x0 = -0.5 * cfg.bot_spacing_um * (cfg.bots - 1)
+                several = {"bot_rigs": [bot_rig(rig, b) for b in bots],
+                           "starts_um": [(x0 + k * cfg.bot_spacing_um, 0.0) for k in range(cfg.bots)]}
+                report["bots"] = [b.__dict__ for b in bots]
+            self.world = TwinWorld(rig, seed=cfg.seed, unit_drive=cfg.amplitude, render_cfg=rcfg, calibration=self.cal,
+                                   **several)
             self.link = Link(self.world.port, timeout_s=0.5, clock=self.world.link_clock, pump=self.world.link_pump)
             self.source = TwinCamera(self.world, cfg.fps)
-            self.tracker_cfg = TrackerConfig(diameter_px=d_px, polarity="dark")
+            self.tracker_cfg = TrackerConfig(diameter_px=d_px, polarity="dark", n_bots=cfg.bots)
             report["rig"] = {k: v for k, v in rig.__dict__.items()}
         else:
             self.cal = (Calibration(um_per_px=cfg.um_per_px) if cfg.um_per_px > 0
@@ -105,7 +116,7 @@ class _Rig:
                                                                   roi=parse_roi(cfg.camera_roi), fps=cfg.fps))
             report["camera"] = {"name": self.source.name, "fps": self.source.fps,
                                 "applied": getattr(self.source, "applied", {})}
-            self.tracker_cfg = TrackerConfig(diameter_px=cfg.bot_diameter_um / self.cal.um_per_px)
+            self.tracker_cfg = TrackerConfig(diameter_px=cfg.bot_diameter_um / self.cal.um_per_px, n_bots=cfg.bots)
 
     def close(self) -> None:
         for part in (self.source, self.world):
@@ -151,12 +162,15 @@ def _drive(cfg: RunConfig, rig: _Rig, view, dash, out: Path, log_path: Path, rep
             report["twin_unplugged_at_s"] = frame.t_s
 
     commander = Commander(rig.link, cfg.link_timeout_s, cfg.amplitude)
-    columns = EXTRA_COLUMNS + (TRUTH_COLUMNS if cfg.twin else ())
-    with runlog.RunLogAppender(log_path, extra=columns) as log:
+    columns = EXTRA_COLUMNS + (TRUTH_COLUMNS if cfg.twin else ()) + bot_columns(cfg.bots, cfg.twin)
+    goal_cols = goals.goal_columns(cfg.bots) if cfg.mode == "goals" else ()
+    with runlog.RunLogAppender(log_path, extra=columns + goal_cols) as log:
         session = rig.session = Session(rig.source, Tracker(rig.tracker_cfg), rig.cal, commander, log,
                                         cfg.gamma_rad, cfg.lost_frames_max, on_frame=on_frame, view=view,
                                         a0_um=RigParams.nominal().a0_um, lost_total_max=cfg.lost_total_max,
-                                        dashboard=dash, stop=dash.stop_requested if dash is not None else None)
+                                        dashboard=dash, stop=dash.stop_requested if dash is not None else None,
+                                        n_bots=cfg.bots)
+        session.row_defaults = dict.fromkeys(goal_cols, 0.0)
         for shown in (view, dash):
             if shown is not None:
                 shown.cal = rig.cal
@@ -169,6 +183,8 @@ def _drive(cfg: RunConfig, rig: _Rig, view, dash, out: Path, log_path: Path, rep
             if cfg.mode == "experiment":
                 report["experiment"] = programs.run_experiment(session, cfg, out, log_path, say=say)
                 report["experiment"].pop("v_des_um_s", None)
+            elif cfg.mode == "goals":
+                report["goals"] = goals.run_goals(session, cfg, out, log_path, say=say)
             else:
                 report["follow"] = programs.run_follow(session, cfg)
         finally:
@@ -198,6 +214,12 @@ def _results(cfg: RunConfig, log_path: Path, session, link, report: dict) -> Non
             report["table"] = metrics.summary_table(res)
         report["trials"] = {m: [{k: v for k, v in r.items() if not isinstance(v, np.ndarray)} for r in rs]
                             for m, rs in res.items()}
+    elif cfg.mode == "goals":
+        try:
+            goals.goals_figure(log_path, Path(report["out_dir"]) / "goals.png")
+            report["figure"] = str(Path(report["out_dir"]) / "goals.png")
+        except Exception as exc:  # noqa: BLE001 - the run's results stand without its figure
+            report["figure_error"] = f"{type(exc).__name__}: {exc}"
     else:
         report["follow_metrics"] = metrics.follow_metrics(log)
 
@@ -295,6 +317,8 @@ def format_summary(report: dict) -> str:
     lines = [f"log: {report['log']} ({report.get('rows', 0)} rows)"]
     if "table" in report:
         lines.append(metrics.format_table(report))
+    if report.get("goals"):
+        lines.append(goals.format_goals(report["goals"]))
     if report.get("follow_metrics"):
         m = report["follow_metrics"]
         lines.append(f"path error: rms {m['rms_error_um']:.2f} um, max {m['max_error_um']:.2f} um, "
