@@ -23,6 +23,7 @@ positions frame to frame; the table gives their mean over trials.
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -257,3 +258,42 @@ def _run_twin(cfg: DemoConfig, out: Path, sim_table: dict):
     return {"table": rep["table"], "improvement_difference_pp": diff, "latency": rep.get("latency"),
             "coils_off": rep.get("coils_off"), "log": rep["log"], "wall_s": time.perf_counter() - t0,
             "trials": cfg.twin_trials}, results
+
+
+def run_bots(out_dir: str = "reports/demo", bots: int = 2, cases: int = 50, seed: int = 0, learn_steps: int = 2400,
+             twin: bool = False, twin_cases: int = 3, progress: bool = True, say=print) -> dict:
+    """``ubot demo --bots 2``: two bots, one field (docs/multibot.md): the simulator's benchmark
+    (``experiment.multibot``: ``multibot.json``, ``multibot.png``) in ``out_dir``, and with
+    ``twin`` the same through the firmware in simavr (``ubot run goals --twin``, in
+    ``out_dir/twin-bots``): ``twin_cases`` random goals within 100 µm."""
+    from .experiment import multibot
+
+    if bots != 2:
+        raise ValueError(f"demo --bots: 2 is what the demo runs (got {bots}); ubot run goals takes more")
+    if cases < 1 or twin_cases < 1:
+        raise ValueError("demo --bots: trials and twin trials must be >= 1")
+    out = Path(out_dir)
+    res = multibot.run(cases=cases, seed=seed, learn_steps=learn_steps, out_dir=out, force=True, progress=progress,
+                       say=say)
+    if twin:
+        from .loop.config import resolve
+        from .loop.run import format_summary
+        from .loop.run import run as run_loop
+
+        rng = np.random.default_rng(seed + 7)
+        goals = out / "twin-goals.csv"
+        rows = ["case,robot,dx_um,dy_um"]
+        for c in range(twin_cases):
+            for k in range(2):
+                r, th = 100.0 * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+                rows.append(f"{c},{k},{r * math.cos(th):.3f},{r * math.sin(th):.3f}")
+        goals.write_text("\n".join(rows) + "\n")
+        twin_out = out / "twin-bots"
+        if (twin_out / "run_log.csv").exists():
+            twin_out.rename(out / f"twin-bots-{time.strftime('%Y%m%d-%H%M%S')}")
+        cfg = resolve(None, {"mode": "goals", "twin": True, "bots": 2, "goals": str(goals), "out_dir": str(twin_out),
+                             "seed": seed, "learn_steps": min(learn_steps, 1200), "progress": progress})
+        rep = run_loop(cfg, say=say)
+        say(format_summary(rep))
+        res["twin"] = rep["goals"]["cases"]
+    return res

@@ -21,9 +21,16 @@ def cmd_demo(args) -> int:
     from ..experiment.metrics import format_tables, format_twin
     from .common import CommandFailed
 
+    if args.bots > 1:  # two bots, one field: the benchmark of docs/multibot.md (and the twin)
+        res = demo.run_bots(out_dir=args.out, bots=args.bots, cases=50 if args.trials is None else args.trials,
+                            seed=args.seed, twin=args.twin, twin_cases=args.twin_trials, progress=not args.quiet,
+                            say=say)
+        if args.twin and not all(c["reached"] for c in res["twin"]):
+            raise CommandFailed("twin: not every case reached its goals")
+        return 0
     learners = {"both": ("structured", "paper"), "structured": ("structured",), "paper": ("paper",)}[args.learner]
     metrics = demo.run(learners=learners,
-        out_dir=args.out, seed=args.seed, trials=args.trials, idle_steps=args.idle_steps,
+        out_dir=args.out, seed=args.seed, trials=100 if args.trials is None else args.trials, idle_steps=args.idle_steps,
         learn_steps=args.learn_steps, run_steps=args.run_steps, f_hz=args.f, reference=args.reference,
         rig_seed=args.rig_seed, kappa=args.kappa, free_f=args.free_f, progress=not args.quiet,
         twin=args.twin, twin_trials=args.twin_trials, planner=args.planner or "",
@@ -280,7 +287,8 @@ def add_commands(sub) -> None:
                                    "and corrected runs over many trials; writes figures, metrics.json and report.html.")
     d.add_argument("--out", default="reports/demo", help="report folder (default: %(default)s)")
     d.add_argument("--seed", type=int, default=0, help="noise seed (default: %(default)s)")
-    d.add_argument("--trials", type=int, default=100, help="trials per controller (default: %(default)s)")
+    d.add_argument("--trials", type=int, default=None,
+                   help="trials per controller (default: 100; with --bots 2, cases: 50)")
     d.add_argument("--idle-steps", type=int, default=100, help="idle frames (default: %(default)s)")
     d.add_argument("--learn-steps", type=int, default=1800, help="learning frames (default: %(default)s)")
     d.add_argument("--run-steps", type=int, default=300, help="frames of the reference run (default: %(default)s)")
@@ -300,6 +308,9 @@ def add_commands(sub) -> None:
     d.add_argument("--planner", choices=["mpc"], default=None,
                    help="also every controller (eq. 7, eq. 14, feedback, MPC) on a figure-8 and an obstacle course "
                         "(planner.png; docs/planner.md)")
+    d.add_argument("--bots", type=int, default=1,
+                   help="2: two bots under one field, each to its own goal (docs/multibot.md): multibot.json and "
+                        "multibot.png; with --twin also through the firmware (ubot run goals --twin)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=cmd_demo)
 
