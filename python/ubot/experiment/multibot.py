@@ -112,7 +112,9 @@ def run_case(env, policy, starts, goals, seed: int, max_time_s: float = 240.0, s
     trace = {"t_s": [], "true_um": [], "alpha_rad": [], "f_hz": []}
     contacts = 0
     t = 0.0
+    closest = math.inf  # the bots' closest centre-to-centre distance (µm; dipole forces, docs/multibot.md)
     for _k in range(n_max):
+        closest = min(closest, float(np.linalg.norm(np.diff(info["positions_um"], axis=0))))
         t = info["t_s"]
         a, g, f = policy.act(t, obs.reshape(env.n_bots, 2))
         if record:
@@ -127,7 +129,7 @@ def run_case(env, policy, starts, goals, seed: int, max_time_s: float = 240.0, s
     err = np.linalg.norm(info["positions_um"] - goals, axis=1)
     out = {"reached": bool(policy.done), "time_to_goal_s": t if policy.done else math.nan,
            "errors_um": err.tolist(), "success": bool(policy.done and (err <= success_um).all()),
-           "contact_frames": contacts}
+           "contact_frames": contacts, "closest_um": closest}
     if record:
         out["trace"] = {k: np.asarray(v) for k, v in trace.items()}
     return out
@@ -200,6 +202,8 @@ def summarise(rows: list, models, policy, bots, success_um: float) -> dict:
         "mean_time_over_oracle": ratio,
         "median_final_error_um": [float(np.median([r["errors_um"][b] for r in rows])) for b in range(2)],
         "cases_with_contact": int(sum(r["contact_frames"] > 0 for r in rows)),
+        "median_closest_um": float(np.median([r["closest_um"] for r in rows])),
+        "cases_closer_than_90_um": int(sum(r["closest_um"] < 90.0 for r in rows)),
         "failed": [{k: r[k] for k in ("case", "reached", "errors_um", "contact_frames", "oracle_time_s")} for r in failed],
         "bots": [{"radius_um": b.radius_um, "slip": b.slip, "f_stepout_hz": b.f_stepout_hz} for b in bots],
         "models": [{"a0_hat_um": m.a0_hat_um, "drift_hat_um_s": list(m.drift_hat_um_s), "lag_s": m.lag_s}
@@ -225,7 +229,8 @@ def format_table(res: dict) -> str:
         f"(ours / minimum: {res['mean_time_over_oracle']:.2f} on average)",
         f"{'median final error, bot 0 / bot 1':<34} {res['median_final_error_um'][0]:.2f} / "
         f"{res['median_final_error_um'][1]:.2f} µm",
-        f"{'cases with a contact':<34} {res['cases_with_contact']}",
+        f"{'cases with a contact':<34} {res['cases_with_contact']} (closer than 90 µm: "
+        f"{res['cases_closer_than_90_um']}, median closest {res['median_closest_um']:.0f} µm)",
     ]
     for f in res["failed"][:10]:
         lines.append(f"  failed case {f['case']}: {'reached (tracked)' if f['reached'] else 'timed out'}, errors "
