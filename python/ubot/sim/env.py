@@ -20,6 +20,20 @@ def _display_available() -> bool:
     return sys.platform in ("win32", "darwin") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+def lagged_commands(history: list, command: tuple, lag_frames: float) -> list:
+    """The commands in force over this frame under a lag of ``lag_frames`` (> 0), with their
+    weights: [(1 − δ, c_{k−n}), (δ, c_{k−n−1})] for lag = n + δ; before the first command
+    the field is off.  ``history`` (newest last) gets ``command`` and is trimmed in place."""
+    history.append(command)
+    n = int(math.floor(lag_frames + 1e-12))
+    d = lag_frames - n
+    off = (0.0, command[1], 0.0)
+    ca = history[-1 - n] if n < len(history) else off
+    cb = history[-2 - n] if n + 1 < len(history) else off
+    del history[: max(0, len(history) - (n + 2))]
+    return [(1.0 - d, ca)] + ([(d, cb)] if d > 0 else [])
+
+
 class RollingUbotEnv(gym.Env):
     """A magnetic sphere rolling on glass, filmed from below, steered by eq. 1's field.
 
@@ -134,16 +148,7 @@ class RollingUbotEnv(gym.Env):
         lag = self.rig.command_lag_s / self.dt_s
         if lag <= 0:
             return rolling_velocity(alpha, gamma, f, self.rig)
-        self._history.append((alpha, gamma, f))
-        n = int(math.floor(lag + 1e-12))
-        d = lag - n
-        hist = self._history
-        off = (0.0, gamma, 0.0)
-        ca = hist[-1 - n] if n < len(hist) else off
-        cb = hist[-2 - n] if n + 1 < len(hist) else off
-        del hist[: max(0, len(hist) - (n + 2))]
-        v = (1.0 - d) * rolling_velocity(*ca, self.rig)
-        return v + d * rolling_velocity(*cb, self.rig) if d > 0 else v
+        return sum(w * rolling_velocity(*c, self.rig) for w, c in lagged_commands(self._history, (alpha, gamma, f), lag))
 
     def step(self, action):
         alpha, gamma, f = (float(v) for v in np.asarray(action, dtype=np.float64))
