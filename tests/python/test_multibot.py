@@ -40,6 +40,24 @@ def test_each_bot_rolls_by_its_own_params_on_the_shared_rig():
     assert bot_rig(rig, b).diffusion_um2_s == pytest.approx(bot_rig(rig, a).diffusion_um2_s / 1.3)
 
 
+def test_a_bot_far_from_the_others_moves_as_the_single_bot_env_with_its_rig():
+    from dataclasses import replace
+
+    from ubot.sim.env import RollingUbotEnv
+
+    rig = replace(RigParams.mismatched(), command_lag_s=0.05, brownian=False, tracking_noise_um=0.0)
+    a, b = default_pair()
+    multi = MultiRollingUbotEnv(bots=(a, b), rig=rig, initial_positions_um=[(0, 0), (500, 0)])
+    single = RollingUbotEnv(rig=bot_rig(rig, b), initial_position_um=(500, 0))
+    multi.reset(seed=0)
+    single.reset(seed=0)
+    for k in range(40):  # the lag (1.5 frames) mixes the commands alike
+        cmd = [0.3 * k, math.pi / 2, 4.0 + 0.25 * k]
+        _o, _r, _te, _tr, info = multi.step(cmd)
+        _o, _r, _te, _tr, info1 = single.step(cmd)
+    np.testing.assert_allclose(info["positions_um"][1], info1["position_um"], atol=1e-9)
+
+
 def test_contact_is_hard_spheres_weighted_by_drag():
     r = np.array([12.0, 15.6])
     p = resolve_contacts([[0.0, 0.0], [20.0, 0.0]], r)

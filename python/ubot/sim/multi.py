@@ -29,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .env import WORKSPACE_UM
+from .env import WORKSPACE_UM, lagged_commands
 from .physics import RigParams, drift_at, rolling_velocity
 
 
@@ -171,15 +171,8 @@ class MultiRollingUbotEnv(gym.Env):
         lag = self.rig.command_lag_s / self.dt_s
         if lag <= 0:
             return np.array([rolling_velocity(alpha, gamma, f, r) for r in self.rigs])
-        self._history.append((alpha, gamma, f))
-        k = int(math.floor(lag + 1e-12))
-        d = lag - k
-        hist = self._history
-        off = (0.0, gamma, 0.0)
-        ca = hist[-1 - k] if k < len(hist) else off
-        cb = hist[-2 - k] if k + 1 < len(hist) else off
-        del hist[: max(0, len(hist) - (k + 2))]
-        return np.array([(1.0 - d) * rolling_velocity(*ca, r) + d * rolling_velocity(*cb, r) for r in self.rigs])
+        mix = lagged_commands(self._history, (alpha, gamma, f), lag)
+        return np.array([sum(w * rolling_velocity(*c, r) for w, c in mix) for r in self.rigs])
 
     def step(self, action):
         alpha, gamma, f = (float(v) for v in np.asarray(action, dtype=np.float64))
