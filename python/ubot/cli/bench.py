@@ -36,8 +36,13 @@ def cmd_bench_multibot(args) -> int:
         raise UsageError(f"--learn-f: need a comma list of frequencies (Hz), got {args.learn_f!r}") from None
     if len(f) < 2 or min(f) <= 0:
         raise UsageError(f"--learn-f: need at least two frequencies > 0 Hz, got {args.learn_f!r}")
+    if not (0 < args.stepout_scale and 0 < args.radius_scale):
+        raise UsageError("--stepout-scale and --radius-scale must be > 0")
+    from ..sim.multi import default_pair
+
     multibot.run(cases=args.cases, seed=args.seed, learn_steps=args.learn_steps, learn_f_hz=f, out_dir=args.out,
-                 force=args.force, progress=not args.quiet)
+                 force=args.force, progress=not args.quiet, bots=default_pair(args.radius_scale, args.stepout_scale),
+                 rig_seed=args.rig_seed)
     return 0
 
 
@@ -73,6 +78,11 @@ def add_commands(sub) -> None:
     m.add_argument("--seed", type=int, default=0, help="seed of the noise and the goals (default: %(default)s)")
     m.add_argument("--learn-steps", type=int, default=2400, help="learning frames (default: %(default)s)")
     m.add_argument("--learn-f", default="4,12", help="learning frequencies, Hz (default: %(default)s)")
+    m.add_argument("--radius-scale", type=float, default=1.3, help="second bot's radius / first's (default: %(default)s)")
+    m.add_argument("--stepout-scale", type=float, default=0.5,
+                   help="second bot's step-out frequency / first's (default: %(default)s; 1: the pair is refused)")
+    m.add_argument("--rig-seed", type=int, default=None, help="a random shared rig from this seed (default: the "
+                                                                 "simulator's mismatched rig)")
     m.add_argument("-o", "--out", default=None, help="folder for multibot.json and multibot.png (default: print only)")
     m.add_argument("--force", action="store_true", help="replace existing outputs")
     m.add_argument("--quiet", action="store_true", help="no progress bar")

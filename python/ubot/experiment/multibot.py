@@ -19,7 +19,8 @@ One run (``run``):
    positions until both are within ``arrive_um`` (tracked) or ``max_time_s`` passes.  A
    case succeeds when both *true* positions end within ``success_um`` of their goals.
    Beside each case: the true plant's minimum time (the same LP on the true velocities:
-   what no controller can beat on this grid).
+   what no controller can beat on this grid).  ``rig_seed``: a random shared rig
+   (``RigParams.sample``) instead of the fixed mismatched one.
 """
 from __future__ import annotations
 
@@ -138,7 +139,8 @@ def run_case(env, policy, starts, goals, seed: int, max_time_s: float = 240.0, s
 def run(cases: int = 50, seed: int = 0, bots=None, learn_steps: int = 2400, learn_f_hz=LEARN_F_HZ,
         goal_radius_um: float = 200.0, spacing_um: float = 100.0, max_time_s: float = 240.0,
         success_um: float = 5.0, arrive_um: float = 3.0, out_dir=None, force: bool = False,
-        progress: bool = True, say=print, figure: bool = True, **policy_settings) -> dict:
+        progress: bool = True, say=print, figure: bool = True, rig_seed: int | None = None,
+        **policy_settings) -> dict:
     """The multi-bot benchmark; prints the table, writes ``multibot.json`` (and a figure of the
     first case) to ``out_dir`` when given.  Returns the result dict."""
     from tqdm import tqdm
@@ -151,7 +153,10 @@ def run(cases: int = 50, seed: int = 0, bots=None, learn_steps: int = 2400, lear
     if out is not None:
         check_outputs([out / "multibot.json"] + ([out / "multibot.png"] if figure else []), force)
     bots = tuple(bots) if bots is not None else default_pair()
-    env = MultiRollingUbotEnv(bots=bots, initial_positions_um=[(0.0, 0.0), (spacing_um, 0.0)])
+    from ..sim.physics import make_rig
+
+    env = MultiRollingUbotEnv(bots=bots, rig=make_rig("mismatched", rig_seed),
+                              initial_positions_um=[(0.0, 0.0), (spacing_um, 0.0)])
     bar = tqdm(total=cases + 1, desc="ubot bench multibot", unit="case", disable=True if not progress else None)
     bar.set_postfix_str("learning")
     models, _logs = learn_models(env, seed=seed, learn_steps=learn_steps, learn_f_hz=learn_f_hz)
@@ -177,6 +182,7 @@ def run(cases: int = 50, seed: int = 0, bots=None, learn_steps: int = 2400, lear
         bar.set_postfix_str(f"{sum(x['success'] for x in rows)}/{len(rows)} reached")
     bar.close()
     result = summarise(rows, models, policy, bots, success_um)
+    result["rig_seed"] = rig_seed
     say(format_table(result))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
