@@ -18,7 +18,8 @@ removed along the line of centres, each bot moved in inverse proportion to its d
 (6πηr), i.e. the pair's centre of drag stays put (``resolve_contacts``).
 
 Magnetic dipole–dipole forces between bots are out of scope: docs/multibot.md estimates
-the distance below which they matter (~3 diameters for the paper's bots at 1 mT).
+the distance below which they matter (~90 µm centre to centre, 3.7 diameters, for the
+paper's bots in a 1 mT field).
 """
 from __future__ import annotations
 
@@ -55,9 +56,9 @@ def bot_rig(shared: RigParams, bot: BotParams) -> RigParams:
 
 
 def default_pair(scale_radius: float = 1.3, scale_stepout: float = 0.5) -> tuple:
-    """The benchmark's pair on ``RigParams.mismatched()``: the simulator's default bot (24 µm,
-    step-out 21 Hz in a unit circular field) and one ``scale_radius`` times larger with
-    ``scale_stepout`` times its step-out (less magnetic material per volume)."""
+    """The benchmark's pair: a 24 µm bot (step-out 25 Hz in a unit circular field, the nominal
+    rig's) and one ``scale_radius`` times larger with ``scale_stepout`` times its step-out
+    (less magnetic material per volume)."""
     a = BotParams(radius_um=12.0, slip=0.047, f_stepout_hz=25.0)
     b = BotParams(radius_um=12.0 * scale_radius, slip=0.047, f_stepout_hz=25.0 * scale_stepout)
     return a, b
