@@ -1,9 +1,12 @@
 """`ubot run goals --twin --bots 2`: the real firmware in simavr drives two bots of one
-simulated rig; their models are learned in the run; three cases reach their goals.
+simulated rig; their models are learned in the run; the cases reach their goals.
 
-One run of ~2500 frames (a learning sweep, then three cases): 10-20 min of wall time here.
+``make test`` runs one case (a learning sweep, then the shortest case: 5-10 min of wall time
+on a loaded 2-core machine); ``UBOT_TWIN_ALL_CASES=1`` runs all three (10-20 min), as
+issue #16's Done-when measures.
 """
 import json
+import os
 import subprocess
 import sys
 
@@ -15,12 +18,13 @@ from ubot.io import multilog, runlog
 pytestmark = pytest.mark.slow
 
 
-def test_three_cases_reach_their_goals_through_the_firmware(fw_build, tmp_path):
+CASES = ["0,0,60,-80\n0,1,-70,50\n", "1,0,-50,40\n1,1,60,60\n", "2,0,-40,-60\n2,1,30,-90\n"]
+
+
+def test_cases_reach_their_goals_through_the_firmware(fw_build, tmp_path):
+    cases_run = CASES if os.environ.get("UBOT_TWIN_ALL_CASES") else CASES[2:]  # the last: the shortest (~10 s)
     goals = tmp_path / "goals.csv"
-    goals.write_text("case,robot,dx_um,dy_um\n"
-                     "0,0,60,-80\n0,1,-70,50\n"
-                     "1,0,-50,40\n1,1,60,60\n"
-                     "2,0,-40,-60\n2,1,30,-90\n")
+    goals.write_text("case,robot,dx_um,dy_um\n" + "".join(cases_run))
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "ubot.cli", "run", "goals", "--twin", "--bots", "2", "--goals", goals,
                         "--learn-steps", "1200", "--out", out, "--quiet"], capture_output=True, text=True,
@@ -28,7 +32,7 @@ def test_three_cases_reach_their_goals_through_the_firmware(fw_build, tmp_path):
     assert r.returncode == 0, r.stderr
     rep = json.loads((out / "report.json").read_text())
     cases = rep["goals"]["cases"]
-    assert len(cases) == 3
+    assert len(cases) == len(cases_run)
     for c in cases:  # every bot within 5 µm of its goal where it truly is (the plant's position)
         assert c["reached"] and max(c["final_true_error_um"]) < 5.0, c
     assert rep["coils_off"]["by"] == "host" and rep["coils_off"]["coils_on_at_end"] is False
