@@ -21,9 +21,16 @@ def cmd_demo(args) -> int:
     from ..experiment.metrics import format_tables, format_twin
     from .common import CommandFailed
 
+    if args.bots > 1:  # two bots, one field: the benchmark of docs/multibot.md (and the twin)
+        res = demo.run_bots(out_dir=args.out, bots=args.bots, cases=50 if args.trials is None else args.trials,
+                            seed=args.seed, twin=args.twin, twin_cases=args.twin_trials, progress=not args.quiet,
+                            say=say)
+        if args.twin and not all(c["reached"] for c in res["twin"]):
+            raise CommandFailed("twin: not every case reached its goals")
+        return 0
     learners = {"both": ("structured", "paper"), "structured": ("structured",), "paper": ("paper",)}[args.learner]
     metrics = demo.run(learners=learners,
-        out_dir=args.out, seed=args.seed, trials=args.trials, idle_steps=args.idle_steps,
+        out_dir=args.out, seed=args.seed, trials=100 if args.trials is None else args.trials, idle_steps=args.idle_steps,
         learn_steps=args.learn_steps, run_steps=args.run_steps, f_hz=args.f, reference=args.reference,
         rig_seed=args.rig_seed, kappa=args.kappa, free_f=args.free_f, progress=not args.quiet,
         twin=args.twin, twin_trials=args.twin_trials, planner=args.planner or "",
@@ -83,15 +90,29 @@ def _progress_bar(total: int, desc: str, quiet: bool):
 
 
 def cmd_train(args) -> int:
+    from ..io import multilog, runlog
+    from ..io.files import check_outputs, per_robot_path
+
+    log = runlog.read(args.log)
+    bots = multilog.split(log)
+    if len(bots) > 1:  # a multi-bot log: one model per bot id
+        outs = [str(per_robot_path(args.output, k, True)) for k in range(len(bots))]
+        check_outputs(outs, args.force)
+        for k, (bot_log, out) in enumerate(zip(bots, outs)):
+            say(f"robot {k}:")
+            _train_one(args, bot_log, out)
+        return 0
+    check_outputs([args.output], args.force)
+    _train_one(args, log, args.output)
+    return 0
+
+
+def _train_one(args, log, output) -> None:
     import warnings
 
-    from ..io import runlog
-    from ..io.files import check_outputs
     from ..learn.learner import PROGRESS_STEPS, FitWarning
     from ..learn.train import fit_from_log
 
-    check_outputs([args.output], args.force)
-    log = runlog.read(args.log)
     if args.learner == "paper":
         model = fit_from_log(log, learner="paper", span=args.span, n_restarts_optimizer=args.restarts,
                              random_state=args.seed)
@@ -103,11 +124,11 @@ def cmd_train(args) -> int:
         bar.close()
         for w in caught:
             say(f"warning: {w.message}")
-    model.save(args.output, overwrite=args.force)
+    model.save(output, overwrite=args.force)
     ls = ", ".join("[" + " ".join(f"{v:.3g}" for v in ax.length_scale) + "]" for ax in model.axes)
     f_desc = (f"f input over [{model.f_train_hz[0]:g}, {model.f_train_hz[1]:g}] Hz" if model.f_is_input
               else f"f = {model.f_fixed_hz:g} Hz")
-    say(f"wrote {args.output} (model file version {model.version}, {args.learner} learner): a0_hat = "
+    say(f"wrote {output} (model file version {model.version}, {args.learner} learner): a0_hat = "
         f"{model.a0_hat_um:.4g} µm, D_hat = ({model.drift_hat_um_s[0]:.3g}, {model.drift_hat_um_s[1]:.3g}) µm/s, "
         f"{model.axes[0].n_terms} GP terms, {f_desc}, length scales {ls}")
     if model.version == 2:
@@ -121,7 +142,6 @@ def cmd_train(args) -> int:
         h = train_heldout(log, model)
         say(f"held-out (every third 2 s block, rms |v_pred - v_meas| over {h['window_s']:g} s windows): "
             f"learned {h['learned_um_s']:.3f} µm/s, paper's eq. 2 model {h['parametric_um_s']:.3f} µm/s")
-    return 0
 
 
 def _free_f_solver(model, args):
@@ -267,7 +287,8 @@ def add_commands(sub) -> None:
                                    "and corrected runs over many trials; writes figures, metrics.json and report.html.")
     d.add_argument("--out", default="reports/demo", help="report folder (default: %(default)s)")
     d.add_argument("--seed", type=int, default=0, help="noise seed (default: %(default)s)")
-    d.add_argument("--trials", type=int, default=100, help="trials per controller (default: %(default)s)")
+    d.add_argument("--trials", type=int, default=None,
+                   help="trials per controller (default: 100; with --bots 2, cases: 50)")
     d.add_argument("--idle-steps", type=int, default=100, help="idle frames (default: %(default)s)")
     d.add_argument("--learn-steps", type=int, default=1800, help="learning frames (default: %(default)s)")
     d.add_argument("--run-steps", type=int, default=300, help="frames of the reference run (default: %(default)s)")
@@ -287,6 +308,9 @@ def add_commands(sub) -> None:
     d.add_argument("--planner", choices=["mpc"], default=None,
                    help="also every controller (eq. 7, eq. 14, feedback, MPC) on a figure-8 and an obstacle course "
                         "(planner.png; docs/planner.md)")
+    d.add_argument("--bots", type=int, default=1,
+                   help="2: two bots under one field, each to its own goal (docs/multibot.md): multibot.json and "
+                        "multibot.png; with --twin also through the firmware (ubot run goals --twin)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=cmd_demo)
 
@@ -313,7 +337,9 @@ def add_commands(sub) -> None:
                                    "The structured learner (default) uses every row with tracking + process noise and the "
                                    "command lag, all by marginal likelihood; --learner paper is the paper's method.")
     t.add_argument("log", help="run log CSV")
-    t.add_argument("-o", "--output", required=True, help="model JSON to write")
+    t.add_argument("-o", "--output", required=True,
+                   help="model JSON to write (a multi-bot log, with x_robot1, y_robot1, ...: one per bot, "
+                        "OUT_robot0.json, OUT_robot1.json, ... or {robot} in the name replaced by the bot id)")
     t.add_argument("--learner", default="structured", choices=["structured", "paper"],
                    help="structured GP (file version 2, default) or the paper's scikit-learn GP (version 1)")
     t.add_argument("--lag", type=_lag_arg, default="auto",
