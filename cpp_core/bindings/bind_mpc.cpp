@@ -97,6 +97,5 @@ void bind_mpc(py::module_& m) {
       .def_property_readonly("last_f_hz", &ubot::MpcPlanner::last_f_hz)
       .def_property_readonly("route_obstacle", &ubot::MpcPlanner::route_obstacle)
       .def_property_readonly("route_side", &ubot::MpcPlanner::route_side)
-      .def_property_readonly("route_costs", &ubot::MpcPlanner::route_costs)
       .def_property_readonly("detour_taken", &ubot::MpcPlanner::detour_taken);
 }

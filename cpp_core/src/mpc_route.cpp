@@ -12,7 +12,7 @@ constexpr double kSwitchRatio = 0.8;    // the route changes side only for a 20 
 }  // namespace
 
 bool MpcPlanner::detour_reference(const Eigen::MatrixX2d& ref, const MpcObstacle& o, int side,
-                                  Eigen::MatrixX2d& guide, Eigen::Vector2d& normal) const {
+                                  Eigen::MatrixX2d& guide) const {
   // The reference pushed out of the obstacle's margin (plus a little) on one side of its
   // chord through the obstacle: a route in one homotopy class, to start the solve from.
   const int H = s_.horizon;
@@ -29,7 +29,6 @@ bool MpcPlanner::detour_reference(const Eigen::MatrixX2d& ref, const MpcObstacle
   if (chord.norm() < 1e-6) chord = c - ref.row(std::max(first - 1, 0)).transpose();
   if (chord.norm() < 1e-6) chord = Eigen::Vector2d(1.0, 0.0);
   const Eigen::Vector2d n = side * Eigen::Vector2d(-chord(1), chord(0)).normalized();
-  normal = n;
   guide = ref;
   for (int k = first; k <= last; ++k) {
     const Eigen::Vector2d w = ref.row(k).transpose() - c;
@@ -88,12 +87,11 @@ double MpcPlanner::choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2
     // the two sides, labelled by the turn each detour makes about the cell (+1 counter-
     // clockwise, −1 clockwise): a label that does not change as the horizon slides on
     Eigen::MatrixX2d guide[2];
-    Eigen::Vector2d normal;
     double pursuit[2];
     int turn[2];
     const Eigen::Vector2d c(obstacles_[nearest].x_um, obstacles_[nearest].y_um);
     for (int j = 0; j < 2; ++j) {
-      detour_reference(ref, obstacles_[nearest], j == 0 ? 1 : -1, guide[j], normal);
+      detour_reference(ref, obstacles_[nearest], j == 0 ? 1 : -1, guide[j]);
       pursuit[j] = pursuit_cost(p0, ref, guide[j]);
       double swept = 0;
       Eigen::Vector2d prev = p0 - c;
@@ -110,8 +108,6 @@ double MpcPlanner::choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2
     if (route_obstacle_ != nearest || pursuit[better] < kSwitchRatio * pursuit[current]) route_turn_ = turn[better];
     route_obstacle_ = nearest;
     route_side_ = turn[0] == route_turn_ ? 0 : 1;
-    route_cost_[0] = pursuit[0];
-    route_cost_[1] = pursuit[1];
     // the side the plan runs on: the detour its predicted path keeps closer to
     const Eigen::MatrixX2d path = predict(p0, bias, u_).bottomRows(H);
     const double d0 = (path - guide[0]).rowwise().squaredNorm().sum(), d1 = (path - guide[1]).rowwise().squaredNorm().sum();

@@ -86,7 +86,6 @@ class MpcPlanner:
     last_f_hz: float
     route_obstacle: int
     route_side: int
-    route_costs: np.ndarray
     detour_taken: bool
     def __init__(self, model: Model, settings: MpcSettings) -> None: ...
     def set_obstacles(self, xyr_um: np.ndarray) -> None: ...

@@ -100,20 +100,17 @@ class MpcPlanner {
   double last_alpha_rad() const { return prev_alpha_; }
   double last_f_hz() const { return prev_f_; }
   // The route past the nearest cell on the reference: its index (−1: none), the turn chosen
-  // about it, each detour's pursuit cost (left, right of the reference's chord); and whether
-  // the last step restarted the plan on the chosen route.
+  // about it; and whether the last step restarted the plan on the chosen route.
   int route_obstacle() const { return route_obstacle_; }
   int route_side() const { return route_turn_; }  // +1: past the cell counter-clockwise, −1: clockwise
-  Eigen::Vector2d route_costs() const { return Eigen::Vector2d(route_cost_[0], route_cost_[1]); }
   bool detour_taken() const { return detour_taken_; }
 
  private:
   void cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
                   Eigen::VectorXd& u) const;
   // The reference pushed out of obstacle o's margin on one side (+1 left of its chord, −1
-  // right; normal: the unit vector it is pushed along); false when the reference keeps clear of o.
-  bool detour_reference(const Eigen::MatrixX2d& ref, const MpcObstacle& o, int side, Eigen::MatrixX2d& guide,
-                        Eigen::Vector2d& normal) const;
+  // right); false when the reference keeps clear of o.
+  bool detour_reference(const Eigen::MatrixX2d& ref, const MpcObstacle& o, int side, Eigen::MatrixX2d& guide) const;
   // Levenberg–Marquardt from u (in place), at most iters steps; returns the cost.
   // The route past the nearest cell the reference crosses (mpc_route.cpp): may restart the
   // plan u_ on the chosen side; returns the plan's cost.
@@ -144,7 +141,6 @@ class MpcPlanner {
   bool detour_taken_ = false;
   int route_obstacle_ = -1, route_side_ = 0;  // the cell whose side is chosen (−1: none), and the detour (0: +1, 1: −1 of its chord)
   int route_turn_ = 1;  // the chosen route's turn about the cell: +1 counter-clockwise, −1 clockwise
-  double route_cost_[2] = {0, 0};
   long frame_ = 0;  // steps taken: which side a detour tries
   double prev_alpha_ = 0, prev_f_ = 0;
 };

@@ -81,6 +81,7 @@ class MultiBot:
         except ValueError as e:
             raise PolicyError(f"MultiBot: {e}") from None
         self.core_settings = c
+        self._velocities = self.planner.velocities  # (2N, commands) µm/s: fixed once the grid is built
         self.lag_s = max(float(getattr(m, "lag_s", 0.0) or 0.0) for m in self.models) if s.lag_compensation else 0.0
         self.separability = {}
         for i in range(len(self.models)):
@@ -161,7 +162,7 @@ class MultiBot:
         """Where the commands sent but not yet in effect take the bots (N, 2) µm."""
         if self.lag_s <= 0 or not self._flight:
             return np.zeros((self.n_bots, 2))
-        v = self.planner.velocities
+        v = self._velocities
         dt = self.settings.dt_s
         n = len(self._flight)
         out = np.zeros(2 * self.n_bots)
