@@ -70,6 +70,7 @@ int run(const ctl::Args& a) {
   if (!a.to_stdout && !a.bench) ctl::check_port(a.port);
   if (!a.bench) ctl::CommandLog::check(a.log, a.force);
   ubot::MismatchModel model = ubot::load_model_file(a.model);
+  if (a.kappa > 0 && !model.has_std()) model.prepare_std();
   ctl::Reference ref = ctl::read_reference(a.reference);
   const auto path = a.path == "fast" ? ubot::HeadingSolver::Path::kFast : ubot::HeadingSolver::Path::kExact;
   std::unique_ptr<ubot::FreeFrequencySolver> free_solver;
@@ -77,7 +78,7 @@ int run(const ctl::Args& a) {
   if (a.free_f) {
     f_lo = a.f_min > 0 ? a.f_min : model.f_train_min_hz;
     f_hi = a.f_max > 0 ? a.f_max : model.f_train_max_hz;
-    free_solver = std::make_unique<ubot::FreeFrequencySolver>(model, f_lo, f_hi);
+    free_solver = std::make_unique<ubot::FreeFrequencySolver>(model, f_lo, f_hi, a.kappa);
   }
   struct PerF {
     std::unique_ptr<ubot::HeadingSolver> solver;
@@ -88,7 +89,7 @@ int run(const ctl::Args& a) {
     for (auto& s : solvers) {
       if (s.solver->f_hz() == f) return s;
     }
-    solvers.push_back(PerF{std::make_unique<ubot::HeadingSolver>(model, f, 0.0, path), reach_um_s(model, f, f)});
+    solvers.push_back(PerF{std::make_unique<ubot::HeadingSolver>(model, f, a.kappa, path), reach_um_s(model, f, f)});
     return solvers.back();
   };
   const double free_reach = a.free_f ? reach_um_s(model, f_lo, f_hi) : 0.0;

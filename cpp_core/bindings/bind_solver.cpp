@@ -70,10 +70,11 @@ void bind_solver(py::module_& m) {
 
   py::class_<ubot::FreeFrequencySolver>(m, "FreeFrequencySolver",
                                          "Global minimum of eq. 14 over (alpha, f) for a model with f as input.")
-      .def(py::init<const ubot::MismatchModel&, double, double, int, int>(), py::arg("model"), py::arg("f_min_hz"),
-           py::arg("f_max_hz"), py::arg("grid_alpha") = 0, py::arg("grid_f") = 0, py::keep_alive<1, 2>(),
-           py::call_guard<py::gil_scoped_release>())
+      .def(py::init<const ubot::MismatchModel&, double, double, double, int, int>(), py::arg("model"),
+           py::arg("f_min_hz"), py::arg("f_max_hz"), py::arg("kappa") = 0.0, py::arg("grid_alpha") = 0,
+           py::arg("grid_f") = 0, py::keep_alive<1, 2>(), py::call_guard<py::gil_scoped_release>())
       .def("solve", &solve_batch<ubot::FreeFrequencySolver>, py::arg("v_des"))
       .def("cost", &ubot::FreeFrequencySolver::cost, py::arg("alpha"), py::arg("f"), py::arg("vdx"), py::arg("vdy"))
-      .def("time_solves", &time_solves<ubot::FreeFrequencySolver>, py::arg("v_des"));
+      .def("time_solves", &time_solves<ubot::FreeFrequencySolver>, py::arg("v_des"))
+      .def_property_readonly("kappa", &ubot::FreeFrequencySolver::kappa);
 }

@@ -12,32 +12,56 @@ namespace ubot {
 
 using namespace detail;  // NOLINT: the solvers' small helpers (solver_util.hpp)
 
-FreeFrequencySolver::FreeFrequencySolver(const MismatchModel& model, double f_min, double f_max, int grid_alpha,
-                                         int grid_f)
-    : model_(&model), f_min_(f_min), f_max_(f_max) {
+FreeFrequencySolver::FreeFrequencySolver(const MismatchModel& model, double f_min, double f_max, double kappa,
+                                         int grid_alpha, int grid_f)
+    : model_(&model), f_min_(f_min), f_max_(f_max), kappa_(kappa) {
   if (!model.f_is_input()) {
     throw std::invalid_argument("free-f solve needs a model trained on learning rows at more than one frequency");
   }
   if (!(std::isfinite(f_min) && std::isfinite(f_max) && f_min >= 0 && f_max > f_min)) {
     throw std::invalid_argument("free-f solve: need finite 0 <= f_min < f_max (Hz)");
   }
+  if (!(std::isfinite(kappa) && kappa >= 0)) throw std::invalid_argument("free-f solve: kappa must be finite and >= 0");
+  if (kappa > 0 && !model.has_std()) {
+    throw std::invalid_argument("free-f solve: kappa > 0 needs the model's std (prepare_std first)");
+  }
   ga_ = grid_alpha > 0 ? grid_alpha : std::min(default_grid_size(model), 1024);
   const double lf = model.f_length_scale_hz();
   gf_ = grid_f > 0 ? grid_f : std::min(std::max(static_cast<int>(std::ceil(8.0 * (f_max - f_min) / lf)) + 1, 9), 257);
   px_.resize(ga_ * gf_);
   py_.resize(ga_ * gf_);
+  if (kappa_ > 0) penalty_.resize(ga_ * gf_);
   for (int j = 0; j < gf_; ++j) {
     const double f = f_min_ + (f_max_ - f_min_) * j / (gf_ - 1);
     for (int i = 0; i < ga_; ++i) {
-      const Eigen::Vector2d v = model.velocity(-kPi + kTwoPi * i / ga_, f);
+      const double a = -kPi + kTwoPi * i / ga_;
+      const Eigen::Vector2d v = model.velocity(a, f);
       px_(j * ga_ + i) = v(0);
       py_(j * ga_ + i) = v(1);
+      if (kappa_ > 0) penalty_(j * ga_ + i) = kappa_ * model.latent_variance_sum(a, f);
     }
   }
 }
 
 double FreeFrequencySolver::cost(double alpha, double f, double vdx, double vdy) const {
-  return (model_->velocity(alpha, f) - Eigen::Vector2d(vdx, vdy)).squaredNorm();
+  const double j = (model_->velocity(alpha, f) - Eigen::Vector2d(vdx, vdy)).squaredNorm();
+  return kappa_ > 0 ? j + kappa_ * model_->latent_variance_sum(alpha, f) : j;
+}
+
+double FreeFrequencySolver::penalty(double a, double f, Eigen::Vector2d& g, Eigen::Matrix2d& h) const {
+  // The variance is smooth on the scale of the length scales: central differences at a
+  // small share of them are accurate to far below what moves the minimiser.
+  const double ha = 1e-3 * std::min(1.0, model_->alpha_length_scale());
+  const double hf = 1e-3 * std::min(f_max_ - f_min_, model_->f_length_scale_hz());
+  const double fc = std::max(f, 2 * hf);  // the variance is 0 at f <= 0: keep the stencil above it
+  auto s = [&](double da, double df) { return kappa_ * model_->latent_variance_sum(a + da, fc + df); };
+  const double s0 = kappa_ * model_->latent_variance_sum(a, f), sap = s(ha, 0), sam = s(-ha, 0), sfp = s(0, hf), sfm = s(0, -hf);
+  g << (sap - sam) / (2 * ha), (sfp - sfm) / (2 * hf);
+  const double sc = fc == f ? s0 : s(0, 0);
+  h(0, 0) = (sap - 2 * sc + sam) / (ha * ha);
+  h(1, 1) = (sfp - 2 * sc + sfm) / (hf * hf);
+  h(0, 1) = h(1, 0) = (s(ha, hf) - s(ha, -hf) - s(-ha, hf) + s(-ha, -hf)) / (4 * ha * hf);
+  return s0;
 }
 
 double FreeFrequencySolver::polish(double a, double f, double vdx, double vdy, double& a_out, double& f_out,
@@ -45,7 +69,9 @@ double FreeFrequencySolver::polish(double a, double f, double vdx, double vdy, d
   // Projected Newton with backtracking on J(a, f) = |v(a, f) - v_d|^2, f kept in its box.
   const Eigen::Vector2d vd(vdx, vdy);
   VelocityDerivs d = model_->velocity_derivs(a, f);
-  double j = (d.v - vd).squaredNorm();
+  Eigen::Vector2d pg = Eigen::Vector2d::Zero();
+  Eigen::Matrix2d ph = Eigen::Matrix2d::Zero();
+  double j = (d.v - vd).squaredNorm() + (kappa_ > 0 ? penalty(a, f, pg, ph) : 0.0);
   for (int it = 0; it < 80; ++it) {
     const Eigen::Vector2d r = d.v - vd;
     Eigen::Vector2d g(2 * r.dot(d.dv_da), 2 * r.dot(d.dv_df));
@@ -53,6 +79,8 @@ double FreeFrequencySolver::polish(double a, double f, double vdx, double vdy, d
     h(0, 0) = 2 * (d.dv_da.squaredNorm() + r.dot(d.d2v_da2));
     h(1, 1) = 2 * (d.dv_df.squaredNorm() + r.dot(d.d2v_df2));
     h(0, 1) = h(1, 0) = 2 * (d.dv_da.dot(d.dv_df) + r.dot(d.d2v_dadf));
+    g += pg;
+    h += ph;
     // f at a bound with the gradient pushing out of the box: only alpha is free.
     const bool at_lo = f <= f_min_ && g(1) > 0, at_hi = f >= f_max_ && g(1) < 0;
     Eigen::Vector2d step;
@@ -82,7 +110,7 @@ double FreeFrequencySolver::polish(double a, double f, double vdx, double vdy, d
     }
     if (!moved) break;
     d = model_->velocity_derivs(a, f);
-    j = (d.v - vd).squaredNorm();
+    j = (d.v - vd).squaredNorm() + (kappa_ > 0 ? penalty(a, f, pg, ph) : 0.0);
   }
   a_out = a;
   f_out = f;
@@ -97,7 +125,8 @@ SolveResult FreeFrequencySolver::solve(double vdx, double vdy) const {
     out.cost = std::numeric_limits<double>::quiet_NaN();
     return out;
   }
-  const Eigen::ArrayXd jg = (px_ - vdx).square() + (py_ - vdy).square();
+  Eigen::ArrayXd jg = (px_ - vdx).square() + (py_ - vdy).square();
+  if (kappa_ > 0) jg += penalty_;
   std::vector<std::pair<double, int>> cands;
   for (int j = 0; j < gf_; ++j) {
     for (int i = 0; i < ga_; ++i) {

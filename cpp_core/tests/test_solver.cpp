@@ -148,3 +148,33 @@ TEST(FreeFrequencySolver, BeatsEveryGridPointAndRespectsBounds) {
   const auto fixed = model(20, false);
   EXPECT_THROW(ubot::FreeFrequencySolver(fixed, 4.0, 14.0), std::invalid_argument);
 }
+
+TEST(FreeFrequencySolver, KappaMinimisesTheFullCostAndTradesErrorForCertainty) {
+  auto m = model(100, true);
+  EXPECT_THROW(ubot::FreeFrequencySolver(m, 4.0, 14.0, 5.0), std::invalid_argument);  // no std yet
+  m.prepare_std();
+  EXPECT_THROW(ubot::FreeFrequencySolver(m, 4.0, 14.0, -1.0), std::invalid_argument);
+  const ubot::FreeFrequencySolver plain(m, 4.0, 14.0), cautious(m, 4.0, 14.0, 50.0);
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> u(0, 1);
+  int less_uncertain = 0;
+  for (int i = 0; i < 10; ++i) {
+    const double r = 60.0 * u(rng), th = -M_PI + 2 * M_PI * u(rng);
+    const double vx = r * std::cos(th), vy = r * std::sin(th);
+    const auto a = plain.solve(vx, vy), b = cautious.solve(vx, vy);
+    ASSERT_EQ(b.status, ubot::SolveStatus::kOk);
+    EXPECT_GE(b.f_hz, 4.0);
+    EXPECT_LE(b.f_hz, 14.0);
+    double best = std::numeric_limits<double>::infinity();
+    for (int ia = 0; ia < 360; ++ia) {
+      for (int f = 0; f <= 25; ++f) best = std::min(best, cautious.cost(-M_PI + 2 * M_PI * ia / 360, 4.0 + 10.0 * f / 25, vx, vy));
+    }
+    EXPECT_LE(cautious.cost(b.alpha_rad, b.f_hz, vx, vy), best + 1e-9 * (1 + best));
+    // the optimum of the penalised cost: never more variance, never less velocity error
+    const double va = m.latent_variance_sum(a.alpha_rad, a.f_hz), vb = m.latent_variance_sum(b.alpha_rad, b.f_hz);
+    EXPECT_LE(vb, va * (1 + 1e-6) + 1e-12);
+    EXPECT_GE(plain.cost(b.alpha_rad, b.f_hz, vx, vy), plain.cost(a.alpha_rad, a.f_hz, vx, vy) * (1 - 1e-6) - 1e-9);
+    less_uncertain += vb < va * (1 - 1e-3);
+  }
+  EXPECT_GT(less_uncertain, 0);  // kappa moved some solutions
+}

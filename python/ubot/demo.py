@@ -72,8 +72,8 @@ def _check(cfg: DemoConfig) -> None:
         raise ValueError(f"unknown reference {cfg.reference!r}: choose one of {', '.join(HEADING_REFERENCES)}")
     if cfg.trials < 1 or cfg.run_steps < 2 or cfg.learn_steps < 10 or cfg.idle_steps < 2:
         raise ValueError("demo: trials >= 1, run_steps >= 2, learn_steps >= 10 and idle_steps >= 2 are needed")
-    if cfg.twin and cfg.kappa:
-        raise ValueError("demo --twin does not take --kappa (the loop solves eq. 14 without the uncertainty term)")
+    if not (np.isfinite(cfg.kappa) and cfg.kappa >= 0):
+        raise ValueError(f"demo: kappa must be a finite number >= 0, got {cfg.kappa!r}")
     if cfg.planner not in ("", "mpc"):
         raise ValueError(f"demo: planner must be 'mpc' or empty, got {cfg.planner!r}")
     if cfg.twin and cfg.twin_trials < 1:
@@ -92,7 +92,7 @@ def _commands(cfg: DemoConfig, model, v_des: np.ndarray) -> dict:
         # eq. 7 with f too; eq. 14 over (α, f) within the learned frequency range
         f_lo, f_hi = cfg.learn_frequencies_hz()[[0, -1]]
         f_base = np.clip(baseline_frequency(model, v_des), f_lo, f_hi)
-        alpha_corr, f_corr = FreeFrequencySolver(model, f_lo, f_hi).solve(v_des)
+        alpha_corr, f_corr = FreeFrequencySolver(model, f_lo, f_hi, kappa=cfg.kappa).solve(v_des)
     else:
         alpha_corr = HeadingSolver(model, cfg.f_hz, kappa=cfg.kappa).solve(v_des)
     return {"baseline": (alpha_base, f_base), "corrected": (alpha_corr, f_corr)}
@@ -247,7 +247,7 @@ def _run_twin(cfg: DemoConfig, out: Path, sim_table: dict):
         "mode": "experiment", "twin": True, "out_dir": str(twin_out), "seed": cfg.seed, "trials": cfg.twin_trials,
         "idle_steps": cfg.idle_steps, "learn_steps": cfg.learn_steps, "sweeps": cfg.sweeps,
         "run_steps": cfg.run_steps, "f_hz": cfg.f_hz, "reference": cfg.reference, "free_f": cfg.free_f,
-        "rig_seed": -1 if cfg.rig_seed is None else cfg.rig_seed, "progress": cfg.progress,
+        "kappa": cfg.kappa, "rig_seed": -1 if cfg.rig_seed is None else cfg.rig_seed, "progress": cfg.progress,
     })
     t0 = time.perf_counter()
     rep = run_loop(run_cfg, say=lambda m: None)

@@ -126,3 +126,13 @@ def test_free_f_batch_writes_alpha_and_f(tmp_path):
     assert lines[0] == "vx_des,vy_des,alpha,f"
     f = [float(x.split(",")[3]) for x in lines[1:]]
     assert all(6.0 <= v <= 12.0 for v in f)
+    # κ with free f: the penalised (α, f), as the solver gives it
+    out_k = tmp_path / "ok.csv"
+    ubot("solve", model, "--batch", batch, "-o", out_k, "--free-f", "--kappa", 30)
+    from ubot.control import FreeFrequencySolver
+    from ubot.learn import MismatchModel
+
+    a, fk = FreeFrequencySolver(MismatchModel.load(model), 6.0, 12.0, kappa=30.0).solve([[20.0, -5.0], [0.0, 30.0]])
+    rows = [[float(v) for v in x.split(",")] for x in out_k.read_text().splitlines()[1:]]
+    np.testing.assert_allclose([r[2] for r in rows], a, atol=1e-9)
+    np.testing.assert_allclose([r[3] for r in rows], fk, atol=1e-9)

@@ -49,6 +49,24 @@ def test_stdout_commands_match_the_python_solver_and_end_with_off(tmp_path, mode
     assert rows[0].startswith("t,alpha,f,gamma,phase") and len(rows) == 13
 
 
+def test_kappa_commands_match_the_python_solver(tmp_path, model_file, trained):
+    ref = tmp_path / "ref.csv"
+    vd = _reference(ref)
+    r = subprocess.run([controller(), "--model", str(model_file), "--reference", str(ref), "--stdout", "--kappa", "3e4"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    alpha = np.array([json.loads(x)["alpha_rad"] for x in r.stdout.splitlines()[:-1]])
+    expected = control.HeadingSolver(trained[2], 10.0, kappa=3e4, backend="python").solve(vd)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (alpha - expected))), 0, atol=1e-6)
+    plain = control.HeadingSolver(trained[2], 10.0, backend="python").solve(vd)
+    assert np.max(np.abs(np.angle(np.exp(1j * (alpha - plain))))) > 1e-4  # κ moved some heading
+    for bad, fragment in (("-1", "--kappa: must be >= 0"), ("x", "--kappa: not a finite number")):
+        r = subprocess.run([controller(), "--model", str(model_file), "--reference", str(ref), "--stdout", "--kappa", bad],
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and fragment in r.stderr, r.stderr
+        assert not r.stdout
+
+
 def test_bench_prints_latency_percentiles(tmp_path, model_file):
     ref = tmp_path / "ref.csv"
     _reference(ref, 50)

@@ -120,3 +120,23 @@ def test_free_frequency_solve_reaches_speeds_fixed_f_cannot(simulate_learning):
     with pytest.raises(ValueError, match="more than one frequency"):
         env2, log2 = simulate_learning(n_learn=300)
         control.FreeFrequencySolver(learn.fit_from_log(log2), 4.0, 11.0)
+
+    # κ: the minimum of |v − v_d|² + κ·(σx² + σy²) over (α, f), the same cost the Python model gives
+    kappa = 50.0
+    cautious = control.FreeFrequencySolver(model, 4.0, 11.0, kappa=kappa)
+    a_k, f_k = cautious.solve(vd)
+    assert np.all((f_k >= 4.0) & (f_k <= 11.0))
+    core = cautious._core
+    for a, f, v in zip(a_k[:6], f_k[:6], vd[:6]):
+        assert core.cost(a, f, *v) == pytest.approx(control.cost(model, a, v, f, kappa=kappa)[0], rel=1e-8)
+    ga, gf = np.meshgrid(np.linspace(-np.pi, np.pi, 721), np.linspace(4.0, 11.0, 29))
+    mean, sd = model.predict_velocity(ga.ravel(), gf.ravel(), return_std=True)
+    var = (sd ** 2).sum(1)
+    _m0, sd0 = model.predict_velocity(a_free, f_free, return_std=True)
+    _mk, sdk = model.predict_velocity(a_k, f_k, return_std=True)
+    for i, v in enumerate(vd):
+        j_grid = (((mean - v) ** 2).sum(1) + kappa * var).min()
+        assert core.cost(a_k[i], f_k[i], *v) <= j_grid * (1 + 1e-9) + 1e-9
+    # the penalised optimum never has more variance than the plain one, and here has less
+    assert np.all((sdk ** 2).sum(1) <= (sd0 ** 2).sum(1) * (1 + 1e-6) + 1e-12)
+    assert np.mean((sdk ** 2).sum(1)) < np.mean((sd0 ** 2).sum(1))

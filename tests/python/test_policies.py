@@ -133,6 +133,31 @@ def test_settings_and_inputs_are_checked_by_name(model_path, tmp_path):
     if HAVE_CORE:
         with pytest.raises(PolicyError, match="df_max_hz"):
             Mpc.from_model(model_path, df_max_hz=0.0)
+    with pytest.raises(PolicyError, match="kappa"):
+        Corrected.from_model(model_path, kappa=-1.0)
+    with pytest.raises(PolicyError, match="unknown setting 'kappa'"):
+        Baseline.from_model(model_path, kappa=1.0)  # eq. 7 has no model variance
+    with pytest.raises(PolicyError, match="method corrected only"):
+        Feedback.from_model(model_path, kappa=1.0, method="baseline")
+
+
+@pytest.mark.skipif(not HAVE_CORE, reason="the free-f solve needs the C++ core")
+def test_kappa_steers_where_the_model_is_sure(model_path):
+    """κ on the model's variance: eq. 14 at the fixed f, and the loop's heading × speed grid."""
+    from ubot.learn import MismatchModel
+
+    model = MismatchModel.load(model_path)
+    plain, cautious = (Corrected(model, path_size_um=60.0, kappa=k).reset("circle") for k in (0.0, 1e4))
+    var = []
+    for pol in (plain, cautious):
+        cmds = np.array([pol.act(t, [0.0, 0.0]) for t in np.arange(0, 6, 0.1)])
+        var.append(np.mean(np.sum(model.predict_velocity(cmds[:, 0], cmds[:, 2], return_std=True)[1] ** 2, 1)))
+    assert var[1] < var[0]
+    # in the loop the variance grows with f² (eq. 2's scaling), so κ also slows the bot: a
+    # small κ leaves the tracking as it was, a large one trades it for certainty
+    rms = {k: follow(Feedback(model, path_size_um=60.0, kappa=k))[0] for k in (0.0, 1e2, 1e4)}
+    assert rms[1e2] < 1.2 * rms[0.0], rms
+    assert rms[1e4] > 2 * rms[0.0], rms
 
 
 def test_policies_never_import_the_simulator(model_path):

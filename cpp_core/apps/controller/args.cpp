@@ -19,7 +19,7 @@ namespace ctl {
 const char* const kHelp =
     "usage: ubot-controller --model M --reference REF.csv (--port PORT [--baud B] | --stdout)\n"
     "                       [--rate HZ] [--log OUT.csv [--force]] [--f F] [--free-f [--f-min A] [--f-max B]]\n"
-    "                       [--path exact|fast] [--amplitude A] [--bench] [--version]\n\n"
+    "                       [--kappa K] [--path exact|fast] [--amplitude A] [--bench] [--version]\n\n"
     "Solve eq. 14 for each row of REF.csv (t s, vx_des, vy_des um/s[, f Hz]) and send the\n"
     "field command to the coil firmware (--port) or print it as JSON lines (--stdout).\n"
     "  --port PORT   a serial device or pty (/dev/ttyACM0, /dev/pts/3) or socket://HOST:PORT\n"
@@ -29,6 +29,8 @@ const char* const kHelp =
     "                an existing OUT is refused unless --force\n"
     "  --f F         rolling frequency, Hz (default: the reference's f column, else the model's)\n"
     "  --free-f      solve (alpha, f) jointly in [f-min, f-max] (model with f as input)\n"
+    "  --kappa K     weight of the model's variance (um/s)^2 against the velocity error^2\n"
+    "                (eq. 14's kappa; default 0, the paper's)\n"
     "  --path P      exact GP sums (default) or the Fourier fast path\n"
     "  --amplitude A field amplitude, 0..1 of full scale (default 1)\n"
     "  --bench       time the solves only (no port), print latency percentiles\n"
@@ -96,6 +98,11 @@ Args parse_args(int argc, char** argv) {
     else if (k == "--f-min") a.f_min = positive(val(), "--f-min", "Hz");
     else if (k == "--f-max") a.f_max = positive(val(), "--f-max", "Hz");
     else if (k == "--path") a.path = val();
+    else if (k == "--kappa") {
+      const std::string s = val();
+      a.kappa = parse_number(s, "--kappa");
+      if (a.kappa < 0) throw UsageError("--kappa: must be >= 0 (got " + s + ")");
+    }
     else if (k == "--amplitude") a.amplitude = parse_number(val(), "--amplitude");
     else if (k == "--bench") a.bench = true;
     else throw UsageError("unknown option " + k + " (see ubot-controller --help)");

@@ -20,6 +20,7 @@ struct Args {
   double f_hz = 0.0;           // 0: the reference's f column, else the model's
   double f_min = 0.0, f_max = 0.0;  // 0: the model's training range
   double amplitude = 1.0;
+  double kappa = 0.0;          // eq. 14's weight of the model's variance
   std::string path = "exact";
 };
 

@@ -149,14 +149,12 @@ def _free_f_solver(model, args):
 
     if args.method != "corrected":
         raise UsageError("--free-f solves the corrected problem only (the baseline's f is |v_d − D̂| / â0)")
-    if args.kappa:
-        raise UsageError("--kappa is not supported with --free-f")
     if not model.f_is_input:
         raise UsageError(f"{args.model}: --free-f needs a model trained on learning rows at more than one frequency "
                          f"(this one learned at f = {model.f_fixed_hz:g} Hz only)")
     f_min = model.f_train_hz[0] if args.f_min is None else args.f_min
     f_max = model.f_train_hz[1] if args.f_max is None else args.f_max
-    return FreeFrequencySolver(model, f_min, f_max)
+    return FreeFrequencySolver(model, f_min, f_max, kappa=args.kappa)
 
 
 def _check_f(f, where):

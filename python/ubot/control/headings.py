@@ -15,6 +15,8 @@ whose error is measured when the solver is built (``path="fast"``).
 """
 from __future__ import annotations
 
+import math
+
 
 import numpy as np
 
@@ -156,21 +158,26 @@ def core_model(model: MismatchModel, need_std: bool = False):
 class FreeFrequencySolver:
     """(α, f) jointly, f in [f_min, f_max] (C++ core): the paper's future work.
 
-    The model must have f as an input (learn rows at more than one frequency).
+    The model must have f as an input (learn rows at more than one frequency).  ``kappa``
+    weighs the model's latent variance (σx² + σy², (µm/s)²) against the velocity error²,
+    as eq. 14's κ: the command trades a little accuracy for where the model is sure.
     """
 
-    def __init__(self, model: MismatchModel, f_min_hz: float, f_max_hz: float):
+    def __init__(self, model: MismatchModel, f_min_hz: float, f_max_hz: float, kappa: float = 0.0):
         if not model.f_is_input:
             raise ValueError("free-f solve needs a model trained on learning rows at more than one frequency "
                              f"(this one learned at f = {model.f_fixed_hz:g} Hz only)")
         if not (0 <= f_min_hz < f_max_hz):
             raise ValueError(f"free-f solve: need 0 <= f_min < f_max, got [{f_min_hz:g}, {f_max_hz:g}] Hz")
-        core = core_model(model)
+        if not (math.isfinite(kappa) and kappa >= 0):
+            raise ValueError(f"free-f solve: kappa must be >= 0, got {kappa!r}")
+        core = core_model(model, need_std=kappa > 0)
         if core is None:
             raise RuntimeError("free-f solve needs the C++ core (ubot._core), which is not built")
         from .. import _core
 
-        self._core = _core.FreeFrequencySolver(core, float(f_min_hz), float(f_max_hz))
+        self.kappa = float(kappa)
+        self._core = _core.FreeFrequencySolver(core, float(f_min_hz), float(f_max_hz), self.kappa)
 
     def solve(self, v_des_um_s):
         """(alpha rad, f Hz) arrays for desired velocities (N, 2) µm/s."""

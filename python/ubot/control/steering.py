@@ -26,8 +26,13 @@ class Steering:
     + D̂``, and minimised over a fine heading grid with the best f for each heading.
     """
 
-    def __init__(self, model: MismatchModel, f_hz: float, method: str, vary_f: bool = False):
-        self.model, self.f_hz, self.method = model, float(f_hz), method
+    def __init__(self, model: MismatchModel, f_hz: float, method: str, vary_f: bool = False, kappa: float = 0.0):
+        """``kappa`` (corrected only): eq. 14's weight of the model's variance, (µm/s)² per (µm/s)²."""
+        if not (math.isfinite(kappa) and kappa >= 0):
+            raise ValueError(f"Steering: kappa must be >= 0, got {kappa!r}")
+        if kappa and method != "corrected":
+            raise ValueError("Steering: kappa weighs the learned model's variance: eq. 14 (corrected) only")
+        self.model, self.f_hz, self.method, self.kappa = model, float(f_hz), method, float(kappa)
         self._vary_f_arg = vary_f
         self._build()
 
@@ -53,13 +58,19 @@ class Steering:
         if method == "corrected":
             if self.free_f:
                 lo, hi = model.f_train_hz
-                self._free = FreeFrequencySolver(model, lo, hi)
+                self._free = FreeFrequencySolver(model, lo, hi, kappa=self.kappa)
             elif vary_f:
                 self._alpha = -np.pi + 2 * np.pi * np.arange(SPEED_GRID) / SPEED_GRID
-                self._roll = model.predict_velocity(self._alpha, self.f_hz) - model.drift_hat_um_s
-                self._roll2 = (self._roll**2).sum(1)
+                if self.kappa:
+                    v, sd = model.predict_velocity(self._alpha, self.f_hz, return_std=True)
+                    # eq. 2's scaling takes the std with it: κ·s²·σ²(α, f0) at f = s·f0
+                    self._var = self.kappa * (sd**2).sum(1)
+                else:
+                    v, self._var = model.predict_velocity(self._alpha, self.f_hz), 0.0
+                self._roll = v - model.drift_hat_um_s
+                self._roll2 = (self._roll**2).sum(1) + self._var
             else:
-                self._solver = HeadingSolver(model, self.f_hz)
+                self._solver = HeadingSolver(model, self.f_hz, kappa=self.kappa)
 
     def __call__(self, v_des_um_s) -> tuple[float, float]:
         v = np.asarray(v_des_um_s, float).reshape(1, 2)
@@ -74,7 +85,7 @@ class Steering:
         if self.vary_f:
             w = v[0] - self.model.drift_hat_um_s
             s = np.clip((self._roll @ w) / self._roll2, self.f_range[0] / self.f_hz, self.f_range[1] / self.f_hz)
-            i = int(np.argmin(((s[:, None] * self._roll - w) ** 2).sum(1)))
+            i = int(np.argmin(((s[:, None] * self._roll - w) ** 2).sum(1) + s * s * self._var))
             return float(self._alpha[i]), float(s[i] * self.f_hz)
         return float(self._solver.solve(v)[0]), self.f_hz
 

@@ -71,6 +71,7 @@ class RunConfig(ExperimentSettings):
     feedback_gain_per_s: float = 0.0  # 0: open loop (the paper); > 0: closed loop
     vary_f: bool = True  # closed loop: f sets the speed too (within 0.25..1.5 f_hz), to catch up or wait
     planner: str = ""  # a policy of ubot.policies (baseline, corrected, feedback, mpc); empty: from method and gain
+    kappa: float = 0.0  # eq. 14's κ on the model's variance ((µm/s)² per (µm/s)²): corrected, feedback, mpc
     obstacles: str = ""  # follow: cells to avoid (mpc): a CSV x_um,y_um,radius_um (camera frame, µm)
     # -- digital twin
     twin: bool = False
@@ -130,6 +131,7 @@ HELP = {
     "feedback_gain_per_s": "follow: position feedback gain K, 1/s (0: open loop)",
     "vary_f": "follow, closed loop: f sets the speed too (0.25-1.5 × f_hz)",
     "planner": "follow: baseline, corrected, feedback or mpc (ubot.policies; docs/planner.md); empty: method and gain",
+    "kappa": "eq. 14's uncertainty penalty κ on the model's variance (corrected, feedback, mpc; 0: the paper)",
     "obstacles": "follow: cells to avoid (mpc): a CSV x_um,y_um,radius_um, camera frame µm",
     "twin": "digital twin: emulated firmware, simulated rig, synthetic microscope",
     "rig": "twin: mismatched or nominal rig",
@@ -242,6 +244,12 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
         bad("lost_total_max", "must be >= -1 (-1: no limit)")
     if cfg.feedback_gain_per_s < 0:
         bad("feedback_gain_per_s", "must be >= 0")
+    if not (math.isfinite(cfg.kappa) and cfg.kappa >= 0):
+        bad("kappa", "must be a finite number >= 0")
+    if cfg.kappa and cfg.mode == "follow" and not cfg.model:
+        bad("kappa", "weighs a trained model's variance: needs --model")
+    if cfg.kappa and cfg.mode == "follow" and (cfg.planner == "baseline" or (not cfg.planner and cfg.method == "baseline")):
+        bad("kappa", "eq. 7 (baseline) has no model variance to weigh")
     try:
         parse_roi(cfg.camera_roi)
     except CameraError as e:

@@ -68,7 +68,7 @@ def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print) -> 
 
     alpha_ref = reference_headings(cfg.reference, cfg.run_steps)
     v_des = nominal_velocity(alpha_ref, cfg.f_hz, RigParams.nominal().a0_um)
-    steer = {m: Steering(model, cfg.f_hz, m) for m in ("baseline", "corrected")}
+    steer = {"baseline": Steering(model, cfg.f_hz, "baseline"), "corrected": Steering(model, cfg.f_hz, "corrected", kappa=cfg.kappa)}
     home = s.position_um.copy()
     returns = []
     for trial in range(cfg.trials):
@@ -90,15 +90,16 @@ def follow_policy(cfg: RunConfig, model: MismatchModel | None = None) -> Policy:
     name = cfg.planner or ("feedback" if cfg.feedback_gain_per_s > 0 else method)
     common = {"f_hz": cfg.f_hz, "path_size_um": cfg.path_size_um, "gamma_rad": cfg.gamma_rad,
               "speed_um_s": model.a0_hat_um * cfg.f_hz}
+    kappa = {"kappa": cfg.kappa} if cfg.kappa else {}
     if name == "feedback":
-        return Feedback(model, **common, gain_per_s=cfg.feedback_gain_per_s or FOLLOW_GAIN_PER_S, method=method,
+        return Feedback(model, **common, **kappa, gain_per_s=cfg.feedback_gain_per_s or FOLLOW_GAIN_PER_S, method=method,
                         vary_f=cfg.vary_f)
     if name == "mpc":
         # a model learned at one f knows nothing above it, and a rig may step out just there
         # (the twin's mismatched rig does above ~10.5 Hz at some headings): f only slows down
         f_max = {} if model.f_is_input else {"f_max_hz": cfg.f_hz}
-        return Mpc(model, **common, **f_max, dt_s=1.0 / cfg.fps, bot_radius_um=cfg.bot_diameter_um / 2)
-    return POLICIES[name](model, **common)
+        return Mpc(model, **common, **f_max, **kappa, dt_s=1.0 / cfg.fps, bot_radius_um=cfg.bot_diameter_um / 2)
+    return POLICIES[name](model, **common, **kappa)
 
 
 def run_follow(s: Session, cfg: RunConfig) -> dict:

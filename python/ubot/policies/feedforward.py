@@ -26,15 +26,34 @@ class Baseline(Policy):
         return self._steer(self.reference.velocity(t_s))
 
 
-class Corrected(Baseline):
-    """Eq. 14, open loop: the heading whose learned velocity is closest to ``v_ref``."""
+@dataclasses.dataclass
+class CorrectedSettings(PolicySettings):
+    kappa: float = 0.0  # eq. 14's κ: weight of the model's variance ((µm/s)²) against the velocity error²
 
+
+class Corrected(Baseline):
+    """Eq. 14, open loop: the heading whose learned velocity is closest to ``v_ref`` (plus
+    κ times the model's variance there)."""
+
+    Settings = CorrectedSettings
     name = "corrected"
     method = "corrected"
 
+    def __init__(self, model, **settings):
+        super().__init__(model, **settings)
+        k = self.settings.kappa
+        if not (isinstance(k, (int, float)) and k >= 0 and k != float("inf")):
+            raise PolicyError(f"{type(self).__name__}: kappa must be a finite number >= 0, got {k!r}")
+
+    def _reset(self) -> None:
+        try:
+            self._steer = Steering(self.model, self.settings.f_hz, self.method, kappa=self.settings.kappa)
+        except ValueError as e:
+            raise PolicyError(f"Corrected: {e}") from None
+
 
 @dataclasses.dataclass
-class FeedbackSettings(PolicySettings):
+class FeedbackSettings(CorrectedSettings):
     gain_per_s: float = 8.0  # K: position error to velocity (1/s)
     method: str = "corrected"  # the feed-forward inverse: corrected (eq. 14) or baseline (eq. 7)
     vary_f: bool = True  # f sets the speed too (0.25-1.5 f_hz), to catch up or wait
@@ -54,7 +73,12 @@ class Feedback(Policy):
             raise PolicyError(f"Feedback: gain_per_s must be >= 0, got {s.gain_per_s!r}")
         if s.method not in ("corrected", "baseline"):
             raise PolicyError(f"Feedback: method must be corrected or baseline, got {s.method!r}")
-        self._steer = Steering(model, s.f_hz, s.method, vary_f=s.vary_f)
+        if s.kappa and s.method != "corrected":
+            raise PolicyError("Feedback: kappa weighs the model's variance in eq. 14: method corrected only")
+        try:
+            self._steer = Steering(model, s.f_hz, s.method, vary_f=s.vary_f, kappa=s.kappa)
+        except ValueError as e:
+            raise PolicyError(f"Feedback: {e}") from None
 
     def _command(self, t_s, p_um):
         v = self.reference.velocity(t_s) + self.settings.gain_per_s * (self.reference_at(t_s) - p_um)
