@@ -76,7 +76,10 @@ def learn_models(env, seed: int = 0, idle_steps: int = 100, learn_steps: int = 2
     logs = rollout_bots(env, learning_schedule(idle_steps, learn_steps, learn_f_hz), seed=seed,
                         positions_um=positions_um)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FitWarning)  # the f length scale sits on its bound at two frequencies
+        # Expected here: the larger bot steps out at 12 Hz in some headings (that is what makes
+        # the pair separable), so its error at 4 and 12 Hz is unrelated and its f length scale
+        # ends on the lower bound.  The model at the two frequencies the planner uses is sound.
+        warnings.simplefilter("ignore", FitWarning)
         models = [fit_from_log(lg) for lg in logs]
     return models, logs
 

@@ -203,7 +203,9 @@ def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool, f_points
             out.append(f"{name}-axis frequency length scale is on its lower bound {math.exp(bounds[2][0]):.3g} (scaled f): "
                        + (f"the error changes faster with f than {spectral.F_RANK_MAX} exact frequency features of the "
                           f"{np.size(f_points)} learning frequencies can follow (the bound keeps a fit affordable)"
-                          if capped else "the learning frequencies look unrelated to each other"))
+                          if capped else "the error at one learning frequency says nothing of the error at the next: "
+                          "a step-out between them (the bot slips at the higher f in some headings) does this; "
+                          "learn at more frequencies in between, or below the step-out"))
         if use_f and hi[2]:
             out.append(f"{name}-axis frequency length scale is on its upper bound: the error does not change with f")
     for term, th, (blo, bhi) in zip(result.noise_terms, np.log(result.noise_theta), noise_bounds):
