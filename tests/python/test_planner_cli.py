@@ -60,6 +60,42 @@ def test_bench_course_mpc_keeps_clear(bench):
     assert mpc["collisions"] == 0 and mpc["min_clearance_um"] > 0
 
 
+def test_bench_reports_the_floor_and_traces_what_the_rig_can_follow(bench):
+    cells = bench[2]
+    floor = cells[("circle", "mpc")]["floor_rms_um"]
+    # the 24 µm bot (D = 0.018 µm²/s) seen through 0.1 µm of tracking noise at 30 fps
+    assert floor == pytest.approx(0.091, abs=0.002)
+    for ctl in ("feedback", "mpc"):  # no controller beats the floor (its own noise, one run)
+        assert cells[("circle", ctl)]["rms_path_error_um"] > 0.8 * floor
+    assert "MPC/floor" in bench[1].stdout and "floor" in bench[1].stdout
+
+
+def test_reach_floor_and_redrawn_rigs():
+    import dataclasses
+    import math
+
+    from ubot.sim.oracle import reach_um_s, tracking_floor_um
+    from ubot.sim.physics import RigParams
+
+    nominal = RigParams.nominal()
+    # the nominal rig rolls a0·f in every direction: its reach is a0·f_max
+    assert reach_um_s(nominal, math.pi / 2, (5.0, 12.5)) == pytest.approx(nominal.a0_um * 12.5, rel=1e-3)
+    # a drift faster than the bot leaves the upstream direction out of reach
+    assert reach_um_s(dataclasses.replace(nominal, drift_um_s=(60.0, 0.0)), math.pi / 2, (5.0, 12.5)) == 0.0
+    assert tracking_floor_um(nominal, 1 / 30) == 0.0  # no noise, no floor
+    rig = dataclasses.replace(nominal, brownian=True, tracking_noise_um=0.1)
+    q, r = 2 * rig.diffusion_um2_s / 30, 0.01
+    p = 0.5 * (q + math.sqrt(q * q + 4 * q * r))
+    assert tracking_floor_um(rig, 1 / 30) == pytest.approx(math.sqrt(2 * p))
+    lagged = dataclasses.replace(rig, command_lag_s=0.1)  # 3 frames of diffusion no command can undo
+    assert tracking_floor_um(lagged, 1 / 30) == pytest.approx(math.sqrt(2 * (p + 3 * q)))
+    # scale 2, seed 201: a weak coil pair puts every learned f past the step-out; redrawn
+    seeds, passed = tracking._followable_seeds(200, 2, 2.0, (5.0, 12.5))
+    assert seeds == [200, 202] and passed == 1
+    with pytest.raises(ValueError, match="lag_frames"):
+        tracking.run(lag_frames=-1.0, progress=False, say=lambda *a: None)
+
+
 def test_score_counts_collisions_and_clearance():
     cells = np.array([[10.0, 0.0, 2.0]])
     p = np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0], [15.0, 0.0], [10.0, 0.5], [30.0, 0.0]])

@@ -13,7 +13,7 @@ def cmd_bench_tracking(args) -> int:
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     kwargs = {"rigs": args.rigs, "seed": args.seed, "jobs": args.jobs, "feedback_gain_per_s": args.feedback_gain,
-              "learn_steps": args.learn_steps}
+              "learn_steps": args.learn_steps, "lag_frames": args.lag_frames}
     for key in ("references", "controllers", "bots"):
         if getattr(args, key):
             kwargs[key] = tuple(getattr(args, key).split(","))
@@ -58,6 +58,8 @@ def add_commands(sub) -> None:
                                   "collisions, minimum clearance; printed and written as JSON.")
     t.add_argument("--rigs", type=int, default=2, help="rigs per scale (default: %(default)s)")
     t.add_argument("--seed", type=int, default=0, help="seed of the rigs and the noise (default: %(default)s)")
+    t.add_argument("--lag-frames", type=float, default=0.0,
+                   help="command-to-motion lag of every rig, frames (the shared workbooks' rigs: ~2.8; default: %(default)s)")
     t.add_argument("-o", "--out", default=None, help="folder for tracking.json (default: print only)")
     t.add_argument("--force", action="store_true", help="replace an existing tracking.json")
     t.add_argument("--jobs", type=int, default=2, help="parallel rigs (joblib; default: %(default)s)")

@@ -13,6 +13,14 @@ the same range as feedback's): what feedback would reach with a perfect model.
 
 Per cell: Table-I metrics, rms path error (true positions against the reference),
 collisions (entries into a cell's radius plus the bot's) and the minimum clearance (µm).
+Beside them ``floor``: the rms error no causal controller can beat on the rig, even with
+its exact plant (``tracking_floor_um``: Brownian motion seen through the tracking noise).
+
+Every reference is one the rig can follow: traced at â0·F_HZ, or at REACH_SHARE of the
+true plant's top speed in its weakest direction (``reach_um_s``) where that is slower.  A
+sampled rig that cannot reach MIN_REACH_UM_S in some direction over the learned f range is
+redrawn (the next seed), and the count is reported: at scale 2 some draws put every
+learned f above the step-out of a weak coil pair, where no controller can move the bot.
 
 Every (rig, Brownian) task is independent: ``run`` maps them with joblib on one machine.
 On a cluster the same ``_task`` maps with Ray (``ray.remote(_task)``) or Dask
@@ -33,7 +41,7 @@ from ..learn.train import fit_from_log
 from ..policies import POLICIES
 from ..sim.env import RollingUbotEnv
 from ..policies import Feedback
-from ..sim.oracle import best_commands
+from ..sim.oracle import best_commands, reach_um_s, tracking_floor_um
 from ..sim.physics import RigParams, true_velocity
 from .metrics import trial_errors
 from .schedules import simulate_learning
@@ -43,7 +51,11 @@ CONTROLLERS = ("baseline", "corrected", "feedback", "mpc")
 SCALES = (1.0, 2.0)
 BOTS = {"24um": 1.0, "2um": 12.0}  # Brownian D multiplier: Stokes–Einstein D ∝ 1/radius
 PATH_SIZE_UM = 100.0
-F_HZ = 10.0  # the field frequency the references are traced at (speed â0·F_HZ)
+F_HZ = 10.0  # the field frequency the references are traced at (speed â0·F_HZ) ...
+REACH_SHARE = 0.8  # ... or this share of the true plant's top speed in its weakest direction, if slower
+# A rig whose weakest direction allows less than this (µm/s) over the learned f range is redrawn:
+# its bot is out of step or outrun by the drift somewhere, and no controller can trace a path there.
+MIN_REACH_UM_S = 10.0
 # The obstacle course: the square (side 100 µm, from the origin) with cells (x, y, r µm)
 # on it and beside it (closer than a cell's radius plus the bot's).
 COURSE_CELLS_UM = ((50.0, 0.0, 5.0), (108.0, 50.0, 5.0), (50.0, 100.0, 4.0), (-9.0, 60.0, 5.0), (50.0, 50.0, 6.0))
@@ -63,6 +75,8 @@ class TrackingSettings:
     # model scaled by eq. 2 sends feedback and MPC past the step-out of rigs that have it near f
     learn_f_hz: tuple = (5.0, 7.5, 10.0, 12.5)
     jobs: int = 2
+    # command-to-motion lag of every rig, frames (the shared workbooks' rigs show 2.8–2.9)
+    lag_frames: float = 0.0
     mpc: dict = dataclasses.field(default_factory=dict)  # extra Mpc settings
 
 
@@ -86,6 +100,23 @@ class OracleFeedback(Feedback):
 def _rig(seed: int, scale: float, bot: str) -> RigParams:
     rig = RigParams.sample(np.random.default_rng(seed), scale)
     return dataclasses.replace(rig, viscosity_pa_s=rig.viscosity_pa_s / BOTS[bot])
+
+
+def _f_range(settings: dict) -> tuple:
+    return float(min(settings["learn_f_hz"])), float(max(settings["learn_f_hz"]))
+
+
+def _followable_seeds(first: int, count: int, scale: float, f_range_hz: tuple) -> tuple:
+    """``count`` rig seeds from ``first`` on whose rigs reach MIN_REACH_UM_S in every direction
+    (at the nominal attitude γ = π/2), and how many were passed over."""
+    seeds, seed = [], first
+    while len(seeds) < count:
+        if seed - first > 50 * count:
+            raise ValueError(f"no followable rig among seeds {first}..{seed} at scale {scale}")
+        if reach_um_s(_rig(seed, scale, "24um"), math.pi / 2, f_range_hz) >= MIN_REACH_UM_S:
+            seeds.append(seed)
+        seed += 1
+    return seeds, seed - first - count
 
 
 def _obstacles(reference: str) -> np.ndarray:
@@ -133,6 +164,7 @@ def _task(task: dict) -> list:
     """One rig (and Brownian motion): learn once, then every reference × controller."""
     s = task["settings"]
     rig = _rig(task["rig_seed"], task["scale"], task["bot"])
+    rig = dataclasses.replace(rig, command_lag_s=float(s["lag_frames"]) * RollingUbotEnv(rig=rig).dt_s)
     env = RollingUbotEnv(rig=rig)
     f_values = tuple(s["learn_f_hz"]) if len(s["learn_f_hz"]) > 1 else None
     log = simulate_learning(env, learn_steps=s["learn_steps"], f_hz=float(s["learn_f_hz"][0]), f_values_hz=f_values,
@@ -140,6 +172,9 @@ def _task(task: dict) -> list:
     model = fit_from_log(log, random_state=0)
     rows = []
     settings = {"path_size_um": PATH_SIZE_UM, "f_hz": F_HZ if model.f_is_input else model.f_fixed_hz}
+    reach = reach_um_s(rig, model.gamma_rad, _f_range(s))
+    settings["speed_um_s"] = min(float(model.a0_hat_um) * settings["f_hz"], REACH_SHARE * reach)
+    floor = tracking_floor_um(rig, env.unwrapped.dt_s)
     for ref in s["references"]:
         obstacles = _obstacles(ref)
         for ctl in list(s["controllers"]) + ["oracle", "oracle_fb"]:
@@ -169,7 +204,8 @@ def _task(task: dict) -> list:
             wall = time.perf_counter() - t0
             row = {"scale": task["scale"], "bot": task["bot"], "rig_seed": task["rig_seed"], "reference": ref,
                    "controller": ctl, **_score(p, r, v, dt, obstacles, rig.radius_um),
-                   "frames": len(v), "ms_per_frame": 1e3 * wall / max(len(v), 1)}
+                   "frames": len(v), "ms_per_frame": 1e3 * wall / max(len(v), 1),
+                   "speed_um_s": settings["speed_um_s"], "reach_um_s": reach, "floor_rms_um": floor}
             if ctl in ("feedback", "oracle_fb"):
                 row["gain_per_s"] = s["feedback_gain_per_s"]
             rows.append(row)
@@ -186,6 +222,7 @@ def summarise(rows: list) -> list:
         sel = [r for r in rows if (r["bot"], r["scale"], r["reference"], r["controller"]) == (bot, scale, ref, ctl)]
         clear = [r["min_clearance_um"] for r in sel if r["min_clearance_um"] is not None]
         out.append({"bot": bot, "scale": scale, "reference": ref, "controller": ctl, "rigs": len(sel),
+                    "floor_rms_um": float(np.mean([r["floor_rms_um"] for r in sel])),
                     **{k: float(np.mean([r[k] for r in sel])) for k in
                        ("rms_path_error_um", "final_position_error_um", "median_vx_error_um_s", "median_vy_error_um_s")},
                     "collisions": int(sum(r["collisions"] for r in sel)),
@@ -197,17 +234,26 @@ def format_table(summary: list) -> str:
     head = (f"{'bot':>5} {'scale':>5} {'reference':<9} {'controller':<10} {'rms µm':>8} {'final µm':>9} "
             f"{'|vx| µm/s':>9} {'|vy| µm/s':>9} {'coll':>4} {'clear µm':>8}")
     lines = [head, "-" * len(head)]
-    for s in summary:
+    for i, s in enumerate(summary):
+        group = (s["bot"], s["scale"], s["reference"])
+        if i and group != (summary[i - 1]["bot"], summary[i - 1]["scale"], summary[i - 1]["reference"]):
+            p = summary[i - 1]
+            lines.append(f"{p['bot']:>5} {p['scale']:5.1f} {p['reference']:<9} {'floor':<10} {p['floor_rms_um']:8.3f}")
         clear = "" if s["min_clearance_um"] is None else f"{s['min_clearance_um']:8.2f}"
         lines.append(f"{s['bot']:>5} {s['scale']:5.1f} {s['reference']:<9} {s['controller']:<10} "
                      f"{s['rms_path_error_um']:8.3f} {s['final_position_error_um']:9.3f} {s['median_vx_error_um_s']:9.3f} "
                      f"{s['median_vy_error_um_s']:9.3f} {s['collisions']:4d} {clear:>8}")
+    if summary:
+        p = summary[-1]
+        lines.append(f"{p['bot']:>5} {p['scale']:5.1f} {p['reference']:<9} {'floor':<10} {p['floor_rms_um']:8.3f}")
     return "\n".join(lines)
 
 
 def ratios(summary: list) -> list:
-    """MPC's rms against feedback's and eq. 14's per (bot, scale, reference) (no course)."""
+    """MPC's rms against feedback's, eq. 14's, the oracle feedback's and the floor's, and
+    feedback's against the floor, per (bot, scale, reference) (no course)."""
     idx = {(s["bot"], s["scale"], s["reference"], s["controller"]): s["rms_path_error_um"] for s in summary}
+    floors = {(s["bot"], s["scale"], s["reference"]): s["floor_rms_um"] for s in summary}
     out = []
     for (bot, scale, ref, ctl), rms in idx.items():
         if ctl != "mpc" or ref == "course":
@@ -216,7 +262,9 @@ def ratios(summary: list) -> list:
         ofb = idx.get((bot, scale, ref, "oracle_fb"))
         out.append({"bot": bot, "scale": scale, "reference": ref,
                     "mpc_over_feedback": rms / fb if fb else None, "mpc_over_corrected": rms / cor if cor else None,
-                    "mpc_over_oracle_feedback": rms / ofb if ofb else None})
+                    "mpc_over_oracle_feedback": rms / ofb if ofb else None,
+                    "mpc_over_floor": rms / floors[bot, scale, ref],
+                    "feedback_over_floor": fb / floors[bot, scale, ref] if fb else None})
     return out
 
 
@@ -226,6 +274,8 @@ def run(out_dir=None, force: bool = False, progress: bool = True, say=print, **k
     s = TrackingSettings(**kwargs)
     if s.rigs < 1:
         raise ValueError(f"rigs must be >= 1, got {s.rigs}")
+    if not (math.isfinite(s.lag_frames) and 0 <= s.lag_frames <= 30):
+        raise ValueError(f"lag_frames must be in [0, 30], got {s.lag_frames}")
     for name, allowed, given in (("reference", REFERENCES, s.references), ("controller", CONTROLLERS, s.controllers),
                                  ("bot", tuple(BOTS), s.bots)):
         bad = [g for g in given if g not in allowed]
@@ -235,9 +285,11 @@ def run(out_dir=None, force: bool = False, progress: bool = True, say=print, **k
     if out_path is not None:
         check_outputs([out_path], force)
     sd = dataclasses.asdict(s)
-    tasks = [{"settings": sd, "scale": float(sc), "bot": bot, "rig_seed": s.seed * 1000 + i + int(100 * sc),
-              "run_seed": s.seed * 1000 + 7 + i}
-             for sc in s.scales for i in range(s.rigs) for bot in s.bots]
+    tasks, redrawn = [], {}
+    for sc in s.scales:
+        seeds, redrawn[float(sc)] = _followable_seeds(s.seed * 1000 + int(100 * sc), s.rigs, float(sc), _f_range(sd))
+        tasks += [{"settings": sd, "scale": float(sc), "bot": bot, "rig_seed": seed, "run_seed": s.seed * 1000 + 7 + i}
+                  for i, seed in enumerate(seeds) for bot in s.bots]
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
@@ -250,12 +302,19 @@ def run(out_dir=None, force: bool = False, progress: bool = True, say=print, **k
     bar.close()
     summary = summarise(rows)
     result = {"settings": sd, "rows": rows, "summary": summary, "ratios": ratios(summary),
-              "wall_s": time.perf_counter() - t0}
+              "redrawn_rigs": {str(k): v for k, v in redrawn.items()}, "wall_s": time.perf_counter() - t0}
     say(format_table(summary))
+    for sc, n in redrawn.items():
+        if n:
+            say(f"scale {sc:g}: {n} sampled rig(s) redrawn: under {MIN_REACH_UM_S:g} µm/s in some direction "
+                f"over f {_f_range(sd)[0]:g}–{_f_range(sd)[1]:g} Hz")
     for q in result["ratios"]:
-        say(f"{q['bot']:>5} scale {q['scale']:.0f} {q['reference']:<8} " + "  ".join(
-            f"MPC/{k} {q[key]:.3f}" for k, key in (("feedback", "mpc_over_feedback"), ("eq.14", "mpc_over_corrected"),
-                                                  ("oracle feedback", "mpc_over_oracle_feedback")) if q[key] is not None))
+        parts = [f"MPC/{k} {q[key]:.3f}" for k, key in (("feedback", "mpc_over_feedback"), ("eq.14", "mpc_over_corrected"),
+                                                       ("oracle feedback", "mpc_over_oracle_feedback"),
+                                                       ("floor", "mpc_over_floor")) if q[key] is not None]
+        if q["feedback_over_floor"] is not None:
+            parts.append(f"feedback/floor {q['feedback_over_floor']:.3f}")
+        say(f"{q['bot']:>5} scale {q['scale']:.0f} {q['reference']:<8} " + "  ".join(parts))
     if out_path is not None:
         out_path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out_path, json.dumps(result, indent=2, default=float) + "\n", overwrite=force)

@@ -31,3 +31,28 @@ def best_commands(v_des_um_s, rig: RigParams, gamma_rad: float, f_hz: float | No
         best[i0:i0 + 256] = np.argmin(d, axis=1)
         miss[i0:i0 + 256] = np.sqrt(d[np.arange(len(d)), best[i0:i0 + 256]])
     return a.ravel()[best], f.ravel()[best], miss
+
+
+def reach_um_s(rig: RigParams, gamma_rad: float, f_range_hz: tuple, directions: int = 180) -> float:
+    """The true plant's top speed (µm/s) in its weakest direction, f within ``f_range_hz``:
+    a reference faster than this leaves every controller behind somewhere, whatever its model."""
+    alpha = -np.pi + 2 * np.pi * np.arange(HEADINGS // 4) / (HEADINGS // 4)
+    a, f = np.meshgrid(alpha, np.linspace(*f_range_hz, FREQUENCIES // 4))
+    v = true_velocity(a.ravel(), gamma_rad, f.ravel(), rig)
+    # directions of the velocities, binned; a bin's top speed is what that direction allows
+    b = np.floor((np.arctan2(v[:, 1], v[:, 0]) + np.pi) / (2 * np.pi) * directions).astype(int) % directions
+    top = np.zeros(directions)
+    np.maximum.at(top, b, np.hypot(v[:, 0], v[:, 1]))
+    return float(top.min())
+
+
+def tracking_floor_um(rig: RigParams, dt_s: float) -> float:
+    """The rms path error (µm, 2-D) no causal controller can beat on this rig, even one that
+    knows the plant exactly: Brownian motion (q = 2·D·dt per axis per frame) seen through
+    the tracking noise (r = σ²), the Kalman filter's steady one-step prediction variance
+    P = (q + √(q² + 4qr)) / 2 per axis, plus the diffusion over the command lag's frames
+    (a command acts that late).  Zero for a rig without noise."""
+    q = 2.0 * rig.diffusion_um2_s * dt_s if rig.brownian else 0.0
+    r = rig.tracking_noise_um ** 2
+    p = 0.5 * (q + np.sqrt(q * q + 4.0 * q * r)) + q * rig.command_lag_s / dt_s
+    return float(np.sqrt(2.0 * p))
