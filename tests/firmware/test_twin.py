@@ -238,9 +238,10 @@ def test_demo_twin_reports_both_side_by_side(fw_build, tmp_path):
 
 
 def test_follow_with_the_mpc_around_a_cell(experiment, tmp_path):
-    # The figure-8 through the whole chain with the MPC, a cell on the path: the run keeps
-    # clear of it and close to the best any collision-free path can do (latency is reported
-    # by ubot run, not asserted here).
+    # The figure-8 through the whole chain with the MPC, a cell on the path, drawn on the
+    # twin's slide and found in the frame (--obstacles detect): the run keeps clear of it
+    # and close to the best any collision-free path can do (latency is reported by ubot
+    # run, not asserted here).
     model = experiment[0] / "model.json"
     cells = tmp_path / "cells.csv"
     cells.write_text("x_um,y_um,radius_um\n")  # filled in below, once the start is known
@@ -255,12 +256,15 @@ def test_follow_with_the_mpc_around_a_cell(experiment, tmp_path):
             # a cell on the reference's quarter point (a lemniscate 60 µm wide from the start)
             x0, y0 = log0.extra["x_ref"][m][0], log0.extra["y_ref"][m][0]
             cells.write_text(f"x_um,y_um,radius_um\n{x0 + 30.0:.3f},{y0:.3f},4\n")
-            args += ["--obstacles", cells]
+            args += ["--obstacles", "detect", "--twin-cells", cells]
         r = _ubot(*args)
         assert r.returncode == 0, r.stderr
         rep = json.loads((out / "report.json").read_text())
         assert rep["follow"]["planner"] == planner
         rms[planner] = rep["follow_metrics"]["rms_error_um"]
+    found = np.array(rep["follow"]["obstacles"]).reshape(-1, 3)
+    d = np.hypot(found[:, 0] - (x0 + 30.0), found[:, 1] - y0)
+    assert d.min() < 0.5 and 3.8 <= found[np.argmin(d), 2] <= 4.6, found  # found in the frame, at its size
     assert rep["latency"]["frames"] > 100
     x, y, r_cell = (float(v) for v in cells.read_text().splitlines()[1].split(","))
     clear = {}

@@ -96,6 +96,37 @@ def test_reach_floor_and_redrawn_rigs():
         tracking.run(lag_frames=-1.0, progress=False, say=lambda *a: None)
 
 
+def test_cells_are_detected_in_a_frame_and_kept_while_a_bot_covers_them():
+    from ubot.vision.calibration import Calibration
+    from ubot.vision.cells import CellMap, detect_cells
+    from ubot.vision.render import Microscope, RenderConfig
+
+    cfg = RenderConfig(n_particles=0)
+    cal = Calibration.from_objective(10.0, origin_px=(cfg.width / 2, cfg.height / 2))
+    bot_d = cfg.diameter_px * cal.um_per_px
+    cells = np.array([[50.0, 0.0, 5.0], [108.0, 50.0, 5.0], [50.0, 100.0, 3.0], [-9.0, 60.0, 8.0]])
+    scope = Microscope(cfg, seed=0, calibration=cal)
+    scope.place_cells_um(cells)
+
+    def match(found):
+        d = np.hypot(found[:, None, 0] - cells[None, :, 0], found[:, None, 1] - cells[None, :, 1])
+        return found[np.argmin(d, axis=0)], d.min(axis=0)
+
+    found = detect_cells(scope.render_um([[0.0, 0.0]]), cal, [[0.0, 0.0]], bot_d)
+    near, dist = match(found)
+    assert np.all(dist < 0.5), found  # every cell, at its place (µm) ...
+    assert np.all(np.abs(near[:, 2] - cells[:, 2]) < 0.3), found  # ... and size
+    assert not np.any(np.hypot(found[:, 0], found[:, 1]) < bot_d), found  # not the bot
+    # a bot beside a cell hides part of it: the map keeps the cell as it was seen whole
+    cmap = CellMap(cal, bot_d)
+    cmap.update(scope.render_um([[0.0, 0.0]]), [[0.0, 0.0]])
+    beside = [[50.0 - 5.0 - 0.5 * bot_d - 1.0, 0.0]]
+    kept = cmap.update(scope.render_um(beside), beside)
+    near, dist = match(kept)
+    assert dist[0] < 0.5 and near[0, 2] >= 5.0 - 0.3, kept
+    assert len(kept) == len(cells), kept
+
+
 def test_score_counts_collisions_and_clearance():
     cells = np.array([[10.0, 0.0, 2.0]])
     p = np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0], [15.0, 0.0], [10.0, 0.5], [30.0, 0.0]])
@@ -115,10 +146,12 @@ def test_run_follow_settings_pick_the_policy(model_file, tmp_path):
     cells = tmp_path / "cells.csv"
     cells.write_text("x_um,y_um,radius_um\n10,20,4\n")
     resolve(overrides={**base, "planner": "mpc", "obstacles": str(cells)})
+    resolve(overrides={**base, "planner": "mpc", "obstacles": "detect", "twin_cells": str(cells)})
     for over, msg in (({"planner": "spline"}, "'planner' must be one of"),
                       ({"planner": "mpc", "model": ""}, "mpc needs a trained model"),
                       ({"obstacles": str(tmp_path / "none.csv")}, "'obstacles' must be an existing CSV"),
-                      ({"obstacles": "detect"}, "not built yet")):
+                      ({"twin_cells": str(tmp_path / "none.csv")}, "'twin_cells' must be an existing CSV"),
+                      ({"twin": False, "port": "/dev/null", "camera": "file:x.avi", "twin_cells": str(cells)}, "needs --twin")):
         with pytest.raises(ConfigError, match=msg):
             resolve(overrides={**base, **over})
     cells.write_text("x_um,y_um,radius_um\n10,20,-4\n")

@@ -72,13 +72,14 @@ class RunConfig(ExperimentSettings):
     vary_f: bool = True  # closed loop: f sets the speed too (within 0.25..1.5 f_hz), to catch up or wait
     planner: str = ""  # a policy of ubot.policies (baseline, corrected, feedback, mpc); empty: from method and gain
     kappa: float = 0.0  # eq. 14's κ on the model's variance ((µm/s)² per (µm/s)²): corrected, feedback, mpc
-    obstacles: str = ""  # follow: cells to avoid (mpc): a CSV x_um,y_um,radius_um (camera frame, µm)
+    obstacles: str = ""  # follow: cells to avoid (mpc): a CSV x_um,y_um,radius_um (camera frame, µm), or detect
     # -- digital twin
     twin: bool = False
     rig: str = "mismatched"
     rig_seed: int = -1  # >= 0: a random off-model rig
     twin_unplug_at_s: float = -1.0  # >= 0: cut the serial line then (fault injection)
     twin_debris_at_s: float = -1.0  # >= 0: drop debris that looks like the bot onto its path then
+    twin_cells: str = ""  # cells on the twin's slide (CSV x_um,y_um,radius_um); empty: the obstacles file's
     # -- goals mode: several bots, one field, each to its own goal (docs/multibot.md)
     bots: int = 1  # bots the tracker follows (goals: >= 2)
     goals: str = ""  # goals: CSV with robot, dx_um, dy_um (or x_um, y_um) [, case]
@@ -132,7 +133,8 @@ HELP = {
     "vary_f": "follow, closed loop: f sets the speed too (0.25-1.5 × f_hz)",
     "planner": "follow: baseline, corrected, feedback or mpc (ubot.policies; docs/planner.md); empty: method and gain",
     "kappa": "eq. 14's uncertainty penalty κ on the model's variance (corrected, feedback, mpc; 0: the paper)",
-    "obstacles": "follow: cells to avoid (mpc): a CSV x_um,y_um,radius_um, camera frame µm",
+    "obstacles": "follow: cells to avoid (mpc): a CSV x_um,y_um,radius_um, camera frame µm; or detect: dark blobs "
+                 "in the frame that are not the bot, found at the start and every 2 s",
     "twin": "digital twin: emulated firmware, simulated rig, synthetic microscope",
     "rig": "twin: mismatched or nominal rig",
     "rig_seed": "twin: a random off-model rig from this seed (-1: --rig)",
@@ -147,6 +149,7 @@ HELP = {
     "goal_timeout_s": "goals: a case gives up after this, s",
     "bot_spacing_um": "twin, goals: the bots start this far apart along x, µm",
     "twin_debris_at_s": "twin: drop debris of the bot's size and contrast onto its path at this time, s (fault injection)",
+    "twin_cells": "twin: cells drawn on the synthetic slide, a CSV x_um,y_um,radius_um (empty: the obstacles file's)",
 }
 
 
@@ -299,17 +302,20 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
             check_goals_config(cfg, where, F_LIMIT_HZ)
         except GoalsError as e:
             raise ConfigError(str(e)) from None
-    if cfg.obstacles == "detect":
-        bad("obstacles", "'detect' (cells found in the frame) is not built yet: give a CSV file with x_um,y_um,radius_um")
-    if cfg.obstacles:
-        if not Path(cfg.obstacles).is_file():
-            bad("obstacles", "must be an existing CSV file with x_um,y_um,radius_um")
-        from ..policies import load_obstacles
+    from ..policies import load_obstacles
 
+    for key in ("obstacles", "twin_cells"):
+        value = getattr(cfg, key)
+        if not value or (key == "obstacles" and value == "detect"):
+            continue
+        if not Path(value).is_file():
+            bad(key, "must be an existing CSV file with x_um,y_um,radius_um" + (" (or detect)" if key == "obstacles" else ""))
         try:
-            load_obstacles(cfg.obstacles)
+            load_obstacles(value)
         except ValueError as e:
-            raise ConfigError(f"{where}: 'obstacles' {e}") from None
+            raise ConfigError(f"{where}: '{key}' {e}") from None
+    if cfg.twin_cells and not cfg.twin:
+        bad("twin_cells", "draws cells in the twin's microscope: needs --twin")
 
 
 def to_json(cfg: RunConfig) -> str:

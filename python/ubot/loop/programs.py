@@ -14,6 +14,7 @@ top of the learned feed-forward, or the MPC (``--planner mpc``, obstacles from a
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -29,6 +30,8 @@ from .session import Session
 
 RETURN_GAIN_PER_S = 3.0
 FOLLOW_GAIN_PER_S = 15.0  # feedback's K when --planner feedback is given without a gain
+DETECT_EVERY_S = 2.0  # --obstacles detect: cells are found again this often (they drift)
+DETECT_MARGIN_UM = 30.0  # ... within the path's bounding box widened by this and a bot diameter
 RETURN_F_MIN_HZ = 1.0
 
 
@@ -102,17 +105,44 @@ def follow_policy(cfg: RunConfig, model: MismatchModel | None = None) -> Policy:
     return POLICIES[name](model, **common, **kappa)
 
 
-def run_follow(s: Session, cfg: RunConfig) -> dict:
+def run_follow(s: Session, cfg: RunConfig, say=print) -> dict:
     """Follow ``cfg.path`` from the bot's position; returns the reference used."""
     policy = follow_policy(cfg)
-    policy.reset(cfg.path, load_obstacles(cfg.obstacles) if cfg.obstacles else ())
+    cell_map = None
+    if cfg.obstacles == "detect":  # the cells near the path, now and every DETECT_EVERY_S
+        from ..vision.cells import CellMap
+
+        pts = s.position_um + policy.reset(cfg.path).reference.points_um
+        margin = cfg.bot_diameter_um + DETECT_MARGIN_UM
+        window = (*(pts.min(axis=0) - margin), *(pts.max(axis=0) + margin))
+        cell_map = CellMap(s.calibration, cfg.bot_diameter_um, window_um=window)
+        cells = cell_map.update(s.frame.image, s.positions_um)
+        say(f"obstacles: {len(cells)} cells detected in the frame")
+    else:
+        cells = load_obstacles(cfg.obstacles) if cfg.obstacles else ()
+    policy.reset(cfg.path, cells)
     start = s.position_um.copy()
-    while True:
-        a, _g, f = policy.act(s.frame.t_s, s.position_um)
-        if policy.done:
-            break
-        p_ref, v = policy.reference_at(policy.t_ref_s), policy.v_des_um_s
-        s.act("follow", a, f, vx_des=v[0], vy_des=v[1], x_ref=p_ref[0], y_ref=p_ref[1])
+    t_detect, pending = s.frame.t_s, None
+    # later detections run beside the loop (OpenCV releases the GIL): ~50 ms on a full
+    # frame would otherwise cost the loop a frame now and then
+    pool = ThreadPoolExecutor(1) if cell_map is not None and hasattr(policy, "set_obstacles") else None
+    try:
+        while True:
+            if pool is not None:
+                if pending is not None and pending.done():
+                    policy.set_obstacles(pending.result())
+                    pending = None
+                if pending is None and s.frame.t_s - t_detect >= DETECT_EVERY_S:
+                    pending = pool.submit(cell_map.update, s.frame.image.copy(), s.positions_um.copy())
+                    t_detect = s.frame.t_s
+            a, _g, f = policy.act(s.frame.t_s, s.position_um)
+            if policy.done:
+                break
+            p_ref, v = policy.reference_at(policy.t_ref_s), policy.v_des_um_s
+            s.act("follow", a, f, vx_des=v[0], vy_des=v[1], x_ref=p_ref[0], y_ref=p_ref[1])
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
     p_end = start + policy.reference.position(policy.reference.duration_s)
     s.act("follow", 0.0, 0.0, x_ref=p_end[0], y_ref=p_end[1])
     return {"reference": policy.reference.name, "duration_s": policy.reference.duration_s,

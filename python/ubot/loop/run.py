@@ -103,6 +103,12 @@ class _Rig:
                 report["bots"] = [b.__dict__ for b in bots]
             self.world = TwinWorld(rig, seed=cfg.seed, unit_drive=cfg.amplitude, render_cfg=rcfg, calibration=self.cal,
                                    **several)
+            cells = cfg.twin_cells or (cfg.obstacles if cfg.obstacles != "detect" else "")
+            if cells:  # the cells the planner avoids are on the twin's slide too
+                from ..policies import load_obstacles
+
+                self.world.microscope.place_cells_um(load_obstacles(cells))
+                report["twin_cells_um"] = load_obstacles(cells).tolist()
             self.link = Link(self.world.port, timeout_s=0.5, clock=self.world.link_clock, pump=self.world.link_pump)
             self.source = TwinCamera(self.world, cfg.fps)
             self.tracker_cfg = TrackerConfig(diameter_px=d_px, polarity="dark", n_bots=cfg.bots)
@@ -186,7 +192,7 @@ def _drive(cfg: RunConfig, rig: _Rig, view, dash, out: Path, log_path: Path, rep
             elif cfg.mode == "goals":
                 report["goals"] = goals.run_goals(session, cfg, out, log_path, say=say)
             else:
-                report["follow"] = programs.run_follow(session, cfg)
+                report["follow"] = programs.run_follow(session, cfg, say=say)
         finally:
             if bar is not None:
                 bar.close()

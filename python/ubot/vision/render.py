@@ -62,6 +62,7 @@ class RenderConfig:
     particle_step_px: float = 0.8  # Brownian step per frame (std, px)
     debris_seed: int = 12345
     lobes: int = 0  # 0: disk bots; n ≥ 2: n lobes of 0.6 D around the centre (their centroid wobbles)
+    cell_absorption: float = 0.3  # cells (obstacles): fainter than a bot, fraction of light absorbed
 
     @property
     def shape(self) -> tuple:
@@ -151,6 +152,7 @@ def render_frame(
     blur_px=None,
     angles_rad=None,
     decoys_px=None,
+    cells_px=None,
 ) -> np.ndarray:
     """One uint8 monochrome frame with bots at ``positions_px`` ((N, 2) px, x right, y down).
 
@@ -160,10 +162,15 @@ def render_frame(
     each bot by its own σ (a bot leaving the focal plane); ``angles_rad`` ((N,)) turns
     lobed bots (``cfg.lobes``); ``decoys_px`` ((M, 2) px) adds debris that looks like a bot
     (its size and contrast); a bot partly or wholly past the frame's edge is drawn as
-    much as is in the frame.
+    much as is in the frame.  ``cells_px`` ((M, 3) x, y, radius px) are cells on the slide:
+    fainter discs (``cfg.cell_absorption``) the bots roll around.
     """
     cfg = cfg or RenderConfig()
     img = _static_background(cfg).copy()
+    if cells_px is not None:
+        for x, y, r in np.asarray(cells_px, dtype=float).reshape(-1, 3):
+            _stamp(img, x, y, 2 * r, -cfg.cell_absorption if cfg.dark else cfg.cell_absorption,
+                   cfg.blur_sigma_px, multiplicative=True)
     if particles_px is not None:
         for (x, y), dd in zip(np.atleast_2d(particles_px), particle_diameters_px):
             _stamp(img, x, y, dd, -0.45 if cfg.dark else 0.45, cfg.blur_sigma_px, multiplicative=True)
@@ -204,6 +211,7 @@ class Microscope:
         )
         self.particle_d = c.diameter_px * self.rng.uniform(*c.particle_diameter_frac, c.n_particles)
         self.decoys: list = []  # debris of a bot's size and contrast (drop_debris)
+        self.cells_px = np.zeros((0, 3))  # cells on the slide (place_cells_um)
 
     def render(self, positions_px, blur_px=None, angles_rad=None) -> np.ndarray:
         """Next frame (uint8) with bots at ``positions_px`` (N, 2) px (see ``render_frame``)."""
@@ -213,11 +221,17 @@ class Microscope:
             self.particles[:, 0] %= c.width
             self.particles[:, 1] %= c.height
         return render_frame(positions_px, self.rng, c, self.particles, self.particle_d, blur_px=blur_px,
-                            angles_rad=angles_rad, decoys_px=self.decoys)
+                            angles_rad=angles_rad, decoys_px=self.decoys, cells_px=self.cells_px)
 
     def drop_debris(self, xy_px) -> None:
         """From the next frame on, a piece of debris that looks like a bot lies at ``xy_px``."""
         self.decoys.append((float(xy_px[0]), float(xy_px[1])))
+
+    def place_cells_um(self, cells_um) -> None:
+        """Cells ((M, 3) x_um, y_um, radius_um, y up) on the slide, in every frame from the next."""
+        c = np.asarray(cells_um, dtype=float).reshape(-1, 3)
+        xy = self.calibration.to_px(c[:, :2]) if len(c) else np.zeros((0, 2))
+        self.cells_px = np.column_stack([xy, c[:, 2] / self.calibration.um_per_px])
 
     def render_um(self, positions_um) -> np.ndarray:
         """Next frame with bots at (N, 2) µm positions (y up), via ``calibration``."""
