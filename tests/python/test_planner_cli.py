@@ -134,6 +134,10 @@ def test_score_counts_collisions_and_clearance():
     v = np.zeros((len(p) - 1, 2))
     s = tracking._score(p, r, v, 1.0, cells, 3.0)
     assert s["collisions"] == 2 and s["min_clearance_um"] == pytest.approx(-5.0) and s["rms_path_error_um"] == 0
+    # the steady rms leaves out the first second: an error only at the start is not in it
+    r[0, 0] += 3.0
+    s = tracking._score(p, r, v, 1.0, cells, 3.0)
+    assert s["rms_path_error_um"] == pytest.approx(3.0 / np.sqrt(6)) and s["steady_rms_path_error_um"] == 0
 
 
 def test_run_follow_settings_pick_the_policy(model_file, tmp_path):

@@ -56,6 +56,7 @@ REACH_SHARE = 0.8  # ... or this share of the true plant's top speed in its weak
 # A rig whose weakest direction allows less than this (µm/s) over the learned f range is redrawn:
 # its bot is out of step or outrun by the drift somewhere, and no controller can trace a path there.
 MIN_REACH_UM_S = 10.0
+STEADY_AFTER_S = 1.0  # the steady rms leaves out the start (the lag's frames and the catch-up)
 # The obstacle course: the square (side 100 µm, from the origin) with cells (x, y, r µm)
 # on it and beside it (closer than a cell's radius plus the bot's).
 COURSE_CELLS_UM = ((50.0, 0.0, 5.0), (108.0, 50.0, 5.0), (50.0, 100.0, 4.0), (-9.0, 60.0, 5.0), (50.0, 50.0, 6.0))
@@ -149,7 +150,12 @@ def _episode(env, policy, reference: str, obstacles, seed: int, oracle=None):
 def _score(p, r, v, dt, obstacles, bot_radius_um) -> dict:
     m = trial_errors(p, r, v, dt)
     out = {k: m[k] for k in ("final_position_error_um", "median_vx_error_um_s", "median_vy_error_um_s")}
-    out["rms_path_error_um"] = float(np.sqrt(np.mean(np.sum((p - r) ** 2, axis=1))))
+    e2 = np.sum((p - r) ** 2, axis=1)
+    out["rms_path_error_um"] = float(np.sqrt(np.mean(e2)))
+    # after the start: with a command lag the bot cannot move for the lag's frames while the
+    # reference does, an error no controller avoids (2.7 µm after 3 frames at 28 µm/s)
+    k0 = min(int(round(STEADY_AFTER_S / dt)), len(e2) - 1)
+    out["steady_rms_path_error_um"] = float(np.sqrt(np.mean(e2[k0:])))
     if len(obstacles):
         d = np.linalg.norm(p[:, None, :] - obstacles[None, :, :2], axis=2) - obstacles[None, :, 2] - bot_radius_um
         inside = d < 0
@@ -224,14 +230,15 @@ def summarise(rows: list) -> list:
         out.append({"bot": bot, "scale": scale, "reference": ref, "controller": ctl, "rigs": len(sel),
                     "floor_rms_um": float(np.mean([r["floor_rms_um"] for r in sel])),
                     **{k: float(np.mean([r[k] for r in sel])) for k in
-                       ("rms_path_error_um", "final_position_error_um", "median_vx_error_um_s", "median_vy_error_um_s")},
+                       ("rms_path_error_um", "steady_rms_path_error_um", "final_position_error_um",
+                        "median_vx_error_um_s", "median_vy_error_um_s")},
                     "collisions": int(sum(r["collisions"] for r in sel)),
                     "min_clearance_um": float(min(clear)) if clear else None})
     return out
 
 
 def format_table(summary: list) -> str:
-    head = (f"{'bot':>5} {'scale':>5} {'reference':<9} {'controller':<10} {'rms µm':>8} {'final µm':>9} "
+    head = (f"{'bot':>5} {'scale':>5} {'reference':<9} {'controller':<10} {'rms µm':>8} {'steady':>7} {'final µm':>9} "
             f"{'|vx| µm/s':>9} {'|vy| µm/s':>9} {'coll':>4} {'clear µm':>8}")
     lines = [head, "-" * len(head)]
     for i, s in enumerate(summary):
@@ -241,7 +248,8 @@ def format_table(summary: list) -> str:
             lines.append(f"{p['bot']:>5} {p['scale']:5.1f} {p['reference']:<9} {'floor':<10} {p['floor_rms_um']:8.3f}")
         clear = "" if s["min_clearance_um"] is None else f"{s['min_clearance_um']:8.2f}"
         lines.append(f"{s['bot']:>5} {s['scale']:5.1f} {s['reference']:<9} {s['controller']:<10} "
-                     f"{s['rms_path_error_um']:8.3f} {s['final_position_error_um']:9.3f} {s['median_vx_error_um_s']:9.3f} "
+                     f"{s['rms_path_error_um']:8.3f} {s['steady_rms_path_error_um']:7.3f} {s['final_position_error_um']:9.3f} "
+                     f"{s['median_vx_error_um_s']:9.3f} "
                      f"{s['median_vy_error_um_s']:9.3f} {s['collisions']:4d} {clear:>8}")
     if summary:
         p = summary[-1]
@@ -253,6 +261,7 @@ def ratios(summary: list) -> list:
     """MPC's rms against feedback's, eq. 14's, the oracle feedback's and the floor's, and
     feedback's against the floor, per (bot, scale, reference) (no course)."""
     idx = {(s["bot"], s["scale"], s["reference"], s["controller"]): s["rms_path_error_um"] for s in summary}
+    steady = {(s["bot"], s["scale"], s["reference"], s["controller"]): s["steady_rms_path_error_um"] for s in summary}
     floors = {(s["bot"], s["scale"], s["reference"]): s["floor_rms_um"] for s in summary}
     out = []
     for (bot, scale, ref, ctl), rms in idx.items():
@@ -264,7 +273,10 @@ def ratios(summary: list) -> list:
                     "mpc_over_feedback": rms / fb if fb else None, "mpc_over_corrected": rms / cor if cor else None,
                     "mpc_over_oracle_feedback": rms / ofb if ofb else None,
                     "mpc_over_floor": rms / floors[bot, scale, ref],
-                    "feedback_over_floor": fb / floors[bot, scale, ref] if fb else None})
+                    "feedback_over_floor": fb / floors[bot, scale, ref] if fb else None,
+                    "steady_mpc_over_feedback": (steady[bot, scale, ref, "mpc"] / steady[bot, scale, ref, "feedback"]
+                                                 if fb else None),
+                    "steady_mpc_over_floor": steady[bot, scale, ref, "mpc"] / floors[bot, scale, ref]})
     return out
 
 
@@ -314,6 +326,8 @@ def run(out_dir=None, force: bool = False, progress: bool = True, say=print, **k
                                                        ("floor", "mpc_over_floor")) if q[key] is not None]
         if q["feedback_over_floor"] is not None:
             parts.append(f"feedback/floor {q['feedback_over_floor']:.3f}")
+            parts.append(f"steady: MPC/feedback {q['steady_mpc_over_feedback']:.3f}")
+        parts.append(f"steady MPC/floor {q['steady_mpc_over_floor']:.3f}")
         say(f"{q['bot']:>5} scale {q['scale']:.0f} {q['reference']:<8} " + "  ".join(parts))
     if out_path is not None:
         out_path.parent.mkdir(parents=True, exist_ok=True)
