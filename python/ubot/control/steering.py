@@ -6,6 +6,7 @@ eq. 14 (``corrected``), with f fixed (the paper) or setting the speed too (``var
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
@@ -28,10 +29,10 @@ class Steering:
 
     def __init__(self, model: MismatchModel, f_hz: float, method: str, vary_f: bool = False, kappa: float = 0.0):
         """``kappa`` (corrected only): eq. 14's weight of the model's variance, (µm/s)² per (µm/s)²."""
-        if not (math.isfinite(kappa) and kappa >= 0):
-            raise ValueError(f"Steering: kappa must be >= 0, got {kappa!r}")
+        if not (isinstance(kappa, numbers.Real) and math.isfinite(kappa) and kappa >= 0):
+            raise ValueError(f"kappa must be a finite number >= 0, got {kappa!r}")
         if kappa and method != "corrected":
-            raise ValueError("Steering: kappa weighs the learned model's variance: eq. 14 (corrected) only")
+            raise ValueError("kappa weighs the model's variance in eq. 14: method corrected only")
         self.model, self.f_hz, self.method, self.kappa = model, float(f_hz), method, float(kappa)
         self._vary_f_arg = vary_f
         self._build()

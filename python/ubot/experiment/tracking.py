@@ -29,6 +29,7 @@ On a cluster the same ``_task`` maps with Ray (``ray.remote(_task)``) or Dask
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 import time
@@ -56,6 +57,7 @@ REACH_SHARE = 0.8  # ... or this share of the true plant's top speed in its weak
 # A rig whose weakest direction allows less than this (µm/s) over the learned f range is redrawn:
 # its bot is out of step or outrun by the drift somewhere, and no controller can trace a path there.
 MIN_REACH_UM_S = 10.0
+FRAME_S = 1.0 / 30.0  # the camera's frame interval in every run
 STEADY_AFTER_S = 1.0  # the steady rms leaves out the start (the lag's frames and the catch-up)
 # The obstacle course: the square (side 100 µm, from the origin) with cells (x, y, r µm)
 # on it and beside it (closer than a cell's radius plus the bot's).
@@ -169,9 +171,9 @@ def _score(p, r, v, dt, obstacles, bot_radius_um) -> dict:
 def _task(task: dict) -> list:
     """One rig (and Brownian motion): learn once, then every reference × controller."""
     s = task["settings"]
-    rig = _rig(task["rig_seed"], task["scale"], task["bot"])
-    rig = dataclasses.replace(rig, command_lag_s=float(s["lag_frames"]) * RollingUbotEnv(rig=rig).dt_s)
-    env = RollingUbotEnv(rig=rig)
+    rig = dataclasses.replace(_rig(task["rig_seed"], task["scale"], task["bot"]),
+                              command_lag_s=float(s["lag_frames"]) * FRAME_S)
+    env = RollingUbotEnv(rig=rig, dt_s=FRAME_S)
     f_values = tuple(s["learn_f_hz"]) if len(s["learn_f_hz"]) > 1 else None
     log = simulate_learning(env, learn_steps=s["learn_steps"], f_hz=float(s["learn_f_hz"][0]), f_values_hz=f_values,
                             seed=task["rig_seed"])
@@ -241,19 +243,15 @@ def format_table(summary: list) -> str:
     head = (f"{'bot':>5} {'scale':>5} {'reference':<9} {'controller':<10} {'rms µm':>8} {'steady':>7} {'final µm':>9} "
             f"{'|vx| µm/s':>9} {'|vy| µm/s':>9} {'coll':>4} {'clear µm':>8}")
     lines = [head, "-" * len(head)]
-    for i, s in enumerate(summary):
-        group = (s["bot"], s["scale"], s["reference"])
-        if i and group != (summary[i - 1]["bot"], summary[i - 1]["scale"], summary[i - 1]["reference"]):
-            p = summary[i - 1]
-            lines.append(f"{p['bot']:>5} {p['scale']:5.1f} {p['reference']:<9} {'floor':<10} {p['floor_rms_um']:8.3f}")
-        clear = "" if s["min_clearance_um"] is None else f"{s['min_clearance_um']:8.2f}"
-        lines.append(f"{s['bot']:>5} {s['scale']:5.1f} {s['reference']:<9} {s['controller']:<10} "
-                     f"{s['rms_path_error_um']:8.3f} {s['steady_rms_path_error_um']:7.3f} {s['final_position_error_um']:9.3f} "
-                     f"{s['median_vx_error_um_s']:9.3f} "
-                     f"{s['median_vy_error_um_s']:9.3f} {s['collisions']:4d} {clear:>8}")
-    if summary:
-        p = summary[-1]
-        lines.append(f"{p['bot']:>5} {p['scale']:5.1f} {p['reference']:<9} {'floor':<10} {p['floor_rms_um']:8.3f}")
+    # each (bot, scale, reference) group's rows, then its floor
+    for (bot, scale, ref), group in itertools.groupby(summary, key=lambda s: (s["bot"], s["scale"], s["reference"])):
+        for s in group:
+            clear = "" if s["min_clearance_um"] is None else f"{s['min_clearance_um']:8.2f}"
+            lines.append(f"{bot:>5} {scale:5.1f} {ref:<9} {s['controller']:<10} "
+                         f"{s['rms_path_error_um']:8.3f} {s['steady_rms_path_error_um']:7.3f} "
+                         f"{s['final_position_error_um']:9.3f} {s['median_vx_error_um_s']:9.3f} "
+                         f"{s['median_vy_error_um_s']:9.3f} {s['collisions']:4d} {clear:>8}")
+        lines.append(f"{bot:>5} {scale:5.1f} {ref:<9} {'floor':<10} {s['floor_rms_um']:8.3f}")
     return "\n".join(lines)
 
 

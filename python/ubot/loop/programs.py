@@ -24,6 +24,7 @@ from ..io import runlog
 from ..learn.model import MismatchModel
 from ..learn.train import fit_from_log
 from ..policies import POLICIES, Feedback, Mpc, Policy, load_obstacles
+from ..policies.base import as_reference
 from ..sim.physics import RigParams, nominal_velocity
 from .config import RunConfig
 from .session import Session
@@ -71,7 +72,8 @@ def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print) -> 
 
     alpha_ref = reference_headings(cfg.reference, cfg.run_steps)
     v_des = nominal_velocity(alpha_ref, cfg.f_hz, RigParams.nominal().a0_um)
-    steer = {"baseline": Steering(model, cfg.f_hz, "baseline"), "corrected": Steering(model, cfg.f_hz, "corrected", kappa=cfg.kappa)}
+    steer = {"baseline": Steering(model, cfg.f_hz, "baseline"),
+             "corrected": Steering(model, cfg.f_hz, "corrected", kappa=cfg.kappa)}
     home = s.position_um.copy()
     returns = []
     for trial in range(cfg.trials):
@@ -108,11 +110,12 @@ def follow_policy(cfg: RunConfig, model: MismatchModel | None = None) -> Policy:
 def run_follow(s: Session, cfg: RunConfig, say=print) -> dict:
     """Follow ``cfg.path`` from the bot's position; returns the reference used."""
     policy = follow_policy(cfg)
+    reference = as_reference(cfg.path, policy.settings.path_size_um, policy.speed_um_s)
     cell_map = None
     if cfg.obstacles == "detect":  # the cells near the path, now and every DETECT_EVERY_S
         from ..vision.cells import CellMap
 
-        pts = s.position_um + policy.reset(cfg.path).reference.points_um
+        pts = s.position_um + reference.points_um
         margin = cfg.bot_diameter_um + DETECT_MARGIN_UM
         window = (*(pts.min(axis=0) - margin), *(pts.max(axis=0) + margin))
         cell_map = CellMap(s.calibration, cfg.bot_diameter_um, window_um=window)
@@ -120,11 +123,11 @@ def run_follow(s: Session, cfg: RunConfig, say=print) -> dict:
         say(f"obstacles: {len(cells)} cells detected in the frame")
     else:
         cells = load_obstacles(cfg.obstacles) if cfg.obstacles else ()
-    policy.reset(cfg.path, cells)
+    policy.reset(reference, cells)
     start = s.position_um.copy()
     t_detect, pending = s.frame.t_s, None
-    # later detections run beside the loop (OpenCV releases the GIL): ~50 ms on a full
-    # frame would otherwise cost the loop a frame now and then
+    # later detections run beside the loop (OpenCV releases the GIL): tens of ms that
+    # would otherwise cost the loop a frame now and then
     pool = ThreadPoolExecutor(1) if cell_map is not None and hasattr(policy, "set_obstacles") else None
     try:
         while True:

@@ -107,8 +107,9 @@ class _Rig:
             if cells:  # the cells the planner avoids are on the twin's slide too
                 from ..policies import load_obstacles
 
-                self.world.microscope.place_cells_um(load_obstacles(cells))
-                report["twin_cells_um"] = load_obstacles(cells).tolist()
+                cells_um = load_obstacles(cells)
+                self.world.microscope.place_cells_um(cells_um)
+                report["twin_cells_um"] = cells_um.tolist()
             self.link = Link(self.world.port, timeout_s=0.5, clock=self.world.link_clock, pump=self.world.link_pump)
             self.source = TwinCamera(self.world, cfg.fps)
             self.tracker_cfg = TrackerConfig(diameter_px=d_px, polarity="dark", n_bots=cfg.bots)

@@ -13,14 +13,24 @@ from ..control.steering import Steering
 from .base import Policy, PolicyError, PolicySettings
 
 
+def _steering(policy, method: str, **kw) -> Steering:
+    """The policy's ``Steering`` (with its κ, if its settings have one); bad settings are a PolicyError."""
+    s = policy.settings
+    try:
+        return Steering(policy.model, s.f_hz, method, kappa=getattr(s, "kappa", 0.0), **kw)
+    except ValueError as e:
+        raise PolicyError(f"{type(policy).__name__}: {e}") from None
+
+
 class Baseline(Policy):
     """Eq. 7, open loop: ``α = atan2(v_ref − D̂)`` at the fixed f."""
 
     name = "baseline"
     method = "baseline"
 
-    def _reset(self) -> None:
-        self._steer = Steering(self.model, self.settings.f_hz, self.method)
+    def __init__(self, model, **settings):
+        super().__init__(model, **settings)
+        self._steer = _steering(self, self.method)  # once: a reset changes the reference, not the model
 
     def _command(self, t_s, p_um):
         return self._steer(self.reference.velocity(t_s))
@@ -38,18 +48,6 @@ class Corrected(Baseline):
     Settings = CorrectedSettings
     name = "corrected"
     method = "corrected"
-
-    def __init__(self, model, **settings):
-        super().__init__(model, **settings)
-        k = self.settings.kappa
-        if not (isinstance(k, (int, float)) and k >= 0 and k != float("inf")):
-            raise PolicyError(f"{type(self).__name__}: kappa must be a finite number >= 0, got {k!r}")
-
-    def _reset(self) -> None:
-        try:
-            self._steer = Steering(self.model, self.settings.f_hz, self.method, kappa=self.settings.kappa)
-        except ValueError as e:
-            raise PolicyError(f"Corrected: {e}") from None
 
 
 @dataclasses.dataclass
@@ -73,12 +71,7 @@ class Feedback(Policy):
             raise PolicyError(f"Feedback: gain_per_s must be >= 0, got {s.gain_per_s!r}")
         if s.method not in ("corrected", "baseline"):
             raise PolicyError(f"Feedback: method must be corrected or baseline, got {s.method!r}")
-        if s.kappa and s.method != "corrected":
-            raise PolicyError("Feedback: kappa weighs the model's variance in eq. 14: method corrected only")
-        try:
-            self._steer = Steering(model, s.f_hz, s.method, vary_f=s.vary_f, kappa=s.kappa)
-        except ValueError as e:
-            raise PolicyError(f"Feedback: {e}") from None
+        self._steer = _steering(self, s.method, vary_f=s.vary_f)
 
     def _command(self, t_s, p_um):
         v = self.reference.velocity(t_s) + self.settings.gain_per_s * (self.reference_at(t_s) - p_um)
