@@ -12,6 +12,7 @@ ubot_require(nlohmann_json nlohmann-json3-dev 3.9)
 # The standalone library: no pybind11 inside (bindings/ wraps it).
 add_library(ubot_core STATIC
   src/axis_at_fixed_f.cpp
+  src/bidiagonal.cpp
   src/fourier_series.cpp
   src/free_frequency_solver.cpp
   src/gp_model.cpp
@@ -65,7 +66,7 @@ endif()
 if(UBOT_BUILD_PYTHON)
   find_package(Python COMPONENTS Interpreter Development.Module REQUIRED)
   find_package(pybind11 CONFIG REQUIRED)
-  pybind11_add_module(_core bindings/module.cpp bindings/bind_io.cpp bindings/bind_model.cpp bindings/bind_mpc.cpp bindings/bind_multibot.cpp
+  pybind11_add_module(_core bindings/module.cpp bindings/bind_io.cpp bindings/bind_learn.cpp bindings/bind_model.cpp bindings/bind_mpc.cpp bindings/bind_multibot.cpp
                     bindings/bind_solver.cpp)
   target_link_libraries(_core PRIVATE ubot_core)
   ubot_tune(_core)
@@ -75,7 +76,7 @@ endif()
 
 if(BUILD_TESTING)
   ubot_require(GTest libgtest-dev)
-  add_executable(ubot_core_tests tests/test_gp_model.cpp tests/test_model_loading.cpp tests/test_mpc.cpp tests/test_multibot.cpp
+  add_executable(ubot_core_tests tests/test_bidiagonal.cpp tests/test_gp_model.cpp tests/test_model_loading.cpp tests/test_mpc.cpp tests/test_multibot.cpp
                  tests/test_solver.cpp)
   target_link_libraries(ubot_core_tests PRIVATE ubot_core GTest::gtest_main nlohmann_json::nlohmann_json)
   include(GoogleTest)

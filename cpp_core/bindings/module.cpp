@@ -8,6 +8,7 @@
 namespace py = pybind11;
 
 void bind_io(py::module_& m);
+void bind_learn(py::module_& m);
 void bind_model(py::module_& m);
 void bind_mpc(py::module_& m);
 void bind_multibot(py::module_& m);
@@ -22,6 +23,7 @@ PYBIND11_MODULE(_core, m) {
   m.attr("__git_commit__") = "unknown";
 #endif
   bind_io(m);
+  bind_learn(m);
   bind_model(m);
   bind_mpc(m);
   bind_multibot(m);

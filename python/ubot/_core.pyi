@@ -10,6 +10,21 @@ __git_commit__: str
 class ModelError(ValueError): ...
 
 def format_csv_rows(rows: np.ndarray) -> str: ...
+def bidiagonal_whiten(factor: np.ndarray, b: np.ndarray) -> np.ndarray: ...
+def bidiagonal_solve(factor: np.ndarray, b: np.ndarray) -> np.ndarray: ...
+def whitened_moments(
+    factor: np.ndarray, phi: np.ndarray, m: int, y: np.ndarray, chain_group: np.ndarray, n_groups: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+def band_weighted_moments(
+    factor: np.ndarray,
+    phi: np.ndarray,
+    m: int,
+    y: np.ndarray,
+    chain_group: np.ndarray,
+    n_groups: int,
+    basis_diag: np.ndarray,
+    basis_off: np.ndarray,
+) -> np.ndarray: ...
 
 class Model:
     a0_hat_um: float

@@ -30,6 +30,7 @@ ELL_STARTS = (0.3, 0.7, 1.5, 4.0)
 ELL_STARTS_F = (0.5, 1.5)
 ELL_F_STARTS_F = (0.5,)
 NOISE_BOUNDS = {"white": (1e-10, 1e6), "tracking": (1e-10, 1e2), "process": (1e-10, 1e4)}
+WARM_ELL_ROOM = 1.3
 FAILED = 1e30  # objective value of a trial point whose factorisation failed
 BOUND_TOL = 1e-3  # in log units: closer than this to a bound counts as on it
 AXES = ("x", "y")
@@ -101,31 +102,45 @@ def _starts(s0: float, use_f: bool):
 
 
 def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bool = True,
-        fixed_noise: bool = False, coarse: bool = False) -> FitResult:
+        fixed_noise: bool = False, coarse: bool = False, more_harmonics=None) -> FitResult:
     """Fit the noise and each axis' kernel parameters by maximum marginal likelihood.
 
     ``noise0`` are starting variances (one per ``noise.terms``); ``fixed_noise`` keeps them;
     ``coarse`` stops the noise search early (a first look, e.g. for the lag profile, whose
-    result starts the final fit).
+    result starts the final fit).  ``more_harmonics(K)``, if given, returns the same rows'
+    design with at least K harmonics: ``design`` may then hold fewer than the shortest
+    length scale needs, and grows only if a fit reaches the length scale it represents (at
+    N ~ 1e5 the full ``spectral.ELL_MIN`` design is ~200 columns, most of them never used).
     """
     use_f = design.n_groups > 1
+    kfull = design.max_harmonics if more_harmonics is None else spectral.harmonics_needed(spectral.ELL_MIN)
+    holder = [design]
     counter = [0]
     nb = [tuple(math.log(v) for v in NOISE_BOUNDS[t]) for t in noise.terms]
     log_n0 = np.clip(np.log(np.asarray(noise0, float)), [b[0] for b in nb], [b[1] for b in nb])
     warm = {}
     cache = {}
     multimodal = [False]
-    kmax = design.max_harmonics
+    kmax = kfull
     # harmonics of the noise statistics: what the current length scales need (the
     # smallest start's at first), grown when a length scale reaches what they represent
     kcap = [min(kmax, spectral.harmonics_needed(min(ELL_STARTS_F if use_f else ELL_STARTS)))]
+
+    def design_for(k: int) -> Design:
+        if holder[0].max_harmonics < k:
+            holder[0] = more_harmonics(k)
+        return holder[0]
 
     def inner(log_noise, full: bool):
         key = (tuple(np.round(log_noise, 14)), full)
         if key in cache:
             return cache[key]
+        if not full and len(warm) == y.shape[1]:
+            # warm-started: the harmonics the current length scales need, with room to
+            # shorten by WARM_ELL_ROOM before the floor (reaching it grows them again below)
+            kcap[0] = min(kmax, max(spectral.harmonics_needed(math.exp(th[1]) / WARM_ELL_ROOM) for th in warm.values()))
         while True:
-            stats = noise_stats(design, noise, np.exp(log_noise), y, kcap[0])
+            stats = noise_stats(design_for(kcap[0]), noise, np.exp(log_noise), y, kcap[0])
             floor = spectral.length_scale_floor(kcap[0]) if kcap[0] < kmax else spectral.ELL_MIN
             posts = []
             for axis in range(y.shape[1]):
@@ -151,7 +166,7 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
             stats, posts = inner(log_noise, full=False)
         except NotPositiveDefinite:  # a trial noise so small that the statistics lose precision
             return FAILED, np.zeros_like(log_noise)
-        g = noise_gradient(design, noise, stats, y, posts)
+        g = noise_gradient(holder[0], noise, stats, y, posts)
         return -sum(p.lml for p in posts), -g
 
     n_restarts = 1

@@ -135,12 +135,18 @@ class Prepared:
         self.learn = log.phase_mask("learn")
         self.idle = log.phase_mask("idle")
         self.f_vals, self.group = frequency_groups(log, self.learn)
+        # the paper model's velocity per a0 (µm/s per µm): f·[cos α, sin α] while the field is on
+        self.unit = np.column_stack([np.cos(log.alpha), np.sin(log.alpha)]) * (log.f * (log.f > 0))[:, None]
         self._phi = {}
 
     def phi(self, n_harmonics: int) -> np.ndarray:
-        if n_harmonics not in self._phi:
+        """Features of every row's command with ``n_harmonics`` harmonics: the first columns
+        of the most harmonics asked for so far (computed once)."""
+        have = next(iter(self._phi), -1)
+        if have < n_harmonics:
             self._phi = {n_harmonics: spectral.circle_features(self.log.alpha, n_harmonics)}
-        return self._phi[n_harmonics]
+            have = n_harmonics
+        return self._phi[have][:, : spectral.n_features(n_harmonics)]
 
 
 def build(log: runlog.RunLog, lag_frames: float, rows: np.ndarray | None = None, window_frames: float | None = None,
@@ -192,14 +198,14 @@ def build(log: runlog.RunLog, lag_frames: float, rows: np.ndarray | None = None,
         rows, ia, ib, on_a, on_b, on, group = (x[sel] for x in (rows, ia, ib, on_a, on_b, on, group))
     kmax = spectral.harmonics_needed(spectral.ELL_MIN) if max_harmonics is None else max_harmonics
     phi_all = prep.phi(kmax)
-    phi = (wa * on_a)[:, None] * phi_all[ia]
+    # in place: at N ~ 1e5 these (N, 2K + 1) blocks are tens of MB, and each temporary costs
+    phi = phi_all[ia]
+    phi *= (wa * on_a)[:, None]
     if wb > 0:
-        phi += (wb * on_b)[:, None] * phi_all[ib]
-
-    def unit(i):
-        return np.column_stack([np.cos(log.alpha[i]), np.sin(log.alpha[i])]) * (log.f[i] * (log.f[i] > 0))[:, None]
-
-    par = a0_hat_um * (wa * unit(ia) + wb * unit(ib))
+        lagging = phi_all[ib]
+        lagging *= (wb * on_b)[:, None]
+        phi += lagging
+    par = a0_hat_um * (wa * prep.unit[ia] + wb * prep.unit[ib])
     v = v_all[rows]
     resid = v - drift - par
     full_on = on > 1 - 1e-12

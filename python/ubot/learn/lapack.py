@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
+from .. import _core
+
 
 class NotPositiveDefinite(np.linalg.LinAlgError):
     pass
@@ -37,12 +39,13 @@ def band_chol(ab: np.ndarray) -> np.ndarray:
     return c
 
 
+# The two band solves run in the core (ubot/bidiagonal.hpp): LAPACK's walk the band once per
+# right-hand side, ~10x slower for the learner's (N, ~35) blocks at N ~ 1e5.
 def band_solve(c: np.ndarray, b: np.ndarray) -> np.ndarray:
-    x, info = lapack.dpbtrs(c, b, lower=1)
-    return x
+    """(L Lᵀ)⁻¹ b for the lower band Cholesky factor ``c`` (2, N) and b (N, k)."""
+    return _core.bidiagonal_solve(c, np.ascontiguousarray(b, dtype=float))
 
 
 def band_whiten(c: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """L⁻¹ b for the lower band Cholesky factor."""
-    x, info = lapack.dtbtrs(c, b, uplo="L")
-    return x
+    """L⁻¹ b for the lower band Cholesky factor ``c`` (2, N) and b (N, k)."""
+    return _core.bidiagonal_whiten(c, np.ascontiguousarray(b, dtype=float))

@@ -25,7 +25,7 @@ from scipy.optimize import minimize_scalar
 
 from ..io import runlog
 from . import fit as fitmod
-from . import lagged
+from . import lagged, spectral
 from .errors import TrainingError
 from .noise import initial_noise
 from .posterior import SpectralAxis
@@ -33,6 +33,9 @@ from .structured import axis_lml, noise_stats
 
 LAG_MAX_FRAMES = 8.0
 LAG_GRID_STEP = 0.5
+# harmonics the designs start with: what the shortest starting length scale needs; a fit
+# that goes shorter asks for more (``fit.fit``'s ``more_harmonics``)
+FIRST_HARMONICS = spectral.harmonics_needed(min(fitmod.ELL_STARTS))
 
 
 class FitWarning(UserWarning):
@@ -69,10 +72,13 @@ def estimate_lag(log: runlog.RunLog, terms=("tracking", "process"), max_frames: 
     rows = lagged.candidate_rows(log, max_frames)
     prep = lagged.Prepared(log) if prep is None else prep
     if first is None:
-        tr0 = lagged.build(log, 0.0, rows=rows, window_frames=max_frames, terms=terms, prep=prep)
+        def at_lag0(k=FIRST_HARMONICS):
+            return lagged.build(log, 0.0, rows=rows, window_frames=max_frames, terms=terms, prep=prep, max_harmonics=k)
+
+        tr0 = at_lag0()
         bar.set_postfix_str("first fit")
         first = fitmod.fit(tr0.design, tr0.noise, tr0.y, initial_noise(tr0.y, tr0.noise.dt, tr0.noise.adjacent),
-                           restarts=False, coarse=True)
+                           restarts=False, coarse=True, more_harmonics=lambda k: at_lag0(k).design)
     bar.update()
     bar.set_postfix_str("lag profile")
     thetas = [p.theta for p in first.posts]
@@ -133,13 +139,16 @@ def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar):
         lag_frames = float(lag)
         bar.update(PROGRESS_STEPS - 1)
     bar.set_postfix_str(f"fit at lag {lag_frames:.2f} frames")
-    tr = lagged.build(log, lag_frames, rows=rows, window_frames=max_lag_frames if rows is not None else None,
-                      terms=terms, prep=prep)
+    def at_lag(k=FIRST_HARMONICS):
+        return lagged.build(log, lag_frames, rows=rows, window_frames=max_lag_frames if rows is not None else None,
+                            terms=terms, prep=prep, max_harmonics=k)
+
+    tr = at_lag()
     # the first fit's noise (at lag 0, the same rows) starts the final fit: the lag moves it little
     n0 = est["first"].noise_theta if lag == "auto" else initial_noise(tr.y, tr.noise.dt, tr.noise.adjacent)
     if terms == ("white",):
         n0 = (float(np.var(tr.y)),)
-    res = fitmod.fit(tr.design, tr.noise, tr.y, n0, restarts=restarts)
+    res = fitmod.fit(tr.design, tr.noise, tr.y, n0, restarts=restarts, more_harmonics=lambda k: at_lag(k).design)
     bar.update()
     if warn:
         for w in res.warnings:

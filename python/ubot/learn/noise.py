@@ -49,6 +49,14 @@ class TridiagNoise:
             else:
                 self.basis.append((2.0 / dt**2, np.where(adj, -1.0 / (dt[:-1] * dt[1:]), 0.0)))
 
+    def basis_columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """The bases as Fortran-order columns, diagonals (N, terms) and off-diagonals
+        (N − 1, terms), as the core takes them (built once)."""
+        if getattr(self, "_columns", None) is None:
+            self._columns = (np.asfortranarray(np.column_stack([bd for bd, _ in self.basis])),
+                             np.asfortranarray(np.column_stack([bo for _, bo in self.basis]).reshape(self.n - 1, -1)))
+        return self._columns
+
     def bands(self, theta) -> tuple[np.ndarray, np.ndarray]:
         d = np.full(self.n, self.jitter)
         o = np.zeros(self.n - 1)

@@ -103,12 +103,18 @@ def n_features(n_harmonics: int) -> int:
 def circle_features(alpha_rad, n_harmonics: int) -> np.ndarray:
     """``[1, cos α, sin α, …, cos Kα, sin Kα]``, shape (N, 2K + 1)."""
     a = np.atleast_1d(np.asarray(alpha_rad, dtype=float))
-    k = np.arange(1, n_harmonics + 1)
     out = np.empty((a.size, 2 * n_harmonics + 1))
     out[:, 0] = 1.0
-    ka = a[:, None] * k[None, :]
-    out[:, 1::2] = np.cos(ka)
-    out[:, 2::2] = np.sin(ka)
+    if n_harmonics:
+        # e^{ikα} = (e^{iα})^k by a running product, harmonic by harmonic on contiguous rows:
+        # one cos and sin per row instead of K (at N ~ 1e5, K ~ 100 that is seconds); the
+        # rounding grows as k·ε, ~1e-14 at K = 100
+        e = np.empty((n_harmonics, a.size), dtype=complex)
+        e[0] = np.exp(1j * a)
+        for k in range(1, n_harmonics):
+            np.multiply(e[k - 1], e[0], out=e[k])
+        out[:, 1::2] = e.real.T
+        out[:, 2::2] = e.imag.T
     return out
 
 

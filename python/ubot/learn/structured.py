@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from .. import _core
 from . import lapack, spectral
 from .noise import Factored, TridiagNoise
 
@@ -48,6 +49,13 @@ class Design:
     @property
     def n(self) -> int:
         return self.phi.shape[0]
+
+    @property
+    def chain_group_i32(self) -> np.ndarray:
+        """``chain_group`` as the core's int32 (converted once)."""
+        if getattr(self, "_cg32", None) is None or self._cg32.shape != self.chain_group.shape:
+            self._cg32 = np.ascontiguousarray(self.chain_group, dtype=np.int32)
+        return self._cg32
 
     @property
     def n_groups(self) -> int:
@@ -86,17 +94,9 @@ def noise_stats(design: Design, noise: TridiagNoise, theta_noise, y: np.ndarray,
     first ``n_harmonics`` harmonics (all of the design's by default)."""
     fac = noise.factor(theta_noise)
     m = design.phi.shape[1] if n_harmonics is None else min(2 * n_harmonics + 1, design.phi.shape[1])
-    zw = fac.whiten(np.hstack([design.phi[:, :m], y]))
-    z, zy = zw[:, :m], zw[:, m:]
-    nf = design.n_groups
-    gram = np.empty((nf, m, m))
-    proj = np.empty((nf, m, y.shape[1]))
-    for g in range(nf):
-        rows = design.chain_group == g
-        zg = z[rows] if nf > 1 else z
-        gram[g] = zg.T @ zg
-        proj[g] = zg.T @ (zy[rows] if nf > 1 else zy)
-    return NoiseStats(np.asarray(theta_noise, float), fac, gram, proj, np.einsum("ij,ij->j", zy, zy), None, design.n)
+    gram, proj, yry = _core.whitened_moments(fac.chol, design.phi, m, np.ascontiguousarray(y, dtype=float),
+                                             design.chain_group_i32, design.n_groups)
+    return NoiseStats(np.asarray(theta_noise, float), fac, gram, proj, yry, None, design.n)
 
 
 @dataclass
@@ -149,13 +149,7 @@ def axis_lml(stats: NoiseStats, axis: int, theta, f_points, grad: bool = True) -
     r = bf.shape[1]
     gs = stats.gram[:, :m, :m]
     ps = stats.proj[:, :m, axis]
-    sgs = gs * sq[None, :, None] * sq[None, None, :]  # D G_g D
-    if r == 1 and nf == 1:
-        amat = sgs[0] * (bf[0, 0] ** 2)
-    else:
-        # Σ_g (D G_g D) ⊗ b_g b_gᵀ as one product: index (h, s), (h', s')
-        w = (bf[:, :, None] * bf[:, None, :]).reshape(nf, r * r)
-        amat = (sgs.reshape(nf, m * m).T @ w).reshape(m, m, r, r).transpose(0, 2, 1, 3).reshape(m * r, m * r)
+    amat = _kron_groups(gs, sq, bf)  # Σ_g (D G_g D) ⊗ b_g b_gᵀ
     amat[np.diag_indices_from(amat)] += 1.0
     c = ((ps * sq[None, :]).T @ bf).ravel()  # c[(h, s)] = √λ_h Σ_g p_g[h] B_F[g, s]
     chol = lapack.chol(amat)
@@ -186,24 +180,45 @@ def axis_lml(stats: NoiseStats, axis: int, theta, f_points, grad: bool = True) -
     return AxisPosterior(theta, float(lml), g, k, sq, fb, chol, mean_u, beta)
 
 
+def _kron_groups(mats: np.ndarray, sq: np.ndarray, bf: np.ndarray) -> np.ndarray:
+    """``Σ_g (D M_g D) ⊗ b_g b_gᵀ`` (index (h, s), (h', s')) for per-group (m, m) ``mats``,
+    D = diag(``sq``) and the frequency factor rows ``b_g`` of ``bf`` (n_f, r)."""
+    nf, m, _ = mats.shape
+    r = bf.shape[1]
+    smats = mats * sq[None, :, None] * sq[None, None, :]
+    if r == 1 and nf == 1:
+        return smats[0] * (bf[0, 0] ** 2)
+    w = (bf[:, :, None] * bf[:, None, :]).reshape(nf, r * r)
+    return (smats.reshape(nf, m * m).T @ w).reshape(m, m, r, r).transpose(0, 2, 1, 3).reshape(m * r, m * r)
+
+
 def noise_gradient(design: Design, noise: TridiagNoise, stats: NoiseStats, y: np.ndarray, posts) -> np.ndarray:
-    """d log p / d log θ_j of the noise variances, summed over the axes."""
+    """d log p / d log θ_j of the noise variances, summed over the axes.
+
+    With ``U = R⁻¹ [Φ | y]`` and its tridiagonal-weighted moments ``T_j = Uᵀ R_j U`` by group
+    (``_core.band_weighted_moments``, one O(N·M²) pass for all axes), the three terms are
+    ``aᵀR_j a = s_j − 2 β̂ᵀ q_j + β̂ᵀ Q_j β̂`` (a = R⁻¹(y − Ψβ̂)), ``tr(R⁻¹R_j)`` from the band
+    of R⁻¹, and ``tr(VᵀR_jV) = tr(A⁻¹ Bᵀ Q_j B)`` (V = R⁻¹ΨB): all small once T_j is known.
+    """
     fac = stats.factor
     inv_d, inv_o = fac.inverse_band()
+    m_all = stats.gram.shape[1]
+    nf = design.n_groups
+    t = _core.band_weighted_moments(fac.chol, design.phi, m_all, np.ascontiguousarray(y, dtype=float),
+                                    design.chain_group_i32, nf, *noise.basis_columns())
     out = np.zeros(len(noise.basis))
-    for axis, post in enumerate(posts):
-        m = 2 * post.n_harmonics + 1
-        fit = np.zeros(design.n)
-        on = design.group >= 0
-        fit[on] = np.einsum("ih,ih->i", design.phi[on, :m], post.beta[design.group[on]])
-        a = fac.solve(y[:, axis] - fit)
-        vt = lapack.tri_solve(post.chol, fac.solve(post.reduced_features(design.phi, design.group)).T).T  # V L⁻ᵀ
-        vv = np.einsum("ij,ij->i", vt, vt)
-        vv1 = np.einsum("ij,ij->i", vt[:-1], vt[1:])
-        for j, (bd, bo) in enumerate(noise.basis):
-            quad = a @ (bd * a) + 2.0 * (a[:-1] @ (bo * a[1:]))
-            tr_r = inv_d @ bd + 2.0 * (inv_o @ bo)
-            tr_v = vv @ bd + 2.0 * (vv1 @ bo)
+    for j, (bd, bo) in enumerate(noise.basis):
+        tr_r = inv_d @ bd + 2.0 * (inv_o @ bo)
+        tj = t[j]
+        for axis, post in enumerate(posts):
+            m = 2 * post.n_harmonics + 1
+            q_mat = tj[:nf, :m, :m]
+            q_vec = tj[:nf, :m, m_all + axis]
+            s_j = float(tj[:, m_all + axis, m_all + axis].sum())
+            beta = post.beta
+            quad = s_j - 2.0 * float(np.einsum("gh,gh->", beta, q_vec)) + float(np.einsum("gh,ghk,gk->", beta, q_mat, beta))
+            h = _kron_groups(q_mat, post.sqrt_lam, post.fbasis.factor)
+            tr_v = float(np.trace(lapack.chol_solve(post.chol, h)))
             out[j] += stats.theta[j] * 0.5 * (quad - tr_r + tr_v)
     return out
 

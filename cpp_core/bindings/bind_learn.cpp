@@ -1,0 +1,91 @@
+// The learner's O(N) noise solves (ubot.learn.noise.Factored), on ubot/bidiagonal.hpp.
+#include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+
+
+#include <algorithm>
+#include <vector>
+
+#include "ubot/bidiagonal.hpp"
+
+namespace py = pybind11;
+
+namespace {
+// factor: LAPACK's lower band layout of a bidiagonal Cholesky factor, (2, n): row 0 the
+// diagonal, row 1 the subdiagonal (its last entry unused).
+using Band = Eigen::Ref<const Eigen::Matrix<double, 2, Eigen::Dynamic, Eigen::RowMajor>>;
+
+template <void (*Op)(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>&,
+                     Eigen::Ref<ubot::RowMajorMatrix>)>
+ubot::RowMajorMatrix apply(const Band& factor, const Eigen::Ref<const ubot::RowMajorMatrix>& b) {
+  ubot::RowMajorMatrix out = b;
+  {
+    py::gil_scoped_release release;
+    const Eigen::VectorXd diag = factor.row(0).transpose(), sub = factor.row(1).transpose();
+    Op(diag, sub, out);
+  }
+  return out;
+}
+}  // namespace
+
+void bind_learn(py::module_& m) {
+  m.def("bidiagonal_whiten", &apply<ubot::bidiagonal_whiten>, py::arg("factor"), py::arg("b"),
+        "L^-1 b for the lower bidiagonal L in LAPACK band layout (2, n); b (n, k).");
+  m.def("bidiagonal_solve", &apply<ubot::bidiagonal_solve>, py::arg("factor"), py::arg("b"),
+        "(L L^T)^-1 b for the lower bidiagonal L in LAPACK band layout (2, n); b (n, k).");
+  m.def(
+      "whitened_moments",
+      [](const Band& factor, const Eigen::Ref<const ubot::RowMajorMatrix>& phi, Eigen::Index m,
+         const Eigen::Ref<const ubot::RowMajorMatrix>& y, const Eigen::Ref<const Eigen::VectorXi>& chain_group,
+         int n_groups) {
+        ubot::WhitenedMoments r;
+        {
+          py::gil_scoped_release release;
+          const Eigen::VectorXd diag = factor.row(0).transpose(), sub = factor.row(1).transpose();
+          r = ubot::whitened_moments(diag, sub, phi, m, y, chain_group, n_groups);
+        }
+        const auto k = static_cast<py::ssize_t>(y.cols()), mm = static_cast<py::ssize_t>(m);
+        py::array_t<double> gram({static_cast<py::ssize_t>(n_groups), mm, mm});
+        py::array_t<double> proj({static_cast<py::ssize_t>(n_groups), mm, k});
+        for (int g = 0; g < n_groups; ++g) {
+          // Eigen's matrices are column-major: write element by element into the C-order arrays
+          auto gv = gram.mutable_unchecked<3>();
+          auto pv = proj.mutable_unchecked<3>();
+          for (py::ssize_t a = 0; a < mm; ++a) {
+            for (py::ssize_t b = 0; b < mm; ++b) gv(g, a, b) = r.gram[g](a, b);
+            for (py::ssize_t b = 0; b < k; ++b) pv(g, a, b) = r.proj[g](a, b);
+          }
+        }
+        return py::make_tuple(gram, proj, Eigen::VectorXd(r.yry));
+      },
+      py::arg("factor"), py::arg("phi"), py::arg("m"), py::arg("y"), py::arg("chain_group"), py::arg("n_groups"),
+      "(gram (n_groups, m, m), proj (n_groups, m, k), yry (k)) of Z = L^-1 phi[:, :m] and W = L^-1 y: the sums of "
+      "z z^T and z w^T over the rows of each chain group (rows of group < 0 in neither), and of w^2 over all rows.");
+  m.def(
+      "band_weighted_moments",
+      [](const Band& factor, const Eigen::Ref<const ubot::RowMajorMatrix>& phi, Eigen::Index m,
+         const Eigen::Ref<const ubot::RowMajorMatrix>& y, const Eigen::Ref<const Eigen::VectorXi>& chain_group,
+         int n_groups, const Eigen::Ref<const Eigen::MatrixXd>& basis_diag,
+         const Eigen::Ref<const Eigen::MatrixXd>& basis_off) {
+        std::vector<std::vector<Eigen::MatrixXd>> r;
+        {
+          py::gil_scoped_release release;
+          const Eigen::VectorXd diag = factor.row(0).transpose(), sub = factor.row(1).transpose();
+          r = ubot::band_weighted_moments(diag, sub, phi, m, y, chain_group, n_groups, basis_diag, basis_off);
+        }
+        const auto c = static_cast<py::ssize_t>(m + y.cols());
+        py::array_t<double> out({static_cast<py::ssize_t>(r.size()), static_cast<py::ssize_t>(n_groups + 1), c, c});
+        double* dst = out.mutable_data();
+        for (const auto& term : r)
+          for (const auto& mat : term) {  // symmetric: column-major storage is the C-order layout
+            std::copy(mat.data(), mat.data() + mat.size(), dst);
+            dst += mat.size();
+          }
+        return out;
+      },
+      py::arg("factor"), py::arg("phi"), py::arg("m"), py::arg("y"), py::arg("chain_group"), py::arg("n_groups"),
+      py::arg("basis_diag"), py::arg("basis_off"),
+      "(terms, n_groups + 1, c, c): U^T R_j U by chain group (the last slot: rows of group < 0), U = R^-1 [phi[:, :m] | "
+      "y], R = L L^T, R_j the tridiagonal bases (columns of basis_diag (n, terms) and basis_off (n - 1, terms)).");
+}
