@@ -5,6 +5,7 @@
 
 
 #include <algorithm>
+#include <cstdint>
 #include <vector>
 
 #include "ubot/bidiagonal.hpp"
@@ -27,6 +28,22 @@ ubot::RowMajorMatrix apply(const Band& factor, const Eigen::Ref<const ubot::RowM
   }
   return out;
 }
+py::tuple moments_to_python(const ubot::WhitenedMoments& r, Eigen::Index m, Eigen::Index k_cols) {
+  const auto n_groups = static_cast<py::ssize_t>(r.gram.size());
+  const auto k = static_cast<py::ssize_t>(k_cols), mm = static_cast<py::ssize_t>(m);
+  py::array_t<double> gram({n_groups, mm, mm});
+  py::array_t<double> proj({n_groups, mm, k});
+  auto gv = gram.mutable_unchecked<3>();
+  auto pv = proj.mutable_unchecked<3>();
+  for (py::ssize_t g = 0; g < n_groups; ++g) {
+    // Eigen's matrices are column-major: element by element into the C-order arrays
+    for (py::ssize_t a = 0; a < mm; ++a) {
+      for (py::ssize_t b = 0; b < mm; ++b) gv(g, a, b) = r.gram[g](a, b);
+      for (py::ssize_t b = 0; b < k; ++b) pv(g, a, b) = r.proj[g](a, b);
+    }
+  }
+  return py::make_tuple(gram, proj, Eigen::VectorXd(r.yry));
+}
 }  // namespace
 
 void bind_learn(py::module_& m) {
@@ -45,23 +62,29 @@ void bind_learn(py::module_& m) {
           const Eigen::VectorXd diag = factor.row(0).transpose(), sub = factor.row(1).transpose();
           r = ubot::whitened_moments(diag, sub, phi, m, y, chain_group, n_groups);
         }
-        const auto k = static_cast<py::ssize_t>(y.cols()), mm = static_cast<py::ssize_t>(m);
-        py::array_t<double> gram({static_cast<py::ssize_t>(n_groups), mm, mm});
-        py::array_t<double> proj({static_cast<py::ssize_t>(n_groups), mm, k});
-        for (int g = 0; g < n_groups; ++g) {
-          // Eigen's matrices are column-major: write element by element into the C-order arrays
-          auto gv = gram.mutable_unchecked<3>();
-          auto pv = proj.mutable_unchecked<3>();
-          for (py::ssize_t a = 0; a < mm; ++a) {
-            for (py::ssize_t b = 0; b < mm; ++b) gv(g, a, b) = r.gram[g](a, b);
-            for (py::ssize_t b = 0; b < k; ++b) pv(g, a, b) = r.proj[g](a, b);
-          }
-        }
-        return py::make_tuple(gram, proj, Eigen::VectorXd(r.yry));
+        return moments_to_python(r, m, y.cols());
       },
       py::arg("factor"), py::arg("phi"), py::arg("m"), py::arg("y"), py::arg("chain_group"), py::arg("n_groups"),
       "(gram (n_groups, m, m), proj (n_groups, m, k), yry (k)) of Z = L^-1 phi[:, :m] and W = L^-1 y: the sums of "
       "z z^T and z w^T over the rows of each chain group (rows of group < 0 in neither), and of w^2 over all rows.");
+  m.def(
+      "whitened_moments_mixed",
+      [](const Band& factor, const Eigen::Ref<const ubot::RowMajorMatrix>& source,
+         const Eigen::Ref<const Eigen::Matrix<int64_t, Eigen::Dynamic, 1>>& ia, const Eigen::Ref<const Eigen::VectorXd>& ca,
+         const Eigen::Ref<const Eigen::Matrix<int64_t, Eigen::Dynamic, 1>>& ib, const Eigen::Ref<const Eigen::VectorXd>& cb,
+         Eigen::Index m, const Eigen::Ref<const ubot::RowMajorMatrix>& y,
+         const Eigen::Ref<const Eigen::VectorXi>& chain_group, int n_groups) {
+        ubot::WhitenedMoments r;
+        {
+          py::gil_scoped_release release;
+          const Eigen::VectorXd diag = factor.row(0).transpose(), sub = factor.row(1).transpose();
+          r = ubot::whitened_moments(diag, sub, ubot::MixedRows{source, ia, ib, ca, cb}, m, y, chain_group, n_groups);
+        }
+        return moments_to_python(r, m, y.cols());
+      },
+      py::arg("factor"), py::arg("source"), py::arg("ia"), py::arg("ca"), py::arg("ib"), py::arg("cb"), py::arg("m"),
+      py::arg("y"), py::arg("chain_group"), py::arg("n_groups"),
+      "whitened_moments of the rows ca[i] source[ia[i]] + cb[i] source[ib[i]] (int64 indices), never formed as a whole.");
   m.def(
       "band_weighted_moments",
       [](const Band& factor, const Eigen::Ref<const ubot::RowMajorMatrix>& phi, Eigen::Index m,

@@ -92,15 +92,29 @@ TEST(Bidiagonal, BandWeightedMomentsMatchDenseProducts) {
   const ubot::RowMajorMatrix y = ubot::RowMajorMatrix::Random(n, 2);
   Eigen::VectorXi group(n);
   for (int i = 0; i < n; ++i) group(i) = (i / 301) % 3 - 1;
-  // two bases; the off-diagonal is zero where the group changes (chains never cross groups)
-  Eigen::MatrixXd bd = Eigen::MatrixXd::Random(n, 2).cwiseAbs(), bo = Eigen::MatrixXd::Random(n - 1, 2);
-  for (int i = 0; i + 1 < n; ++i)
-    if (group(i) != group(i + 1)) bo.row(i).setZero();
+  // three bases, one of each kind the core sums differently: general (random), differenced
+  // (tracking noise: 2/dt^2, -1/(dt dt') within chains) and diagonal (process noise: 1/dt);
+  // the off-diagonal is zero where the group changes (chains never cross groups) and at a
+  // few other chain ends
+  const int terms = 3;
+  Eigen::MatrixXd bd(n, terms), bo = Eigen::MatrixXd::Zero(n - 1, terms);
+  const Eigen::VectorXd dt = (Eigen::VectorXd::Random(n).array() * 0.01 + 1.0 / 30).matrix();
+  bd.col(0) = Eigen::VectorXd::Random(n).cwiseAbs();
+  bo.col(0) = Eigen::VectorXd::Random(n - 1);
+  bd.col(1) = (2.0 / dt.array().square()).matrix();
+  bd.col(2) = dt.cwiseInverse();
+  for (int i = 0; i + 1 < n; ++i) {
+    if (group(i) != group(i + 1) || i % 211 == 0) {
+      bo(i, 0) = 0.0;
+      continue;
+    }
+    bo(i, 1) = -1.0 / (dt(i) * dt(i + 1));
+  }
   const auto r = ubot::band_weighted_moments(t.diag, t.sub, phi, m, y, group, groups, bd, bo);
   ubot::RowMajorMatrix u(n, m + 2);
   u << phi.leftCols(m), y;
   ubot::bidiagonal_solve(t.diag, t.sub, u);
-  for (int j = 0; j < 2; ++j) {
+  for (int j = 0; j < terms; ++j) {
     for (int slot = 0; slot <= groups; ++slot) {
       const int g = slot == groups ? -1 : slot;
       Eigen::MatrixXd ref = Eigen::MatrixXd::Zero(m + 2, m + 2);
@@ -116,4 +130,32 @@ TEST(Bidiagonal, BandWeightedMomentsMatchDenseProducts) {
           << "term " << j << " slot " << slot;
     }
   }
+}
+
+TEST(Bidiagonal, MixedRowsMatchFormedRows) {
+  const int n = 900, n_src = 1000, m = 6;
+  const Tridiagonal t = make(n);
+  const ubot::RowMajorMatrix source = ubot::RowMajorMatrix::Random(n_src, 8);
+  const ubot::RowMajorMatrix y = ubot::RowMajorMatrix::Random(n, 2);
+  Eigen::Matrix<int64_t, Eigen::Dynamic, 1> ia(n), ib(n);
+  Eigen::VectorXd ca(n), cb(n);
+  Eigen::VectorXi group(n);
+  ubot::RowMajorMatrix formed(n, 8);
+  for (int i = 0; i < n; ++i) {
+    ia(i) = i + 3;
+    ib(i) = i + 2;
+    ca(i) = i % 7 == 0 ? 0.0 : 0.6;  // field-off rows, and rows with one source only
+    cb(i) = i % 5 == 0 ? 0.0 : 0.4;
+    group(i) = (i / 250) % 2;
+    formed.row(i) = ca(i) * source.row(ia(i)) + cb(i) * source.row(ib(i));
+  }
+  const auto a = ubot::whitened_moments(t.diag, t.sub, formed, m, y, group, 2);
+  const auto b = ubot::whitened_moments(t.diag, t.sub, ubot::MixedRows{source, ia, ib, ca, cb}, m, y, group, 2);
+  for (int g = 0; g < 2; ++g) {
+    EXPECT_LT((a.gram[g] - b.gram[g]).cwiseAbs().maxCoeff(), 1e-10 * (1.0 + a.gram[g].cwiseAbs().maxCoeff()));
+    EXPECT_LT((a.proj[g] - b.proj[g]).cwiseAbs().maxCoeff(), 1e-10 * (1.0 + a.proj[g].cwiseAbs().maxCoeff()));
+  }
+  ia(5) = n_src;  // out of the source: an error, not a read past it
+  EXPECT_THROW(ubot::whitened_moments(t.diag, t.sub, ubot::MixedRows{source, ia, ib, ca, cb}, m, y, group, 2),
+               std::invalid_argument);
 }

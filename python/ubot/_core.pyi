@@ -15,6 +15,18 @@ def bidiagonal_solve(factor: np.ndarray, b: np.ndarray) -> np.ndarray: ...
 def whitened_moments(
     factor: np.ndarray, phi: np.ndarray, m: int, y: np.ndarray, chain_group: np.ndarray, n_groups: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+def whitened_moments_mixed(
+    factor: np.ndarray,
+    source: np.ndarray,
+    ia: np.ndarray,
+    ca: np.ndarray,
+    ib: np.ndarray,
+    cb: np.ndarray,
+    m: int,
+    y: np.ndarray,
+    chain_group: np.ndarray,
+    n_groups: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 def band_weighted_moments(
     factor: np.ndarray,
     phi: np.ndarray,

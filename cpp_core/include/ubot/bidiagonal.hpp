@@ -5,6 +5,7 @@
 #pragma once
 
 #include <Eigen/Dense>
+#include <cstdint>
 #include <vector>
 
 namespace ubot {
@@ -30,6 +31,18 @@ struct WhitenedMoments {
 WhitenedMoments whitened_moments(const Eigen::Ref<const Eigen::VectorXd>& diag,
                                  const Eigen::Ref<const Eigen::VectorXd>& sub, const Eigen::Ref<const RowMajorMatrix>& phi,
                                  Eigen::Index m, const Eigen::Ref<const RowMajorMatrix>& y,
+                                 const Eigen::Ref<const Eigen::VectorXi>& chain_group, int n_groups);
+
+// The same with row i's features mixed from two rows of a source, as a lagged command mixes
+// the commands of two frames: ca_i source[ia_i] + cb_i source[ib_i] (never formed as a whole).
+struct MixedRows {
+  Eigen::Ref<const RowMajorMatrix> source;
+  Eigen::Ref<const Eigen::Matrix<int64_t, Eigen::Dynamic, 1>> ia, ib;
+  Eigen::Ref<const Eigen::VectorXd> ca, cb;
+};
+WhitenedMoments whitened_moments(const Eigen::Ref<const Eigen::VectorXd>& diag,
+                                 const Eigen::Ref<const Eigen::VectorXd>& sub, const MixedRows& rows, Eigen::Index m,
+                                 const Eigen::Ref<const RowMajorMatrix>& y,
                                  const Eigen::Ref<const Eigen::VectorXi>& chain_group, int n_groups);
 
 // The moments the noise gradient needs: with U = (L L^T)^-1 [phi[:, :m] | y] (c = m + k

@@ -151,8 +151,11 @@ class Prepared:
 
 def build(log: runlog.RunLog, lag_frames: float, rows: np.ndarray | None = None, window_frames: float | None = None,
           terms=("tracking", "process"), drift_hat_um_s=None, a0_hat_um=None, max_harmonics: int | None = None,
-          fmap: FeatureMap | None = None, prep: Prepared | None = None) -> LaggedRows:
-    """The training set of ``log`` at a lag of ``lag_frames`` (frames, ≥ 0)."""
+          fmap: FeatureMap | None = None, prep: Prepared | None = None, features_formed: bool = True) -> LaggedRows:
+    """The training set of ``log`` at a lag of ``lag_frames`` (frames, ≥ 0).
+
+    ``features_formed=False``: the design's features are left as a mix of the log's rows
+    (``Design.mixed``), enough for ``structured.noise_stats`` and far cheaper at large N."""
     if not (lag_frames >= 0 and math.isfinite(lag_frames)):
         raise TrainingError(f"{log.source}: lag must be a finite number of frames >= 0, got {lag_frames}")
     window = lag_frames if window_frames is None else max(window_frames, lag_frames)
@@ -180,7 +183,8 @@ def build(log: runlog.RunLog, lag_frames: float, rows: np.ndarray | None = None,
         raise TrainingError(f"{log.source}: {int(steady.sum())} learn rows (phase 'learn', f > 0) with a velocity: "
                             "need at least 10")
     if a0_hat_um is None:
-        a0_hat_um = float(np.mean(np.linalg.norm(v_all[rows[steady]] - drift, axis=1) / log.f[ia[steady]]))
+        d = v_all[rows[steady]] - drift
+        a0_hat_um = float(np.mean(np.sqrt(np.einsum("ij,ij->i", d, d)) / log.f[ia[steady]]))
         if not (a0_hat_um > 0 and math.isfinite(a0_hat_um)):
             raise TrainingError(f"{log.source}: estimated a0 is {a0_hat_um}: the bot did not move in the learn rows")
     if fmap is None:
@@ -199,20 +203,30 @@ def build(log: runlog.RunLog, lag_frames: float, rows: np.ndarray | None = None,
     kmax = spectral.harmonics_needed(spectral.ELL_MIN) if max_harmonics is None else max_harmonics
     phi_all = prep.phi(kmax)
     # in place: at N ~ 1e5 these (N, 2K + 1) blocks are tens of MB, and each temporary costs
-    phi = phi_all[ia]
-    phi *= (wa * on_a)[:, None]
+    if features_formed:
+        phi, mixed = phi_all[ia], None
+        phi *= (wa * on_a)[:, None]
+        if wb > 0:
+            lagging = phi_all[ib]
+            lagging *= (wb * on_b)[:, None]
+            phi += lagging
+    else:
+        # phi_all is a column slice of Prepared's features: the core reads it in place (row stride)
+        mixed = (phi_all, ia.astype(np.int64), wa * on_a, ib.astype(np.int64), wb * on_b.astype(float))
+        phi = None
+    resid = prep.unit[ia]  # becomes v − D̂ − the paper model's velocity, in place
+    resid *= -a0_hat_um * wa
     if wb > 0:
-        lagging = phi_all[ib]
-        lagging *= (wb * on_b)[:, None]
-        phi += lagging
-    par = a0_hat_um * (wa * prep.unit[ia] + wb * prep.unit[ib])
+        resid -= (a0_hat_um * wb) * prep.unit[ib]
     v = v_all[rows]
-    resid = v - drift - par
+    resid += v
+    resid -= drift
     full_on = on > 1 - 1e-12
-    y_mean = resid[full_on].mean(0) if full_on.any() else np.zeros(2)
+    n_full = int(np.count_nonzero(full_on))
+    y_mean = (full_on @ resid) / n_full if n_full else np.zeros(2)
     y = resid - on[:, None] * y_mean
     dt = log.t[rows + 1] - log.t[rows]
     adjacent = np.diff(rows) == 1
     noise = TridiagNoise(dt, adjacent, terms)
-    design = Design(phi, group, f_points, chain_groups(group, adjacent))
+    design = Design(phi, group, f_points, chain_groups(group, adjacent), mixed=mixed)
     return LaggedRows(float(lag_frames), rows, design, y, noise, on, v, drift, float(a0_hat_um), y_mean, fmap, f_vals)

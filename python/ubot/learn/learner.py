@@ -47,7 +47,8 @@ def _dt(log: runlog.RunLog) -> float:
 
 
 def _profile(log, rows, theta_noise, thetas, lag, window, terms, kmax, prep):
-    tr = lagged.build(log, lag, rows=rows, window_frames=window, terms=terms, max_harmonics=kmax, prep=prep)
+    tr = lagged.build(log, lag, rows=rows, window_frames=window, terms=terms, max_harmonics=kmax, prep=prep,
+                      features_formed=False)
     st = noise_stats(tr.design, tr.noise, theta_noise, tr.y)
     return sum(axis_lml(st, i, th, tr.design.f_points, grad=False).lml for i, th in enumerate(thetas))
 

@@ -78,10 +78,13 @@ class Factored:
         ab[0] = diag
         ab[1, :-1] = off
         self.chol = lapack.band_chol(ab)  # [L_ii; L_{i+1,i}]
+        self._logdet = None
 
     @property
     def logdet(self) -> float:
-        return float(2.0 * np.log(self.chol[0]).sum())
+        if self._logdet is None:  # read once per kernel evaluation: an O(N) sum, so kept
+            self._logdet = float(2.0 * np.log(self.chol[0]).sum())
+        return self._logdet
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """R⁻¹ b (b (N,) or (N, k))."""

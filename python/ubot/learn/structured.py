@@ -33,12 +33,17 @@ class Design:
     """Features of the training rows: ``phi`` (N, 2K_max + 1), ``group`` (N,) in
     [−1, n_f), ``f_points`` (n_f,) scaled frequencies (one 0 for a fixed-f model), and
     ``chain_group`` (N,): the group of the noise chain each row is on (−1: no features on
-    it), so that whitened rows can be summed per group."""
+    it), so that whitened rows can be summed per group.
 
-    phi: np.ndarray
+    ``phi`` may be None with ``mixed`` = (source, ia, ca, ib, cb) instead: row i's features
+    are ``ca[i] source[ia[i]] + cb[i] source[ib[i]]``, never formed (``noise_stats`` takes
+    them so; a lag search needs nothing else)."""
+
+    phi: np.ndarray | None
     group: np.ndarray
     f_points: np.ndarray
     chain_group: np.ndarray | None = None
+    mixed: tuple | None = None
 
     def __post_init__(self):
         if self.chain_group is None:
@@ -48,7 +53,11 @@ class Design:
 
     @property
     def n(self) -> int:
-        return self.phi.shape[0]
+        return self.group.shape[0]
+
+    @property
+    def n_columns(self) -> int:
+        return (self.phi if self.phi is not None else self.mixed[0]).shape[1]
 
     @property
     def chain_group_i32(self) -> np.ndarray:
@@ -63,7 +72,7 @@ class Design:
 
     @property
     def max_harmonics(self) -> int:
-        return (self.phi.shape[1] - 1) // 2
+        return (self.n_columns - 1) // 2
 
 
 def chain_groups(group: np.ndarray, adjacent: np.ndarray) -> np.ndarray:
@@ -93,9 +102,13 @@ def noise_stats(design: Design, noise: TridiagNoise, theta_noise, y: np.ndarray,
     """G_g, Ψ_gᵀR⁻¹y and yᵀR⁻¹y by one whitening pass (``L⁻¹[Φ | y]``, R = L Lᵀ), for the
     first ``n_harmonics`` harmonics (all of the design's by default)."""
     fac = noise.factor(theta_noise)
-    m = design.phi.shape[1] if n_harmonics is None else min(2 * n_harmonics + 1, design.phi.shape[1])
-    gram, proj, yry = _core.whitened_moments(fac.chol, design.phi, m, np.ascontiguousarray(y, dtype=float),
-                                             design.chain_group_i32, design.n_groups)
+    m = design.n_columns if n_harmonics is None else min(2 * n_harmonics + 1, design.n_columns)
+    y = np.ascontiguousarray(y, dtype=float)
+    if design.phi is None:
+        gram, proj, yry = _core.whitened_moments_mixed(fac.chol, *design.mixed, m, y, design.chain_group_i32,
+                                                       design.n_groups)
+    else:
+        gram, proj, yry = _core.whitened_moments(fac.chol, design.phi, m, y, design.chain_group_i32, design.n_groups)
     return NoiseStats(np.asarray(theta_noise, float), fac, gram, proj, yry, None, design.n)
 
 
