@@ -36,6 +36,7 @@ def run(sizes=(1800, 20000, 100000), threads: int = 1, sklearn_max: int = 5000, 
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
     from threadpoolctl import threadpool_limits
 
+    import ubot.learn.learner  # noqa: F401  (imported before timing, as scikit-learn's modules are)
     from ubot.learn import prepare_training
     from ubot.learn.train import fit_from_log
 

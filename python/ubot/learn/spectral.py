@@ -67,13 +67,30 @@ def _k_table(tol: float, kappa_max: float) -> np.ndarray:
     ``Σ_{k>K} λ̃_k(κ)`` is ≤ ``tol`` (the tail grows with κ)."""
     kcap = int(math.ceil(math.sqrt(2.0 * kappa_max * 40.0) + 12))
     kappa = np.geomspace(1e-4, kappa_max * 1.05, 4000)
-    lam = ive(np.arange(kcap + 2)[None, :], kappa[:, None])
+    lam = _scaled_bessel_many(kcap + 1, kappa)
     tail = 2.0 * np.cumsum(lam[:, ::-1], axis=1)[:, ::-1]  # tail[:, k] = 2 Σ_{j≥k} λ̃'_j
     table = np.zeros(kcap + 1)
     for k in range(kcap + 1):
         ok = np.flatnonzero(tail[:, k + 1] <= tol)
         table[k] = kappa[ok[-1]] if ok.size and ok[0] == 0 else 0.0
     return np.maximum.accumulate(table)
+
+
+def _scaled_bessel_many(n_max: int, kappa: np.ndarray) -> np.ndarray:
+    """``e^{−κ} I_k(κ)`` (len(κ), n_max + 1) by Miller's backward recurrence run on all κ at
+    once (``_scaled_bessel`` one κ at a time; scipy's ive per value took ~0.6 s here, on
+    the first fit of every process)."""
+    kappa = np.asarray(kappa, dtype=float)
+    start = n_max + 16 + int(math.sqrt(40.0 * float(kappa.max())))
+    vals = np.zeros((start + 2, kappa.size))
+    vals[start] = 1e-300
+    two_over = 2.0 / kappa
+    for k in range(start, 0, -1):
+        vals[k - 1] = vals[k + 1] + (k * two_over) * vals[k]
+        big = vals[k - 1] > 1e250
+        if big.any():  # rescale before overflow
+            vals[k - 1:, big] *= 1e-250
+    return (vals[: n_max + 1] / (vals[0] + 2.0 * vals[1:].sum(0))).T
 
 
 def harmonics_needed(length_scale: float, tol: float = TAIL_TOL) -> int:

@@ -163,7 +163,7 @@ def axis_lml(stats: NoiseStats, axis: int, theta, f_points, grad: bool = True) -
     gs = stats.gram[:, :m, :m]
     ps = stats.proj[:, :m, axis]
     amat = _kron_groups(gs, sq, bf)  # Σ_g (D G_g D) ⊗ b_g b_gᵀ
-    amat[np.diag_indices_from(amat)] += 1.0
+    amat.flat[:: amat.shape[0] + 1] += 1.0  # + I
     c = ((ps * sq[None, :]).T @ bf).ravel()  # c[(h, s)] = √λ_h Σ_g p_g[h] B_F[g, s]
     chol = lapack.chol(amat)
     mean_u = lapack.chol_solve(chol, c)
