@@ -1,8 +1,7 @@
-// The learner's O(N) noise solves (ubot.learn.noise.Factored), on ubot/bidiagonal.hpp.
+// The learner's O(N) noise passes (ubot.learn.structured), on ubot/bidiagonal.hpp.
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
-
 
 #include <algorithm>
 #include <cstdint>
@@ -17,17 +16,6 @@ namespace {
 // diagonal, row 1 the subdiagonal (its last entry unused).
 using Band = Eigen::Ref<const Eigen::Matrix<double, 2, Eigen::Dynamic, Eigen::RowMajor>>;
 
-template <void (*Op)(const Eigen::Ref<const Eigen::VectorXd>&, const Eigen::Ref<const Eigen::VectorXd>&,
-                     Eigen::Ref<ubot::RowMajorMatrix>)>
-ubot::RowMajorMatrix apply(const Band& factor, const Eigen::Ref<const ubot::RowMajorMatrix>& b) {
-  ubot::RowMajorMatrix out = b;
-  {
-    py::gil_scoped_release release;
-    const Eigen::VectorXd diag = factor.row(0).transpose(), sub = factor.row(1).transpose();
-    Op(diag, sub, out);
-  }
-  return out;
-}
 py::tuple moments_to_python(const ubot::WhitenedMoments& r, Eigen::Index m, Eigen::Index k_cols) {
   const auto n_groups = static_cast<py::ssize_t>(r.gram.size());
   const auto k = static_cast<py::ssize_t>(k_cols), mm = static_cast<py::ssize_t>(m);
@@ -47,10 +35,6 @@ py::tuple moments_to_python(const ubot::WhitenedMoments& r, Eigen::Index m, Eige
 }  // namespace
 
 void bind_learn(py::module_& m) {
-  m.def("bidiagonal_whiten", &apply<ubot::bidiagonal_whiten>, py::arg("factor"), py::arg("b"),
-        "L^-1 b for the lower bidiagonal L in LAPACK band layout (2, n); b (n, k).");
-  m.def("bidiagonal_solve", &apply<ubot::bidiagonal_solve>, py::arg("factor"), py::arg("b"),
-        "(L L^T)^-1 b for the lower bidiagonal L in LAPACK band layout (2, n); b (n, k).");
   m.def(
       "whitened_moments",
       [](const Band& factor, const Eigen::Ref<const ubot::RowMajorMatrix>& phi, Eigen::Index m,

@@ -137,16 +137,15 @@ class Prepared:
         self.f_vals, self.group = frequency_groups(log, self.learn)
         # the paper model's velocity per a0 (µm/s per µm): f·[cos α, sin α] while the field is on
         self.unit = np.column_stack([np.cos(log.alpha), np.sin(log.alpha)]) * (log.f * (log.f > 0))[:, None]
-        self._phi = {}
+        self._phi = None
 
     def phi(self, n_harmonics: int) -> np.ndarray:
         """Features of every row's command with ``n_harmonics`` harmonics: the first columns
         of the most harmonics asked for so far (computed once)."""
-        have = next(iter(self._phi), -1)
-        if have < n_harmonics:
-            self._phi = {n_harmonics: spectral.circle_features(self.log.alpha, n_harmonics)}
-            have = n_harmonics
-        return self._phi[have][:, : spectral.n_features(n_harmonics)]
+        m = spectral.n_features(n_harmonics)
+        if self._phi is None or self._phi.shape[1] < m:
+            self._phi = spectral.circle_features(self.log.alpha, n_harmonics)
+        return self._phi[:, :m]
 
 
 def build(log: runlog.RunLog, lag_frames: float, rows: np.ndarray | None = None, window_frames: float | None = None,

@@ -5,8 +5,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
-from .. import _core
-
 
 class NotPositiveDefinite(np.linalg.LinAlgError):
     pass
@@ -37,15 +35,3 @@ def band_chol(ab: np.ndarray) -> np.ndarray:
     if info != 0:
         raise NotPositiveDefinite(f"noise covariance is not positive definite (dpbtrf info {info})")
     return c
-
-
-# The two band solves run in the core (ubot/bidiagonal.hpp): LAPACK's walk the band once per
-# right-hand side, ~10x slower for the learner's (N, ~35) blocks at N ~ 1e5.
-def band_solve(c: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(L Lᵀ)⁻¹ b for the lower band Cholesky factor ``c`` (2, N) and b (N, k)."""
-    return _core.bidiagonal_solve(c, np.ascontiguousarray(b, dtype=float))
-
-
-def band_whiten(c: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """L⁻¹ b for the lower band Cholesky factor ``c`` (2, N) and b (N, k)."""
-    return _core.bidiagonal_whiten(c, np.ascontiguousarray(b, dtype=float))

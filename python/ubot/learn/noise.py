@@ -41,6 +41,7 @@ class TridiagNoise:
         self.adjacent = adj
         self.jitter = float(jitter)
         self.basis = []  # (diag (N,), off (N-1,)) per term
+        self._columns = None
         for t in self.terms:
             if t == "white":
                 self.basis.append((np.ones(self.n), np.zeros(self.n - 1)))
@@ -52,9 +53,8 @@ class TridiagNoise:
     def basis_columns(self) -> tuple[np.ndarray, np.ndarray]:
         """The bases as Fortran-order columns, diagonals (N, terms) and off-diagonals
         (N − 1, terms), as the core takes them (built once)."""
-        if getattr(self, "_columns", None) is None:
-            self._columns = (np.asfortranarray(np.column_stack([bd for bd, _ in self.basis])),
-                             np.asfortranarray(np.column_stack([bo for _, bo in self.basis]).reshape(self.n - 1, -1)))
+        if self._columns is None:
+            self._columns = tuple(np.asfortranarray(np.column_stack(band)) for band in zip(*self.basis))
         return self._columns
 
     def bands(self, theta) -> tuple[np.ndarray, np.ndarray]:
@@ -85,14 +85,6 @@ class Factored:
         if self._logdet is None:  # read once per kernel evaluation: an O(N) sum, so kept
             self._logdet = float(2.0 * np.log(self.chol[0]).sum())
         return self._logdet
-
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        """R⁻¹ b (b (N,) or (N, k))."""
-        return lapack.band_solve(self.chol, b.reshape(self.n, -1)).reshape(b.shape)
-
-    def whiten(self, b: np.ndarray) -> np.ndarray:
-        """L⁻¹ b with R = L Lᵀ."""
-        return lapack.band_whiten(self.chol, b.reshape(self.n, -1)).reshape(b.shape)
 
     def inverse_band(self) -> tuple[np.ndarray, np.ndarray]:
         """Diagonal and first off-diagonal of R⁻¹ in O(N) (selected inversion).

@@ -50,6 +50,7 @@ class Design:
             self.chain_group = self.group.copy() if self.n_groups > 1 else np.where(self.group >= 0, 0, -1)
             if self.n_groups == 1:
                 self.chain_group[:] = 0
+        self.chain_group = np.ascontiguousarray(self.chain_group, dtype=np.int32)  # as the core takes it
 
     @property
     def n(self) -> int:
@@ -58,13 +59,6 @@ class Design:
     @property
     def n_columns(self) -> int:
         return (self.phi if self.phi is not None else self.mixed[0]).shape[1]
-
-    @property
-    def chain_group_i32(self) -> np.ndarray:
-        """``chain_group`` as the core's int32 (converted once)."""
-        if getattr(self, "_cg32", None) is None or self._cg32.shape != self.chain_group.shape:
-            self._cg32 = np.ascontiguousarray(self.chain_group, dtype=np.int32)
-        return self._cg32
 
     @property
     def n_groups(self) -> int:
@@ -105,10 +99,10 @@ def noise_stats(design: Design, noise: TridiagNoise, theta_noise, y: np.ndarray,
     m = design.n_columns if n_harmonics is None else min(2 * n_harmonics + 1, design.n_columns)
     y = np.ascontiguousarray(y, dtype=float)
     if design.phi is None:
-        gram, proj, yry = _core.whitened_moments_mixed(fac.chol, *design.mixed, m, y, design.chain_group_i32,
+        gram, proj, yry = _core.whitened_moments_mixed(fac.chol, *design.mixed, m, y, design.chain_group,
                                                        design.n_groups)
     else:
-        gram, proj, yry = _core.whitened_moments(fac.chol, design.phi, m, y, design.chain_group_i32, design.n_groups)
+        gram, proj, yry = _core.whitened_moments(fac.chol, design.phi, m, y, design.chain_group, design.n_groups)
     return NoiseStats(np.asarray(theta_noise, float), fac, gram, proj, yry, None, design.n)
 
 
@@ -218,7 +212,7 @@ def noise_gradient(design: Design, noise: TridiagNoise, stats: NoiseStats, y: np
     m_all = stats.gram.shape[1]
     nf = design.n_groups
     t = _core.band_weighted_moments(fac.chol, design.phi, m_all, np.ascontiguousarray(y, dtype=float),
-                                    design.chain_group_i32, nf, *noise.basis_columns())
+                                    design.chain_group, nf, *noise.basis_columns())
     out = np.zeros(len(noise.basis))
     for j, (bd, bo) in enumerate(noise.basis):
         tr_r = inv_d @ bd + 2.0 * (inv_o @ bo)
