@@ -13,6 +13,7 @@ ubot_require(nlohmann_json nlohmann-json3-dev 3.9)
 add_library(ubot_core STATIC
   src/axis_at_fixed_f.cpp
   src/bidiagonal.cpp
+  src/circle_gp.cpp
   src/fourier_series.cpp
   src/free_frequency_solver.cpp
   src/gp_model.cpp
@@ -76,7 +77,7 @@ endif()
 
 if(BUILD_TESTING)
   ubot_require(GTest libgtest-dev)
-  add_executable(ubot_core_tests tests/test_bidiagonal.cpp tests/test_gp_model.cpp tests/test_model_loading.cpp tests/test_mpc.cpp tests/test_multibot.cpp
+  add_executable(ubot_core_tests tests/test_bidiagonal.cpp tests/test_circle_gp.cpp tests/test_gp_model.cpp tests/test_model_loading.cpp tests/test_mpc.cpp tests/test_multibot.cpp
                  tests/test_solver.cpp)
   target_link_libraries(ubot_core_tests PRIVATE ubot_core GTest::gtest_main nlohmann_json::nlohmann_json)
   include(GoogleTest)

@@ -1,4 +1,5 @@
-// The learner's O(N) noise passes (ubot.learn.structured), on ubot/bidiagonal.hpp.
+// The learner's O(N) noise passes (ubot.learn.structured), on ubot/bidiagonal.hpp, and its
+// per-axis likelihood at fixed f (ubot/circle_gp.hpp).
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -8,6 +9,7 @@
 #include <vector>
 
 #include "ubot/bidiagonal.hpp"
+#include "ubot/circle_gp.hpp"
 
 namespace py = pybind11;
 
@@ -95,4 +97,20 @@ void bind_learn(py::module_& m) {
       py::arg("basis_diag"), py::arg("basis_off"),
       "(terms, n_groups + 1, c, c): U^T R_j U by chain group (the last slot: rows of group < 0), U = R^-1 [phi[:, :m] | "
       "y], R = L L^T, R_j the tridiagonal bases (columns of basis_diag (n, terms) and basis_off (n - 1, terms)).");
+  m.def(
+      "circle_axis_lml",
+      [](const Eigen::Ref<const Eigen::MatrixXd>& gram, const Eigen::Ref<const Eigen::VectorXd>& proj, double yry,
+         double logdet_r, double n_rows, double amplitude, double length_scale, int n_harmonics,
+         bool grad) -> py::tuple {
+        const ubot::CircleAxisFit r =
+            ubot::circle_axis_lml(gram, proj, yry, logdet_r, n_rows, amplitude, length_scale, n_harmonics, grad);
+        if (!r.positive_definite) return py::make_tuple(false, py::none(), py::none(), py::none(), py::none(), py::none());
+        return py::make_tuple(true, r.lml, Eigen::VectorXd(r.grad), r.sqrt_lam, r.chol, r.mean_u);
+      },
+      py::arg("gram"), py::arg("proj"), py::arg("yry"), py::arg("logdet_r"), py::arg("n_rows"), py::arg("amplitude"),
+      py::arg("length_scale"), py::arg("n_harmonics"), py::arg("grad") = true,
+      "(positive_definite, lml, grad (2), sqrt_lam (m), chol (m, m), mean_u (m)) of one axis of the circle-kernel GP at "
+      "fixed f from its whitened moments (m = 2 n_harmonics + 1); the rest None if A is not positive definite.");
+  m.def("scaled_bessel", &ubot::scaled_bessel, py::arg("n_max"), py::arg("kappa"),
+        "e^-kappa I_j(kappa), j = 0 .. n_max, normalised so that e^-kappa (I_0 + 2 sum I_j) = 1.");
 }

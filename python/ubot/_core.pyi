@@ -35,6 +35,18 @@ def band_weighted_moments(
     basis_diag: np.ndarray,
     basis_off: np.ndarray,
 ) -> np.ndarray: ...
+def circle_axis_lml(
+    gram: np.ndarray,
+    proj: np.ndarray,
+    yry: float,
+    logdet_r: float,
+    n_rows: float,
+    amplitude: float,
+    length_scale: float,
+    n_harmonics: int,
+    grad: bool = True,
+) -> tuple[bool, float | None, np.ndarray | None, np.ndarray | None, np.ndarray | None, np.ndarray | None]: ...
+def scaled_bessel(n_max: int, kappa: float) -> np.ndarray: ...
 
 class Model:
     a0_hat_um: float

@@ -99,6 +99,30 @@ def test_truncated_bessel_series_is_the_dense_kernel(ell):
         assert np.abs(fewer - spectral.dense_circle_kernel(a, a, 1.0, ell)).max() > spectral.TAIL_TOL / 2
 
 
+@pytest.mark.parametrize("ell", [spectral.ELL_MIN, 0.3, 1.0, 5.0, spectral.ELL_MAX])
+def test_core_fixed_f_axis_is_the_numpy_one(ell):
+    """At fixed f the core computes each axis (``_core.circle_axis_lml``): the same
+    likelihood, gradient and posterior as the numpy version, amplitudes over 8 decades."""
+    n = 900
+    a, _f, group, f_points, y = _data(False, n, seed=5)
+    design, _ = _structured(a, group, f_points, n)
+    rng = np.random.default_rng(1)
+    noise = TridiagNoise(np.full(n, 1 / 30), rng.random(n - 1) > 0.05, ("tracking", "process"))
+    stats = structured.noise_stats(design, noise, [0.01, 0.05], y[:, None])
+    for amp in (1e-4, 1.0, 1e4):
+        theta = np.log([amp, ell])
+        core = structured.axis_lml(stats, 0, theta, f_points)
+        ref = structured.axis_lml_numpy(stats, 0, theta, f_points)
+        assert core.n_harmonics == ref.n_harmonics
+        assert abs(core.lml - ref.lml) <= 1e-12 * abs(ref.lml)
+        np.testing.assert_allclose(core.grad, ref.grad, rtol=0, atol=1e-9 * max(1.0, np.abs(ref.grad).max()))
+        for got, want in ((core.mean_u, ref.mean_u), (core.chol, ref.chol), (core.sqrt_lam, ref.sqrt_lam),
+                          (core.beta, ref.beta)):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-11 * np.abs(want).max())
+    with pytest.raises(structured.lapack.NotPositiveDefinite):
+        structured.axis_lml(dataclasses.replace(stats, gram=-stats.gram), 0, np.log([1e4, ell]), f_points)
+
+
 def test_correlated_noise_likelihood_and_gradient_match_dense_numpy():
     rng = np.random.default_rng(3)
     n = 300

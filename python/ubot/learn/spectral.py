@@ -35,6 +35,8 @@ def ive(order, x):
 TAIL_TOL = 1e-15
 ELL_MIN = 0.08  # rad on the unit circle (~5° of heading): below this a GP fits tracking noise
 ELL_MAX = 20.0
+# above this ℓ (κ < 1e-3) the weights come from scipy's ``ive``, not Miller's recurrence
+ELL_BESSEL_SERIES = 1e3 ** 0.5
 ELL_F_MIN = 0.1  # scaled frequency (the sweep's range is 1): ~2 Hz on a 1-22 Hz sweep
 ELL_F_MAX = 20.0
 F_EIG_TOL = 1e-11  # the smallest eigenvalues of K_FF are dropped while they sum to at most this
@@ -153,7 +155,7 @@ def _scaled_bessel(n_max: int, kappa: float) -> np.ndarray:
 def spectral_weights(length_scale: float, n_harmonics: int, with_derivative: bool = False):
     """λ̃ per feature (2K + 1,) (weights of unit amplitude), and ``dλ̃/d log ℓ`` if asked."""
     kappa = 1.0 / length_scale**2
-    i = _scaled_bessel(n_harmonics + 1, kappa) if kappa > 1e-3 else ive(np.arange(n_harmonics + 2), kappa)
+    i = _scaled_bessel(n_harmonics + 1, kappa) if length_scale < ELL_BESSEL_SERIES else ive(np.arange(n_harmonics + 2), kappa)
     lam_k = np.concatenate([[i[0]], 2.0 * i[1:n_harmonics + 1]])
     lam = np.concatenate([[lam_k[0]], np.repeat(lam_k[1:], 2)])
     if not with_derivative:

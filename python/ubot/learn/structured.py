@@ -141,7 +141,27 @@ class AxisPosterior:
 
 
 def axis_lml(stats: NoiseStats, axis: int, theta, f_points, grad: bool = True) -> AxisPosterior:
-    """Log marginal likelihood of one axis (and its gradient in ``theta``)."""
+    """Log marginal likelihood of one axis (and its gradient in ``theta``).
+
+    At a fixed frequency (one group, no ℓ_f) the core computes it (``_core.circle_axis_lml``):
+    the optimiser calls this a few hundred times per fit, and the numpy version below spends
+    ~0.6 ms per call on overhead around ~20 µs of O(m³) work."""
+    theta = np.asarray(theta, float)
+    ell = math.exp(theta[1])
+    if stats.gram.shape[0] == 1 and theta.size == 2 and ell < spectral.ELL_BESSEL_SERIES:
+        k = min(spectral.harmonics_needed(ell), (stats.gram.shape[1] - 1) // 2)
+        ok, lml, g, sq, chol, mean_u = _core.circle_axis_lml(stats.gram[0].T, stats.proj[0, :, axis], stats.yry[axis],
+                                                             stats.factor.logdet, stats.n, math.exp(theta[0]), ell, k,
+                                                             grad)
+        if not ok:
+            raise lapack.NotPositiveDefinite("matrix is not positive definite (circle_axis_lml)")
+        return AxisPosterior(theta, float(lml), g if grad else np.zeros(2), k, sq, spectral.FrequencyBasis(f_points, None), chol, mean_u,
+                             (sq * mean_u)[None, :])
+    return axis_lml_numpy(stats, axis, theta, f_points, grad)
+
+
+def axis_lml_numpy(stats: NoiseStats, axis: int, theta, f_points, grad: bool = True) -> AxisPosterior:
+    """``axis_lml`` in numpy, for any number of frequency groups (and the core's reference)."""
     theta = np.asarray(theta, float)
     amp, ell = math.exp(theta[0]), math.exp(theta[1])
     nf = stats.gram.shape[0]
