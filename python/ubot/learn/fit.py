@@ -7,7 +7,10 @@ optimum (envelope theorem).  For each noise setting the data enter only through
 heading length scale and frequency length scale — then costs O(M³) per evaluation, so its
 restarts (data-driven amplitudes × a spread of length scales) are nearly free.  After the
 outer loop the inner restarts run once more at the final noise; if one beats the warm
-start, the outer loop runs again from there.
+start, the outer loop runs again from there.  With f as an input an evaluation is
+O((M_α r)³), and the nested search's ~10 inner evaluations per noise step dominate: the
+noise and both kernels then move together in one L-BFGS-B (the inner restarts still pick
+its start), a quarter of the evaluations for the same optimum.
 
 Bounds keep the length scales physical (``spectral.ELL_MIN`` … : a heading length scale
 below ~9° fits tracking noise); a fit that ends on a bound says which and what it means.
@@ -169,15 +172,59 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
         g = noise_gradient(holder[0], noise, stats, y, posts)
         return -sum(p.lml for p in posts), -g
 
+    def joint(log_noise):
+        """Noise and both axes' kernels in one L-BFGS-B from the warm start (f as an input,
+        where one kernel evaluation costs O((m r)³): the nested search spends ~10 inner
+        evaluations per noise step, the joint one evaluates each axis once per step)."""
+        n_noise, n_th = len(log_noise), [warm[a].size for a in range(y.shape[1])]
+        stats0 = inner(log_noise, full=False)[0]
+        bounds = list(nb)
+        for axis in range(y.shape[1]):
+            bounds += _axis_bounds(stats0, axis, use_f, design.f_points)[0]
+
+        def split(x):
+            out, i = [], n_noise
+            for k in n_th:
+                out.append(x[i:i + k])
+                i += k
+            return x[:n_noise], out
+
+        def fun(x):
+            ln, ths = split(x)
+            k = min(kmax, max(spectral.harmonics_needed(math.exp(th[1])) for th in ths))
+            try:
+                st = noise_stats(design_for(k), noise, np.exp(ln), y, k)
+                ps = []
+                for axis, th in enumerate(ths):
+                    counter[0] += 1
+                    ps.append(axis_lml(st, axis, th, design.f_points))
+            except NotPositiveDefinite:
+                return FAILED, np.zeros_like(x)
+            g = noise_gradient(holder[0], noise, st, y, ps)
+            return -sum(p.lml for p in ps), -np.concatenate([g] + [p.grad for p in ps])
+
+        x0 = np.concatenate([log_noise] + [warm[a] for a in range(y.shape[1])])
+        lo, hi = [b[0] for b in bounds], [b[1] for b in bounds]
+        res = minimize(fun, np.clip(x0, lo, hi), jac=True, method="L-BFGS-B", bounds=bounds,
+                       options={"maxiter": 300, "ftol": 1e-9, "gtol": 1e-3} if coarse
+                       else {"maxiter": 300, "ftol": 1e-13, "gtol": 1e-6})
+        ln, ths = split(res.x)
+        for axis, th in enumerate(ths):
+            warm[axis] = th
+        return ln
+
     n_restarts = 1
     log_noise = log_n0
     stats, posts = inner(log_noise, full=restarts)
     for _round in range(3):
         if not fixed_noise:
-            res = minimize(outer, log_noise, jac=True, method="L-BFGS-B", bounds=nb,
-                           options={"maxiter": 100, "ftol": 1e-9, "gtol": 1e-3} if coarse
-                           else {"maxiter": 100, "ftol": 1e-13, "gtol": 1e-6})
-            log_noise = res.x
+            if use_f:
+                log_noise = joint(log_noise)
+            else:
+                res = minimize(outer, log_noise, jac=True, method="L-BFGS-B", bounds=nb,
+                               options={"maxiter": 100, "ftol": 1e-9, "gtol": 1e-3} if coarse
+                               else {"maxiter": 100, "ftol": 1e-13, "gtol": 1e-6})
+                log_noise = res.x
         stats, posts = inner(log_noise, full=False)
         if not (restarts and multimodal[0]):
             break

@@ -23,6 +23,19 @@ def chol_solve(c: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x
 
 
+def chol_inverse_lower(c: np.ndarray) -> np.ndarray:
+    """The lower triangle of A⁻¹ (the rest zero) from the lower Cholesky factor of A."""
+    x, info = lapack.dpotri(c, lower=1)
+    if info != 0:
+        raise NotPositiveDefinite(f"Cholesky factor is singular (dpotri info {info})")
+    return np.tril(x)
+
+
+def trace_inverse_product(a_inv_lower: np.ndarray, h: np.ndarray) -> float:
+    """tr(A⁻¹ H) for symmetric H, from the lower triangle of A⁻¹ (``chol_inverse_lower``)."""
+    return 2.0 * float(np.vdot(a_inv_lower, h)) - float(np.diagonal(a_inv_lower) @ np.diagonal(h))
+
+
 def tri_solve(c: np.ndarray, b: np.ndarray, trans: int = 0) -> np.ndarray:
     """L⁻¹ b (``trans=1``: L⁻ᵀ b) for lower triangular L."""
     x, info = lapack.dtrtrs(c, b, lower=1, trans=trans)

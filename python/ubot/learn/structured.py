@@ -193,7 +193,8 @@ def axis_lml_numpy(stats: NoiseStats, axis: int, theta, f_points, grad: bool = T
         if nf == 1:
             t = (z[0] ** 2 + (v[0] ** 2).sum(1))[None, None, :]
         else:
-            t = z[:, None, :] * z[None, :, :] + np.einsum("ghj,khj->gkh", v, v)
+            vh = v.transpose(1, 0, 2)  # (m, n_f, m r): one BLAS product per harmonic (einsum's loop is ~5x slower)
+            t = z[:, None, :] * z[None, :, :] + np.matmul(vh, vh.transpose(0, 2, 1)).transpose(1, 2, 0)
         gd = np.diagonal(gs, axis1=1, axis2=2)
 
         def contract(d, e):
@@ -234,6 +235,7 @@ def noise_gradient(design: Design, noise: TridiagNoise, stats: NoiseStats, y: np
     t = _core.band_weighted_moments(fac.chol, design.phi, m_all, np.ascontiguousarray(y, dtype=float),
                                     design.chain_group, nf, *noise.basis_columns())
     out = np.zeros(len(noise.basis))
+    a_inv = [lapack.chol_inverse_lower(p.chol) for p in posts]  # once for every noise term's tr(A⁻¹ H)
     for j, (bd, bo) in enumerate(noise.basis):
         tr_r = inv_d @ bd + 2.0 * (inv_o @ bo)
         tj = t[j]
@@ -245,7 +247,7 @@ def noise_gradient(design: Design, noise: TridiagNoise, stats: NoiseStats, y: np
             beta = post.beta
             quad = s_j - 2.0 * float(np.einsum("gh,gh->", beta, q_vec)) + float(np.einsum("gh,ghk,gk->", beta, q_mat, beta))
             h = _kron_groups(q_mat, post.sqrt_lam, post.fbasis.factor)
-            tr_v = float(np.trace(lapack.chol_solve(post.chol, h)))
+            tr_v = lapack.trace_inverse_product(a_inv[axis], h)
             out[j] += stats.theta[j] * 0.5 * (quad - tr_r + tr_v)
     return out
 
