@@ -6,7 +6,8 @@ then ``trials`` corrected runs along the heading reference, trial i starting at 
 ``T_i`` (one clock for the whole experiment, so the drift's step and ramp fall on the same
 trials for both controllers).  The offline controller keeps the trained model; the online
 one updates it from every frame of its own trials (``learn.online``) and refreshes its
-solver each frame.  Errors use the simulator's true positions.
+solver each frame.  The ceiling (``oracle``) plays the true plant's best command for
+each frame, drift change included.  Errors use the simulator's true positions.
 """
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ from ..control.references import reference_headings
 from ..control.steering import Steering, lag_target
 from ..learn.online import OnlineMismatch
 from ..learn.train import fit_from_log
-from ..sim import RigParams, RollingUbotEnv, nominal_velocity
+from ..sim import RigParams, RollingUbotEnv, drift_at, nominal_velocity
+from ..sim.oracle import best_commands
 from .metrics import summary_table, trial_errors
 from .schedules import ExperimentSettings, rollout
 
@@ -26,8 +28,9 @@ GAP_S = 2.0  # rig time between trials (the bot is put back)
 
 
 def run(rig: RigParams, settings: ExperimentSettings | None = None, trials: int = 10, tau_s: float | None = 5.0,
-        seed: int = 0) -> dict:
-    """Table I of the offline and the online controller (and the baseline), plus the models."""
+        seed: int = 0, forget: str = "drift") -> dict:
+    """Table I of the offline and the online controller (and the baseline), plus the models.
+    ``forget``: which weights forget (``learn.online.OnlineMismatch``)."""
     cfg = settings or ExperimentSettings()
     env = RollingUbotEnv(model_mismatch=True, rig=rig)
     dt = env.dt_s
@@ -41,18 +44,36 @@ def run(rig: RigParams, settings: ExperimentSettings | None = None, trials: int 
     starts = [t_start + i * (cfg.run_steps * dt + GAP_S) for i in range(trials)]
     online_model = copy.deepcopy(model)
     online_model._core_model = None
-    learner = OnlineMismatch(online_model, tau_s)
+    learner = OnlineMismatch(online_model, tau_s, forget)
     steer = {"baseline": Steering(model, cfg.f_hz, "baseline"), "offline": Steering(model, cfg.f_hz, "corrected"),
              "online": Steering(online_model, cfg.f_hz, "corrected")}
-    results = {m: [] for m in steer}
+    results = {m: [] for m in (*steer, "oracle")}
     gamma = np.pi / 2
+    lag_frames = rig.command_lag_s / dt
     for i, t0 in enumerate(starts):
         for name, st in steer.items():
             p = _run(env, st, v_des, t0, seed + 1 + i, learner if name == "online" else None, gamma)
             results[name].append(trial_errors(p, p_des + p[0], v_des, dt))
-    tables = {"offline": summary_table({"baseline": results["baseline"], "corrected": results["offline"]}),
-              "online": summary_table({"baseline": results["baseline"], "corrected": results["online"]})}
+        # the ceiling: the true plant's best command for each frame, knowing the drift at the
+        # moment the command takes effect (the drift is additive: aim at v_des − its change)
+        t_effect = t0 + (np.arange(len(v_des)) + lag_frames) * dt
+        aim = lag_target(v_des, lag_frames) - (drift_at(rig, t_effect) - drift_at(rig, 0.0))
+        a_best, f_best, _ = best_commands(aim, rig, gamma, cfg.f_hz)
+        p = _play(env, a_best, f_best, t0, seed + 1 + i, gamma)
+        results["oracle"].append(trial_errors(p, p_des + p[0], v_des, dt))
+    tables = {name: summary_table({"baseline": results["baseline"], "corrected": results[name],
+                                   "oracle": results["oracle"]}) for name in ("offline", "online")}
     return {"tables": tables, "model": model, "online_model": online_model, "starts_s": starts, "results": results}
+
+
+def _play(env, alpha, f, t0_s: float, seed: int, gamma: float):
+    """One trial of given commands (true positions)."""
+    _obs, info = env.reset(seed=seed, options={"t_s": t0_s})
+    p = [info["position_um"].copy()]
+    for a, fk in zip(alpha, f):
+        _obs, _r, _te, _tr, info = env.step([a, gamma, fk])
+        p.append(info["position_um"].copy())
+    return np.array(p)
 
 
 def _run(env, steer: Steering, v_des, t0_s: float, seed: int, learner: OnlineMismatch | None, gamma: float):

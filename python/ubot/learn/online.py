@@ -10,6 +10,11 @@ the batch posterior.  With a forgetting time constant τ (s) the covariance rela
 the prior's between rows, ``P ← ρ²P + (1−ρ²)I``, ``ρ = exp(−Δ/τ)``, while the mean keeps its
 estimate: evidence older than ~τ weighs less than new rows (a drift that changes), and
 what was learned about headings not visited lately is kept, not pulled back to the prior.
+By default (``forget="drift"``) only the heading-independent weights forget (the constant
+harmonic: an offset of the velocity in every heading, which is what a changing drift or
+flow is); the heading-dependent mismatch is the rig's coils and the bot, which do not
+change within a session, so their evidence is kept whole.  ``forget="all"`` relaxes every
+weight.
 """
 from __future__ import annotations
 
@@ -36,14 +41,21 @@ class AxisFilter:
         self.ve = self.sp2
         self.me = 0.0
 
-    def forget(self, rho: float) -> None:
-        """The weights keep their estimate; their covariance relaxes toward the prior's
-        (identity) at ``ρ² = exp(−2Δ/τ)``, so newer rows weigh more."""
+    def forget(self, rho: float, idx=None) -> None:
+        """The weights keep their estimate; the covariance of those in ``idx`` (all: None)
+        relaxes toward the prior's (identity) at ``ρ² = exp(−2Δ/τ)``, so newer rows weigh
+        more: the covariance of a transition that scales those weights' deviations by ρ."""
         if rho >= 1.0:
             return
-        self.p *= rho * rho
-        self.p[np.diag_indices_from(self.p)] += 1.0 - rho * rho
-        self.c *= rho
+        if idx is None:
+            self.p *= rho * rho
+            self.p[np.diag_indices_from(self.p)] += 1.0 - rho * rho
+            self.c *= rho
+            return
+        self.p[idx, :] *= rho
+        self.p[:, idx] *= rho
+        self.p[idx, idx] += 1.0 - rho * rho
+        self.c[idx] *= rho
 
     def update(self, h: np.ndarray, y: float, dt: float) -> None:
         """One row: ``y = hᵀu + (e_{k+1} − e_k)/dt + w`` (µm/s); O(M²)."""
@@ -69,10 +81,11 @@ class OnlineMismatch:
     command the field is taken as off.  The model's
     ``axes[i].mean_weights`` (and ``posterior_cov``) are updated; ``changed`` counts the
     updates so a controller knows to refresh its solver.  ``tau_s``: forgetting time
-    constant (s); ``None`` or ``inf``: none.
+    constant (s); ``None`` or ``inf``: none; ``forget``: which weights forget (``"drift"``:
+    the heading-independent ones; ``"all"``).
     """
 
-    def __init__(self, model, tau_s: float | None = None):
+    def __init__(self, model, tau_s: float | None = None, forget: str = "drift"):
         if model.version != 2:
             raise ValueError("online updates need a structured model (file version 2): train with the "
                              "structured learner")
@@ -83,6 +96,11 @@ class OnlineMismatch:
         sp2 = (model.noise.get("tracking_um") or 0.0) ** 2
         q = model.noise.get("process_um2_s") or 0.0
         white = model.noise.get("white_um2_s2") or 0.0
+        if forget not in ("drift", "all"):
+            raise ValueError(f"online: forget must be 'drift' or 'all', got {forget!r}")
+        # the heading-independent weights: harmonic 0 (times each f-feature), first in a ⊗ b
+        self._forget_idx = [None if forget == "all" else np.arange(ax.n_terms // ax.sqrt_weights.size)
+                            for ax in model.axes]
         self.filters = [AxisFilter(ax.mean_weights, ax.posterior_cov, sp2, q, white) for ax in model.axes]
         lag = model.lag_frames
         self._n = int(math.floor(lag + 1e-12))
@@ -138,7 +156,7 @@ class OnlineMismatch:
                 feats, par, on = self._mix()
                 rho = math.exp(-dt / self.tau_s) if math.isfinite(self.tau_s) else 1.0
                 for i, (flt, ax) in enumerate(zip(self.filters, self.model.axes)):
-                    flt.forget(rho)
+                    flt.forget(rho, self._forget_idx[i])
                     y = v[i] - self.model.drift_hat_um_s[i] - par[i] - on * ax.y_mean
                     flt.update(feats[i], y, dt)
                     ax.mean_weights = flt.m
