@@ -28,6 +28,11 @@ def test_defaults_then_file_then_flags(tmp_path):
     ('twin = true\nmode = "dance"\n', r"'mode' must be one of experiment, follow"),
     ('learn_steps = 300\n', r"'port' is needed without --twin"),
     ('twin = true\nlearn_steps = [\n', r"lab.toml: not valid TOML"),
+    ('twin = true\nonline_tau_s = -3.0\n', r"'online_tau_s' must be a finite number of seconds >= 0"),
+    ('twin = true\nmode = "follow"\nonline_tau_s = 5.0\n', r"'online_tau_s' is for the experiment mode"),
+    ('twin = true\ntwin_drift_step_um_s = "2,x"\n', r"'twin_drift_step_um_s' must be two finite numbers vx,vy"),
+    ('twin = true\ntwin_drift_ramp_um_s2 = "1"\n', r"'twin_drift_ramp_um_s2' must be two finite numbers"),
+    ('twin = true\ntwin_drift_change_at_s = -2.0\n', r"'twin_drift_change_at_s' must be a finite rig time"),
 ])
 def test_bad_settings_name_the_key_and_the_file(tmp_path, text, match):
     f = tmp_path / "lab.toml"
@@ -53,6 +58,10 @@ def test_cli_errors_are_one_line_with_exit_2(tmp_path):
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "'port' is needed without --twin" in r.stderr
     r = run("follow", "--twin", "--path", str(tmp_path / "nope.csv"))
     assert r.returncode == 2 and "'path' must be one of" in r.stderr
+    r = run("experiment", "--twin", "--online", "soon", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--online" in r.stderr
+    r = run("experiment", "--twin", "--online", "--idle-steps", "1", "--out", str(tmp_path / "x"))  # bare --online
+    assert r.returncode == 2 and "'idle_steps' must be >= 2" in r.stderr
     r = run("experiment", "--twin", "--config", str(tmp_path / "missing.toml"))
     assert r.returncode == 2 and "missing.toml: cannot read config" in r.stderr
     assert not (tmp_path / "x").exists()

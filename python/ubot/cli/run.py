@@ -40,6 +40,9 @@ def add_commands(sub) -> None:
         if f.name == "dashboard":
             r.add_argument("--dashboard", dest="dashboard", nargs="?", const=DEFAULT_ADDRESS, default=argparse.SUPPRESS,
                            metavar="[HOST:]PORT", help=text)
+        elif f.name == "online_tau_s":
+            r.add_argument("--online", dest="online_tau_s", nargs="?", const=0.0, type=float, default=argparse.SUPPRESS,
+                           metavar="TAU_S", help=text)
         elif isinstance(default, bool):
             r.add_argument(_flag(f.name), dest=f.name, action=argparse.BooleanOptionalAction,
                            default=argparse.SUPPRESS, help=text)

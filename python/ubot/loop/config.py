@@ -31,6 +31,18 @@ class ConfigError(ValueError):
     """A bad setting; the message names the key and where it came from."""
 
 
+def pair(text: str) -> tuple:
+    """``"vx,vy"`` as two finite floats."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        vals = ()
+    if len(vals) != 2 or not all(math.isfinite(v) for v in vals):
+        raise ValueError(f"must be two finite numbers vx,vy, got {text!r}")
+    return vals
+
+
 @dataclass
 class RunConfig(ExperimentSettings):
     """Every setting of ``ubot run`` (units in names; see docs/run.md); the experiment
@@ -72,6 +84,7 @@ class RunConfig(ExperimentSettings):
     vary_f: bool = True  # closed loop: f sets the speed too (within 0.25..1.5 f_hz), to catch up or wait
     planner: str = ""  # a policy of ubot.policies (baseline, corrected, feedback, mpc); empty: from method and gain
     kappa: float = 0.0  # eq. 14's κ on the model's variance ((µm/s)² per (µm/s)²): corrected, feedback, mpc
+    online_tau_s: float = -1.0  # experiment: < 0 off; 0 the model keeps learning; > 0 ... forgetting over this time constant
     obstacles: str = ""  # follow: cells to avoid (mpc): a CSV x_um,y_um,radius_um (camera frame, µm), or detect
     # -- digital twin
     twin: bool = False
@@ -80,6 +93,9 @@ class RunConfig(ExperimentSettings):
     twin_unplug_at_s: float = -1.0  # >= 0: cut the serial line then (fault injection)
     twin_debris_at_s: float = -1.0  # >= 0: drop debris that looks like the bot onto its path then
     twin_cells: str = ""  # cells on the twin's slide (CSV x_um,y_um,radius_um); empty: the obstacles file's
+    twin_drift_change_at_s: float = -1.0  # >= 0: the twin's drift steps then (rig time) and ramps after
+    twin_drift_step_um_s: str = "0,0"  # ... by this (vx,vy)
+    twin_drift_ramp_um_s2: str = "0,0"  # ... and then changes at this rate (vx,vy per s)
     # -- goals mode: several bots, one field, each to its own goal (docs/multibot.md)
     bots: int = 1  # bots the tracker follows (goals: >= 2)
     goals: str = ""  # goals: CSV with robot, dx_um, dy_um (or x_um, y_um) [, case]
@@ -132,10 +148,16 @@ HELP = {
     "feedback_gain_per_s": "follow: position feedback gain K, 1/s (0: open loop)",
     "vary_f": "follow, closed loop: f sets the speed too (0.25-1.5 × f_hz)",
     "planner": "follow: baseline, corrected, feedback or mpc (ubot.policies; docs/planner.md); empty: method and gain",
+    "online_tau_s": "experiment: the corrected runs' model keeps learning from every frame after training "
+                    "(--online alone: forgets nothing; --online TAU_S: a drift that changes, forgotten over TAU_S s; "
+                    "structured models only)",
     "kappa": "eq. 14's uncertainty penalty κ on the model's variance (corrected, feedback, mpc; 0: the paper)",
     "obstacles": "follow: cells to avoid (mpc): a CSV x_um,y_um,radius_um, camera frame µm; or detect: dark blobs "
                  "in the frame that are not the bot, found at the start and every 2 s",
     "twin": "digital twin: emulated firmware, simulated rig, synthetic microscope",
+    "twin_drift_change_at_s": "twin: the drift steps at this rig time, s, and ramps after (-1: constant drift)",
+    "twin_drift_step_um_s": "twin: the drift's step, vx,vy µm/s",
+    "twin_drift_ramp_um_s2": "twin: the drift's ramp after the step, vx,vy µm/s²",
     "rig": "twin: mismatched or nominal rig",
     "rig_seed": "twin: a random off-model rig from this seed (-1: --rig)",
     "twin_unplug_at_s": "twin: cut the serial line at this frame time, s (fault injection)",
@@ -247,6 +269,18 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
         bad("lost_total_max", "must be >= -1 (-1: no limit)")
     if cfg.feedback_gain_per_s < 0:
         bad("feedback_gain_per_s", "must be >= 0")
+    for key in ("twin_drift_step_um_s", "twin_drift_ramp_um_s2"):
+        try:
+            pair(getattr(cfg, key))
+        except ValueError as e:
+            bad(key, str(e))
+    if not (math.isfinite(cfg.twin_drift_change_at_s) and (cfg.twin_drift_change_at_s >= 0
+                                                           or cfg.twin_drift_change_at_s == -1.0)):
+        bad("twin_drift_change_at_s", "must be a finite rig time >= 0 s, or -1 (constant drift)")
+    if not (math.isfinite(cfg.online_tau_s) and (cfg.online_tau_s >= 0 or cfg.online_tau_s == -1.0)):
+        bad("online_tau_s", "must be a finite number of seconds >= 0 (0: no forgetting), or -1 (off)")
+    if cfg.online_tau_s >= 0 and cfg.mode != "experiment":
+        bad("online_tau_s", "is for the experiment mode (its model is trained in the run)")
     if not (math.isfinite(cfg.kappa) and cfg.kappa >= 0):
         bad("kappa", "must be a finite number >= 0")
     if cfg.kappa and cfg.mode == "follow" and not cfg.model:

@@ -72,8 +72,13 @@ def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print) -> 
 
     alpha_ref = reference_headings(cfg.reference, cfg.run_steps)
     v_des = nominal_velocity(alpha_ref, cfg.f_hz, RigParams.nominal().a0_um)
+    live = OnlineSession(s, model, cfg.online_tau_s) if cfg.online_tau_s >= 0 else None
+    corrected_model = model if live is None else live.model
     steer = {"baseline": Steering(model, cfg.f_hz, "baseline"),
-             "corrected": Steering(model, cfg.f_hz, "corrected", kappa=cfg.kappa)}
+             "corrected": Steering(corrected_model, cfg.f_hz, "corrected", kappa=cfg.kappa)}
+    if live is not None:
+        live.steering = steer["corrected"]
+        s = live  # every frame from here on also teaches the corrected runs' model
     home = s.position_um.copy()
     returns = []
     for trial in range(cfg.trials):
@@ -83,7 +88,50 @@ def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print) -> 
                 a, f = steer[method](v_des[k])
                 s.act(method, a, f, trial=trial, vx_des=v_des[k, 0], vy_des=v_des[k, 1])
     s.act("corrected", 0.0, 0.0, trial=cfg.trials - 1)
-    return {"model": str(model_path), "returned_home": returns, "v_des_um_s": v_des}
+    out = {"model": str(model_path), "returned_home": returns, "v_des_um_s": v_des}
+    if live is not None:
+        online_path = out_dir / "model_online.json"
+        live.model.save(online_path)
+        say(f"online model: {online_path} ({live.learner.changed} updates, tau "
+            f"{'none' if cfg.online_tau_s == 0 else f'{cfg.online_tau_s:g} s'})")
+        out["online"] = {"model": str(online_path), "updates": live.learner.changed,
+                         "tau_s": cfg.online_tau_s or None}
+    return out
+
+
+class OnlineSession:
+    """A ``Session`` whose frames also update a copy of ``model`` (``learn.online``): each
+    ``act`` first closes the latest interval with the frame's position (refreshing the
+    steering's solver when the weights changed), then records the command it sends.  The
+    first frame starts a new chain (the field was off while the model trained), and so does
+    a frame after lost ones (the coils were off over them)."""
+
+    def __init__(self, session: Session, model: MismatchModel, tau_s: float):
+        import copy
+
+        from ..learn.online import OnlineMismatch
+
+        self._s = session
+        self.model = copy.deepcopy(model)
+        self.model._core_model = None  # its own C++ copy, built on first use
+        self.learner = OnlineMismatch(self.model, tau_s or None)
+        self.steering = None
+        self._first = True
+        self._lost = session.lost_frames
+
+    def __getattr__(self, name):  # everything but act is the session's
+        return getattr(self._s, name)
+
+    def act(self, phase: str, alpha_rad: float, f_hz: float, **extra) -> None:
+        s = self._s
+        if s.frame is not None and np.all(np.isfinite(s.position_um)):
+            # frames without the bot had the coils off: the interval over them is no row
+            new_chain = self._first or s.lost_frames != self._lost
+            if self.learner.position(s.frame.t_s, s.position_um, new_chain=new_chain) and self.steering is not None:
+                self.steering.refresh()
+            self._first, self._lost = False, s.lost_frames
+        s.act(phase, alpha_rad, f_hz, **extra)
+        self.learner.command(alpha_rad, f_hz)
 
 
 def follow_policy(cfg: RunConfig, model: MismatchModel | None = None) -> Policy:

@@ -14,6 +14,7 @@ coils off.
 """
 from __future__ import annotations
 
+import dataclasses
 import gc
 import json
 import signal
@@ -34,7 +35,7 @@ from ..vision.cameras import CameraSettings, open_camera, parse_roi
 from ..vision.tracker import Tracker
 from . import goals, programs
 from .commander import Commander
-from .config import DUTY_CEILING, F_LIMIT_HZ, RunConfig, to_json
+from .config import DUTY_CEILING, F_LIMIT_HZ, RunConfig, pair, to_json
 from .session import EXTRA_COLUMNS, TRUTH_COLUMNS, Session, StopRequested, bot_columns
 
 WATCHDOG_GRACE_S = 0.1  # the twin runs this long past the watchdog before judging the coils
@@ -87,6 +88,10 @@ class _Rig:
             from ..vision.render import RenderConfig
 
             rig = make_rig(cfg.rig, cfg.rig_seed if cfg.rig_seed >= 0 else None)
+            if cfg.twin_drift_change_at_s >= 0:
+                rig = dataclasses.replace(rig, drift_change_at_s=cfg.twin_drift_change_at_s,
+                                          drift_step_um_s=pair(cfg.twin_drift_step_um_s),
+                                          drift_ramp_um_s2=pair(cfg.twin_drift_ramp_um_s2))
             scale = Calibration.from_objective(cfg.objective)
             d_px = 2 * rig.radius_um / scale.um_per_px
             rcfg = RenderConfig(diameter_px=d_px)
@@ -95,8 +100,8 @@ class _Rig:
             if cfg.bots > 1:  # the twin's bots: ubot.sim.multi's pair (and more like the second)
                 from ..sim.multi import bot_rig, default_pair
 
-                pair = default_pair()
-                bots = [pair[min(k, 1)] for k in range(cfg.bots)]
+                two = default_pair()
+                bots = [two[min(k, 1)] for k in range(cfg.bots)]
                 x0 = -0.5 * cfg.bot_spacing_um * (cfg.bots - 1)
                 several = {"bot_rigs": [bot_rig(rig, b) for b in bots],
                            "starts_um": [(x0 + k * cfg.bot_spacing_um, 0.0) for k in range(cfg.bots)]}

@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from ..sim.physics import RigParams, camera_from_slide, rotation_matrix
+from ..sim.physics import RigParams, camera_from_slide, drift_at, rotation_matrix
 
 COILS = 6
 
@@ -121,11 +121,16 @@ class CoilPlant:
         self._last_drive = list(d_prev)
         self.t_s = t_prev
 
-    def drift_and_diffuse(self, dt_s: float) -> None:
-        """Add the rig's drift and Brownian motion over ``dt_s`` (camera frame)."""
+    def drift_and_diffuse(self, dt_s: float, t_end_s: float | None = None) -> None:
+        """Add the rig's drift and Brownian motion over ``dt_s`` ending at rig time
+        ``t_end_s`` (camera frame); a drift that steps and ramps (``drift_change_at_s``) is
+        taken at the interval's middle (exact for the ramp)."""
         if dt_s <= 0:
             return
-        dx, dy = self.rig.drift_um_s
+        if t_end_s is not None and math.isfinite(self.rig.drift_change_at_s):
+            dx, dy = (float(v) for v in drift_at(self.rig, t_end_s - 0.5 * dt_s))
+        else:
+            dx, dy = self.rig.drift_um_s
         self.position_um[0] += dx * dt_s
         self.position_um[1] += dy * dt_s
         if self.rig.brownian:

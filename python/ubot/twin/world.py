@@ -88,7 +88,7 @@ class TwinWorld:
             elif self.last_on_s is not None and self.coils_off_at_s is None:
                 self.coils_off_at_s = float(t[0])
         for plant in self.plants:
-            plant.drift_and_diffuse(t_s - self.t_s)
+            plant.drift_and_diffuse(t_s - self.t_s, t_s)
         if self.multi:
             from ..sim.multi import resolve_contacts
 
