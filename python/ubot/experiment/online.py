@@ -22,7 +22,7 @@ from ..learn.train import fit_from_log
 from ..sim import RigParams, RollingUbotEnv, drift_at, nominal_velocity
 from ..sim.oracle import best_commands
 from .metrics import summary_table, trial_errors
-from .schedules import ExperimentSettings, rollout
+from .schedules import ExperimentSettings, command_schedule, rollout
 
 GAP_S = 2.0  # rig time between trials (the bot is put back)
 
@@ -59,21 +59,12 @@ def run(rig: RigParams, settings: ExperimentSettings | None = None, trials: int 
         t_effect = t0 + (np.arange(len(v_des)) + lag_frames) * dt
         aim = lag_target(v_des, lag_frames) - (drift_at(rig, t_effect) - drift_at(rig, 0.0))
         a_best, f_best, _ = best_commands(aim, rig, gamma, cfg.f_hz)
-        p = _play(env, a_best, f_best, t0, seed + 1 + i, gamma)
+        p = rollout(env, command_schedule(a_best, f_best, "oracle", gamma), seed=seed + 1 + i, t0_s=t0,
+                    observed=False).positions_um
         results["oracle"].append(trial_errors(p, p_des + p[0], v_des, dt))
     tables = {name: summary_table({"baseline": results["baseline"], "corrected": results[name],
                                    "oracle": results["oracle"]}) for name in ("offline", "online")}
     return {"tables": tables, "model": model, "online_model": online_model, "starts_s": starts, "results": results}
-
-
-def _play(env, alpha, f, t0_s: float, seed: int, gamma: float):
-    """One trial of given commands (true positions)."""
-    _obs, info = env.reset(seed=seed, options={"t_s": t0_s})
-    p = [info["position_um"].copy()]
-    for a, fk in zip(alpha, f):
-        _obs, _r, _te, _tr, info = env.step([a, gamma, fk])
-        p.append(info["position_um"].copy())
-    return np.array(p)
 
 
 def _run(env, steer: Steering, v_des, t0_s: float, seed: int, learner: OnlineMismatch | None, gamma: float):

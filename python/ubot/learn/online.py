@@ -48,10 +48,7 @@ class AxisFilter:
         if rho >= 1.0:
             return
         if idx is None:
-            self.p *= rho * rho
-            self.p[np.diag_indices_from(self.p)] += 1.0 - rho * rho
-            self.c *= rho
-            return
+            idx = np.arange(self.m.size)
         self.p[idx, :] *= rho
         self.p[:, idx] *= rho
         self.p[idx, idx] += 1.0 - rho * rho

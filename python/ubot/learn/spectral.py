@@ -24,6 +24,8 @@ import math
 
 import numpy as np
 
+from .. import _core
+
 
 def ive(order, x):
     """Exponentially scaled modified Bessel function (scipy's), imported when first needed:
@@ -80,7 +82,7 @@ def _k_table(tol: float, kappa_max: float) -> np.ndarray:
 
 def _scaled_bessel_many(n_max: int, kappa: np.ndarray) -> np.ndarray:
     """``e^{−κ} I_k(κ)`` (len(κ), n_max + 1) by Miller's backward recurrence run on all κ at
-    once (``_scaled_bessel`` one κ at a time; scipy's ive per value took ~0.6 s here, on
+    once (``_core.scaled_bessel`` one κ at a time; scipy's ive per value took ~0.6 s here, on
     the first fit of every process)."""
     kappa = np.asarray(kappa, dtype=float)
     start = n_max + 16 + int(math.sqrt(40.0 * float(kappa.max())))
@@ -137,25 +139,12 @@ def circle_features(alpha_rad, n_harmonics: int) -> np.ndarray:
     return out
 
 
-def _scaled_bessel(n_max: int, kappa: float) -> np.ndarray:
-    """``e^{−κ} I_k(κ)`` for k = 0 … n_max by Miller's backward recurrence
-    ``I_{k−1} = I_{k+1} + (2k/κ) I_k``, normalised by ``e^{−κ}(I_0 + 2 Σ I_k) = 1``."""
-    start = n_max + 16 + int(math.sqrt(40.0 * kappa))
-    vals = [0.0] * (start + 2)
-    vals[start] = 1e-300
-    two_over = 2.0 / kappa
-    for k in range(start, 0, -1):
-        vals[k - 1] = vals[k + 1] + k * two_over * vals[k]
-        if vals[k - 1] > 1e250:  # rescale before overflow
-            vals[k - 1:] = [x * 1e-250 for x in vals[k - 1:]]
-    out = np.array(vals[: n_max + 1])
-    return out / (vals[0] + 2.0 * math.fsum(vals[1:]))
-
-
 def spectral_weights(length_scale: float, n_harmonics: int, with_derivative: bool = False):
     """λ̃ per feature (2K + 1,) (weights of unit amplitude), and ``dλ̃/d log ℓ`` if asked."""
     kappa = 1.0 / length_scale**2
-    i = _scaled_bessel(n_harmonics + 1, kappa) if length_scale < ELL_BESSEL_SERIES else ive(np.arange(n_harmonics + 2), kappa)
+    # Miller's recurrence in the core (``ubot/circle_gp.hpp``, the one the fixed-f likelihood uses)
+    i = (_core.scaled_bessel(n_harmonics + 1, kappa) if length_scale < ELL_BESSEL_SERIES
+         else ive(np.arange(n_harmonics + 2), kappa))
     lam_k = np.concatenate([[i[0]], 2.0 * i[1:n_harmonics + 1]])
     lam = np.concatenate([[lam_k[0]], np.repeat(lam_k[1:], 2)])
     if not with_derivative:

@@ -155,8 +155,8 @@ def axis_lml(stats: NoiseStats, axis: int, theta, f_points, grad: bool = True) -
                                                              grad)
         if not ok:
             raise lapack.NotPositiveDefinite("matrix is not positive definite (circle_axis_lml)")
-        return AxisPosterior(theta, float(lml), g if grad else np.zeros(2), k, sq, spectral.FrequencyBasis(f_points, None), chol, mean_u,
-                             (sq * mean_u)[None, :])
+        return AxisPosterior(theta, float(lml), g if grad else np.zeros(2), k, sq,
+                             spectral.FrequencyBasis(f_points, None), chol, mean_u, (sq * mean_u)[None, :])
     return axis_lml_numpy(stats, axis, theta, f_points, grad)
 
 
