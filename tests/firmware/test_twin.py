@@ -211,7 +211,7 @@ def test_free_f_experiment_steers_with_frequency_too(fw_build, tmp_path):
     assert r.returncode == 0, r.stderr
     log = runlog.read(out / "run_log.csv")
     learn = log.phase_mask("learn") & (log.f > 0)
-    np.testing.assert_allclose(np.unique(log.f[learn]), [5.0, 7.5, 10.0, 12.5])
+    np.testing.assert_allclose(np.unique(log.f[learn]), [5.0, 6.25, 7.5, 8.75, 10.0, 11.25, 12.5])
     for method in ("baseline", "corrected"):
         f = log.f[log.phase_mask(method) & (log.f > 0)]
         assert np.all((f >= 5.0) & (f <= 12.5)) and np.ptp(f) > 0.05, method

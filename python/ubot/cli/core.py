@@ -295,7 +295,7 @@ def add_commands(sub) -> None:
     d.add_argument("--rig-seed", type=int, default=None, help="draw a random mismatched rig from this seed")
     d.add_argument("--kappa", type=float, default=0.0, help="uncertainty penalty κ on σ² in eq. 14 (default 0)")
     d.add_argument("--free-f", action="store_true",
-                   help="future work of the paper: learn at 0.5, 0.75, 1, 1.25 × f and solve for (α, f) (C++ core)")
+                   help="future work of the paper: learn at 0.5, 0.625, … 1.25 × f (7 levels) and solve for (α, f) (C++ core)")
     d.add_argument("--twin", action="store_true",
                    help="also run the experiment through the whole chain: the firmware in simavr drives a simulated "
                         "rig filmed by a synthetic microscope, tracked, controlled by the C++ core (ubot run --twin)")

@@ -138,7 +138,7 @@ HELP = {
     "run_steps": "experiment: frames of each baseline / corrected run",
     "trials": "experiment: baseline and corrected runs each",
     "reference": "experiment: reference trajectory (circle, scurve, line)",
-    "free_f": "experiment: learn at 0.5, 0.75, 1, 1.25 × f_hz and steer with f too (eq. 7 / core's (α, f) solve)",
+    "free_f": "experiment: learn at 0.5, 0.625, … 1.25 × f_hz (7 levels) and steer with f too (eq. 7 / core's (α, f) solve)",
     "return_tolerance_um": "experiment: back at the start within this, µm",
     "return_timeout_s": "experiment: give up returning to the start after this, s",
     "path": "follow: line, circle, figure8, square, or a CSV with t_s,x_um,y_um",
