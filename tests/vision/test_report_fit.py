@@ -1,5 +1,6 @@
 """report-fit: held-out comparison of the learned and the parametric model."""
 import numpy as np
+import pytest
 
 from ubot import cli
 from ubot.io import runlog
@@ -46,6 +47,38 @@ def test_learned_beats_parametric_on_synthetic_mismatch(tmp_path, capsys):
     assert rep["learned"] < 0.5 * rep["parametric"]
     out = heldout.format_report([rep])
     assert "pooled commanded rows" in out and "median |v_pred - v_meas|" in out
+
+
+def test_side_by_side_fits_give_the_same_report(tmp_path):
+    logs = [("a", _synthetic_log(tmp_path / "a.csv", seed=0)), ("b", _synthetic_log(tmp_path / "b.csv", seed=1))]
+    seen = []
+
+    class Bar:
+        def update(self, n=1):
+            seen.append(n)
+
+    one = heldout.report_fit(logs, **FAST)
+    two = heldout.report_fit(logs, jobs=2, bar=Bar(), **FAST)
+    assert len(seen) == 6
+    assert [r["name"] for r in two] == ["a", "b"]
+    for r1, r2 in zip(one, two):  # the same to rounding (BLAS may sum in another order in a worker)
+        for f1, f2 in zip(r1["folds"], r2["folds"]):
+            f1, f2 = dict(f1), dict(f2)
+            assert f1.pop("drift_hat_um_s") == pytest.approx(f2.pop("drift_hat_um_s"), rel=1e-9)
+            assert f1 == pytest.approx(f2, rel=1e-9)
+        assert (r1["learned"], r1["parametric"]) == pytest.approx((r2["learned"], r2["parametric"]), rel=1e-9)
+        assert r1["n"] == r2["n"]
+    assert one[0]["learned"] != one[1]["learned"]  # the two logs' reports are not swapped
+
+
+def test_report_fit_bad_jobs_one_line(tmp_path, capsys):
+    path = tmp_path / "log.csv"
+    _synthetic_log(path, n=400)
+    with pytest.raises(SystemExit) as e:
+        cli.main(["report-fit", str(path), "--jobs", "0"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--jobs" in err[0] and "1 or more" in err[0]
 
 
 def test_report_fit_bad_input_one_line(tmp_path, capsys):

@@ -49,5 +49,16 @@ def positive_float(s: str) -> float:
     return v
 
 
+def positive_int(s: str) -> int:
+    """argparse type: a whole number ≥ 1."""
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {s!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be 1 or more: {s!r}")
+    return v
+
+
 def say(msg: str) -> None:
     print(msg, flush=True)

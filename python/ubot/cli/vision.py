@@ -1,7 +1,9 @@
 """Commands of the vision side: ``track``, ``import-xlsx``, ``export``, ``report-fit``, ``render``."""
 from __future__ import annotations
 
-from .common import UsageError, positive_float, say
+import os
+
+from .common import UsageError, positive_float, positive_int, say
 
 
 def cmd_track(a) -> int:
@@ -46,7 +48,7 @@ def cmd_report_fit(a) -> int:
     bar = tqdm(total=len(logs) * len(folds), desc="ubot report-fit", unit="fit", leave=False,
                disable=True if a.quiet else None)
     try:
-        reports = report_fit(logs, folds=folds, span=a.span, bar=bar)
+        reports = report_fit(logs, folds=folds, span=a.span, bar=bar, jobs=a.jobs)
     finally:
         bar.close()
     say(format_report(reports, span=a.span))
@@ -163,6 +165,8 @@ def add_commands(subparsers) -> None:
     g.add_argument("--um-per-px", type=positive_float, help="for a workbook: pixel scale, um per px")
     p.add_argument("--folds", default="all", help="'all' (default: the 3 offsets, pooled) or 0, 1, 2")
     p.add_argument("--span", type=int, default=1, help="velocity estimator span (odd, rows; default 1)")
+    p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1,
+                   help="fits side by side, one process each (default: the machine's %(default)s cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_report_fit)
 

@@ -126,20 +126,38 @@ def _med(x) -> float:
     return float(np.median(x)) if len(x) else math.nan
 
 
-def report_fit(logs, folds=FOLDS, span: int = 1, bar=None, **fit_kw) -> list:
+def _fits(logs, folds, span, jobs, bar, fit_kw):
+    """``fit_heldout`` for every (log, fold), in that order; with ``jobs`` > 1 in worker
+    processes (joblib): the fits are independent and each is single-threaded."""
+    tasks = [(log, k) for _, log in logs for k in folds]
+    if jobs <= 1 or len(tasks) <= 1:
+        results = (fit_heldout(log, fold=k, span=span, **fit_kw) for log, k in tasks)
+    else:
+        from joblib import Parallel, delayed
+
+        results = Parallel(n_jobs=min(jobs, len(tasks)), return_as="generator")(
+            delayed(fit_heldout)(log, fold=k, span=span, **fit_kw) for log, k in tasks)
+    out = []
+    for r in results:
+        out.append(r)
+        if bar is not None:
+            bar.update()
+    return out
+
+
+def report_fit(logs, folds=FOLDS, span: int = 1, bar=None, jobs: int = 1, **fit_kw) -> list:
     """Held-out comparison for each ``(name, log)``; the folds' errors are pooled.
 
     Returns one dict per log: ``learned``, ``parametric`` (pooled median errors on
     commanded rows, µm/s), ``idle_learned``, ``idle_parametric``, ``n``, ``n_idle`` and
-    per-fold details.  ``bar`` (a tqdm-like object) is advanced once per fit.
+    per-fold details.  ``bar`` (a tqdm-like object) is advanced once per fit; ``jobs``:
+    fits run side by side (processes), the same numbers as one at a time.
     """
+    logs = list(logs)
+    fits = iter(_fits(logs, tuple(folds), span, int(jobs), bar, fit_kw))
     reports = []
     for name, log in logs:
-        per = []
-        for k in folds:
-            per.append(fit_heldout(log, fold=k, span=span, **fit_kw))
-            if bar is not None:
-                bar.update()
+        per = [next(fits) for _ in folds]
         pooled = {(part, m): np.concatenate([p[part][m] for p in per])
                   for part in ("learn", "idle") for m in ("err_learned", "err_parametric")}
         reports.append({
