@@ -2,16 +2,12 @@
 ``bench multibot`` (two bots, one field, their own goals)."""
 from __future__ import annotations
 
-from .common import UsageError
+from .common import UsageError, positive_int
 
 
 def cmd_bench_tracking(args) -> int:
     from ..experiment import tracking
 
-    if args.rigs < 1:
-        raise UsageError(f"--rigs must be >= 1, got {args.rigs}")
-    if args.jobs < 1:
-        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     kwargs = {"rigs": args.rigs, "seed": args.seed, "jobs": args.jobs, "feedback_gain_per_s": args.feedback_gain,
               "learn_steps": args.learn_steps, "lag_frames": args.lag_frames}
     for key in ("references", "controllers", "bots"):
@@ -26,8 +22,6 @@ def cmd_bench_tracking(args) -> int:
 def cmd_bench_multibot(args) -> int:
     from ..experiment import multibot
 
-    if args.cases < 1:
-        raise UsageError(f"--cases must be >= 1, got {args.cases}")
     if args.learn_steps < 400:
         raise UsageError(f"--learn-steps must be >= 400, got {args.learn_steps}")
     try:
@@ -56,13 +50,13 @@ def add_commands(sub) -> None:
                                   "course) x controllers (eq. 7, eq. 14, feedback, MPC) after one learning phase per "
                                   "rig, Brownian motion of a 24 um and a 2 um bot; Table-I metrics, rms path error, "
                                   "collisions, minimum clearance; printed and written as JSON.")
-    t.add_argument("--rigs", type=int, default=2, help="rigs per scale (default: %(default)s)")
+    t.add_argument("--rigs", type=positive_int, default=2, help="rigs per scale (default: %(default)s)")
     t.add_argument("--seed", type=int, default=0, help="seed of the rigs and the noise (default: %(default)s)")
     t.add_argument("--lag-frames", type=float, default=0.0,
                    help="command-to-motion lag of every rig, frames (the shared workbooks' rigs: ~2.8; default: %(default)s)")
     t.add_argument("-o", "--out", default=None, help="folder for tracking.json (default: print only)")
     t.add_argument("--force", action="store_true", help="replace an existing tracking.json")
-    t.add_argument("--jobs", type=int, default=2, help="parallel rigs (joblib; default: %(default)s)")
+    t.add_argument("--jobs", type=positive_int, default=2, help="parallel rigs (joblib; default: %(default)s)")
     t.add_argument("--feedback-gain", type=float, default=15.0, help="feedback's K, 1/s (default: %(default)s)")
     t.add_argument("--learn-steps", type=int, default=1800, help="learning frames per rig (default: %(default)s)")
     t.add_argument("--references", default="", help=f"comma list of {', '.join(REFERENCES)} (default: all)")
@@ -76,7 +70,7 @@ def add_commands(sub) -> None:
                                   "their models from one sweep, then the C++ planner steers both to random goals "
                                   "within 200 um, cases in a row; success rate, time to goal beside the true plant's "
                                   "minimum time, final errors (docs/multibot.md).")
-    m.add_argument("--cases", type=int, default=50, help="cases (default: %(default)s)")
+    m.add_argument("--cases", type=positive_int, default=50, help="cases (default: %(default)s)")
     m.add_argument("--seed", type=int, default=0, help="seed of the noise and the goals (default: %(default)s)")
     m.add_argument("--learn-steps", type=int, default=2400, help="learning frames (default: %(default)s)")
     m.add_argument("--learn-f", default="4,12", help="learning frequencies, Hz (default: %(default)s)")

@@ -127,8 +127,9 @@ def _med(x) -> float:
 
 
 def _fits(logs, folds, span, jobs, bar, fit_kw):
-    """``fit_heldout`` for every (log, fold), in that order; with ``jobs`` > 1 in worker
-    processes (joblib): the fits are independent and each is single-threaded."""
+    """``fit_heldout`` for every (log, fold), yielded in that order as each is done; with
+    ``jobs`` > 1 in worker processes (joblib): the fits are independent and each is
+    single-threaded."""
     tasks = [(log, k) for _, log in logs for k in folds]
     if jobs <= 1 or len(tasks) <= 1:
         results = (fit_heldout(log, fold=k, span=span, **fit_kw) for log, k in tasks)
@@ -137,12 +138,10 @@ def _fits(logs, folds, span, jobs, bar, fit_kw):
 
         results = Parallel(n_jobs=min(jobs, len(tasks)), return_as="generator")(
             delayed(fit_heldout)(log, fold=k, span=span, **fit_kw) for log, k in tasks)
-    out = []
     for r in results:
-        out.append(r)
         if bar is not None:
             bar.update()
-    return out
+        yield r
 
 
 def report_fit(logs, folds=FOLDS, span: int = 1, bar=None, jobs: int = 1, **fit_kw) -> list:
@@ -154,7 +153,7 @@ def report_fit(logs, folds=FOLDS, span: int = 1, bar=None, jobs: int = 1, **fit_
     fits run side by side (processes), the same numbers as one at a time.
     """
     logs = list(logs)
-    fits = iter(_fits(logs, tuple(folds), span, int(jobs), bar, fit_kw))
+    fits = _fits(logs, tuple(folds), span, int(jobs), bar, fit_kw)
     reports = []
     for name, log in logs:
         per = [next(fits) for _ in folds]
