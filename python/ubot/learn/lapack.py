@@ -36,12 +36,6 @@ def trace_inverse_product(a_inv_lower: np.ndarray, h: np.ndarray) -> float:
     return 2.0 * float(np.vdot(a_inv_lower, h)) - float(np.diagonal(a_inv_lower) @ np.diagonal(h))
 
 
-def tri_solve(c: np.ndarray, b: np.ndarray, trans: int = 0) -> np.ndarray:
-    """L⁻¹ b (``trans=1``: L⁻ᵀ b) for lower triangular L."""
-    x, info = lapack.dtrtrs(c, b, lower=1, trans=trans)
-    return x
-
-
 def band_chol(ab: np.ndarray) -> np.ndarray:
     """Lower banded Cholesky of an SPD band matrix in LAPACK lower band layout."""
     c, info = lapack.dpbtrf(ab, lower=1)

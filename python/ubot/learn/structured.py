@@ -12,8 +12,10 @@ With ``S = Λ ⊗ K_FF`` (the prior of the feature weights) and a factor ``B = �
     log p(y) = −½ (yᵀR⁻¹y − cᵀA⁻¹c) − ½ log|R| − ½ log|A| − ½ N log 2π,
     A = I + BᵀGB,  c = Bᵀ Ψᵀ R⁻¹ y,
 
-and for any kernel parameter, with ``z = Ψᵀ R⁻¹ y − G β̂`` (``β̂ = B A⁻¹ c``) and
-``U = G B``: ``∂ log p = ½ zᵀ ∂S z − ½ tr(G ∂S) + ½ tr(A⁻¹ Uᵀ ∂S U)``.  For a noise
+and for any kernel parameter, whose ``∂S = B Ẽ Bᵀ`` (``Ẽ = diag(∂ log λ) ⊗ I_r`` for σ² and
+ℓ; ``I ⊗ C``, ``C = Pᵀ ∂K_FF P`` with the factor's projector P, for ℓ_f), with
+``u = A⁻¹c``: ``∂ log p = ½ (uᵀẼu − tr(Ẽ (I − A⁻¹)))``, from A⁻¹'s diagonal r×r blocks
+(O((m r)³) for A⁻¹, which the noise gradient needs too).  For a noise
 variance θ_j (R = Σ θ_j R_j): ``½ aᵀR_j a − ½ tr(R⁻¹R_j) + ½ tr(A⁻¹ VᵀR_jV)`` with
 ``a = R⁻¹(y − Ψβ̂)`` and ``V = R⁻¹ΨB`` — all band or O(N·M²) operations.
 """
@@ -119,6 +121,7 @@ class AxisPosterior:
     chol: np.ndarray  # L of A = L Lᵀ, (m r, m r)
     mean_u: np.ndarray  # A⁻¹ c, (m r,)
     beta: np.ndarray = field(repr=False, default=None)  # (n_f, m): one-hot posterior mean of the weights
+    inv_lower: np.ndarray = field(repr=False, default=None)  # lower triangle of A⁻¹, if the gradient made it
 
     @property
     def amplitude(self) -> float:
@@ -185,27 +188,23 @@ def axis_lml_numpy(stats: NoiseStats, axis: int, theta, f_points, grad: bool = T
     lml = -0.5 * (stats.yry[axis] - c @ mean_u) - 0.5 * (stats.factor.logdet + logdet_a) - 0.5 * stats.n * math.log(2 * math.pi)
     beta = sq[None, :] * (bf @ mean_u.reshape(m, r).T)  # (n_f, m): one-hot posterior mean
     g = np.zeros_like(theta)
+    inv_lower = None
     if grad:
-        z = ps - np.matmul(gs, beta[:, :, None])[:, :, 0]
-        gsd = gs * sq[None, None, :]
-        u = (gsd[:, :, :, None] * bf[:, None, None, :]).reshape(nf * m, m * r)  # U_g = G_g D ⊗ b_gᵀ
-        v = lapack.tri_solve(chol, u.T).T.reshape(nf, m, m * r)
-        if nf == 1:
-            t = (z[0] ** 2 + (v[0] ** 2).sum(1))[None, None, :]
-        else:
-            vh = v.transpose(1, 0, 2)  # (m, n_f, m r): one BLAS product per harmonic (einsum's loop is ~5x slower)
-            t = z[:, None, :] * z[None, :, :] + np.matmul(vh, vh.transpose(0, 2, 1)).transpose(1, 2, 0)
-        gd = np.diagonal(gs, axis1=1, axis2=2)
-
-        def contract(d, e):
-            te = (e[:, :, None] * t).sum((0, 1)) if nf > 1 else e[0, 0] * t[0, 0]
-            return 0.5 * float(d @ (te - np.diag(e) @ gd))
-
-        g[0] = contract(lam, fb.gram)
-        g[1] = contract(amp * dlam_u, fb.gram)
+        # Every kernel parameter's ∂S is B Ẽ Bᵀ, so its derivative is ½ (uᵀẼu − tr(Ẽ (I − A⁻¹)))
+        # with u = A⁻¹c: only A⁻¹'s diagonal r×r blocks (the noise gradient needs A⁻¹ anyway)
+        inv_lower = lapack.chol_inverse_lower(chol)
+        blocks = inv_lower.reshape(m, r, m, r)[np.arange(m), :, np.arange(m), :]  # (m, r, r), lower
+        blocks = blocks + blocks.transpose(0, 2, 1) - blocks * np.eye(r)
+        q = np.eye(r) - blocks  # (I − A⁻¹)'s diagonal blocks
+        u = mean_u.reshape(m, r)
+        per_h = (u * u).sum(1) - np.trace(q, axis1=1, axis2=2)  # Ẽ = diag(e) ⊗ I_r: Σ_h e_h (…)
+        g[0] = 0.5 * float(per_h.sum())  # d log λ / d log σ² = 1
+        g[1] = 0.5 * float(dlam_u / lam_u @ per_h)
         if theta.size > 2:
-            g[2] = contract(lam, fb.gram_derivative())
-    return AxisPosterior(theta, float(lml), g, k, sq, fb, chol, mean_u, beta)
+            # ∂K_FF projected on the factor's span: B_F C B_Fᵀ (exact to the rank cut's 1e-11)
+            cf = fb.projector.T @ fb.gram_derivative() @ fb.projector
+            g[2] = 0.5 * float(np.vdot(cf, u.T @ u - q.sum(0)))
+    return AxisPosterior(theta, float(lml), g, k, sq, fb, chol, mean_u, beta, inv_lower)
 
 
 def _kron_groups(mats: np.ndarray, sq: np.ndarray, bf: np.ndarray) -> np.ndarray:
@@ -235,7 +234,8 @@ def noise_gradient(design: Design, noise: TridiagNoise, stats: NoiseStats, y: np
     t = _core.band_weighted_moments(fac.chol, design.phi, m_all, np.ascontiguousarray(y, dtype=float),
                                     design.chain_group, nf, *noise.basis_columns())
     out = np.zeros(len(noise.basis))
-    a_inv = [lapack.chol_inverse_lower(p.chol) for p in posts]  # once for every noise term's tr(A⁻¹ H)
+    # once for every noise term's tr(A⁻¹ H); the kernel gradient may have made it already
+    a_inv = [lapack.chol_inverse_lower(p.chol) if p.inv_lower is None else p.inv_lower for p in posts]
     for j, (bd, bo) in enumerate(noise.basis):
         tr_r = inv_d @ bd + 2.0 * (inv_o @ bo)
         tj = t[j]
