@@ -53,13 +53,21 @@ def main() -> None:
     cells = np.array([[30.0 * np.cos(k), 20.0 + 25.0 * np.sin(k), 4.0] for k in range(args.obstacles)])
     print("step: MpcPlanner.step wall time; cpu: its thread's CPU time (the waits of a loaded machine left out); "
           "act: the whole Mpc.act, wall")
-    print(f"{'H':>4} {'table':>5} {'detours':>7} {'step p50 ms':>11} {'p99 ms':>7} {'max ms':>7} {'cpu p50 ms':>10} {'cpu p99 ms':>10} "
+    print(f"{'H':>4} {'settings':<22} {'step p50 ms':>11} {'p99 ms':>7} {'max ms':>7} {'cpu p50 ms':>10} {'cpu p99 ms':>10} "
           f"{'act p99 ms':>10} {'frames':>6}")
-    # detours off: Gauss–Newton on the warm plan only; on (the default): a second plan on the
-    # route past the other side of the nearest cell the reference crosses
-    for table, detours in ((True, False), (True, True), (False, True)):
+    # "local": Gauss–Newton on the warm plan only; "+detours": a second plan on the route past
+    # the other side of the nearest cell the reference crosses; "+global" (the default): a
+    # plan from the model's global inverse as well; "before": the settings before the global
+    # candidate (3 iterations, tight rate limits); "no table": the model evaluated exactly
+    configs = (("local", dict(detours=False, global_candidate=False)),
+               ("+detours", dict(global_candidate=False)),
+               ("+detours +global", {}),
+               ("before", dict(global_candidate=False, iterations=3, df_max_hz=0.5, dalpha_max_rad=0.6,
+                               w_df=2e-3, w_dalpha=2e-2)),
+               ("+global, no table", dict(table=False)))
+    for label, kw in configs:
         for h in args.horizons:
-            pol = Mpc(model, horizon_s=h / 30.0, path_size_um=100.0, table=table, detours=detours)
+            pol = Mpc(model, horizon_s=h / 30.0, path_size_um=100.0, **kw)
             obs, _ = env.reset(seed=args.seed)
             pol.reset("figure8", cells)
             step_ms, cpu_ms, act_ms = [], [], []
@@ -72,7 +80,7 @@ def main() -> None:
                     break
                 obs, *_ = env.step([a, g, f])
             s, c = np.array(step_ms[1:]), np.array(cpu_ms[1:])  # the first frame starts cold
-            print(f"{h:4d} {str(table):>5} {str(detours):>7} {np.percentile(s, 50):11.3f} {np.percentile(s, 99):7.3f} {s.max():7.3f} "
+            print(f"{h:4d} {label:<22} {np.percentile(s, 50):11.3f} {np.percentile(s, 99):7.3f} {s.max():7.3f} "
                   f"{np.percentile(c, 50):10.3f} {np.percentile(c, 99):10.3f} "
                   f"{np.percentile(act_ms[1:], 99):10.3f} {len(s):6d}")
     report_load()

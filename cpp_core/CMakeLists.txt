@@ -20,7 +20,7 @@ add_library(ubot_core STATIC
   src/heading_solver.cpp
   src/mismatch_model.cpp
   src/spectral_axis.cpp
-  src/mpc.cpp src/mpc_route.cpp
+  src/mpc.cpp src/mpc_route.cpp src/mpc_global.cpp
   src/multibot.cpp
 )
 target_include_directories(ubot_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -16,6 +16,8 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("f_max_hz", &ubot::MpcSettings::f_max_hz)
       .def_readwrite("df_max_hz", &ubot::MpcSettings::df_max_hz)
       .def_readwrite("dalpha_max_rad", &ubot::MpcSettings::dalpha_max_rad)
+      .def_readwrite("dalpha_max_near_cell_rad", &ubot::MpcSettings::dalpha_max_near_cell_rad)
+      .def_readwrite("df_max_near_cell_hz", &ubot::MpcSettings::df_max_near_cell_hz)
       .def_readwrite("f_model_hz", &ubot::MpcSettings::f_model_hz)
       .def_readwrite("w_pos", &ubot::MpcSettings::w_pos)
       .def_readwrite("w_terminal", &ubot::MpcSettings::w_terminal)
@@ -31,6 +33,7 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("velocity_sigma_um_s", &ubot::MpcSettings::velocity_sigma_um_s)
       .def_readwrite("delay_frames", &ubot::MpcSettings::delay_frames)
       .def_readwrite("detours", &ubot::MpcSettings::detours)
+      .def_readwrite("global_candidate", &ubot::MpcSettings::global_candidate)
       .def_readwrite("table", &ubot::MpcSettings::table)
       .def_readwrite("table_alpha", &ubot::MpcSettings::table_alpha)
       .def_readwrite("table_f", &ubot::MpcSettings::table_f)
@@ -97,5 +100,6 @@ void bind_mpc(py::module_& m) {
       .def_property_readonly("last_f_hz", &ubot::MpcPlanner::last_f_hz)
       .def_property_readonly("route_obstacle", &ubot::MpcPlanner::route_obstacle)
       .def_property_readonly("route_side", &ubot::MpcPlanner::route_side)
-      .def_property_readonly("detour_taken", &ubot::MpcPlanner::detour_taken);
+      .def_property_readonly("detour_taken", &ubot::MpcPlanner::detour_taken)
+      .def_property_readonly("global_taken", &ubot::MpcPlanner::global_taken);
 }

@@ -46,6 +46,8 @@ void MpcSettings::validate() const {
           "need 0 < f_min_hz <= f_max_hz");
   require(std::isfinite(df_max_hz) && df_max_hz > 0, "df_max_hz must be > 0");
   require(std::isfinite(dalpha_max_rad) && dalpha_max_rad > 0, "dalpha_max_rad must be > 0");
+  require(std::isfinite(dalpha_max_near_cell_rad) && dalpha_max_near_cell_rad > 0, "dalpha_max_near_cell_rad must be > 0");
+  require(std::isfinite(df_max_near_cell_hz) && df_max_near_cell_hz > 0, "df_max_near_cell_hz must be > 0");
   require(std::isfinite(f_model_hz) && f_model_hz >= 0, "f_model_hz must be >= 0");
   require(std::isfinite(w_pos) && w_pos > 0, "w_pos must be > 0");
   require(std::isfinite(w_terminal) && w_terminal >= 0, "w_terminal must be >= 0");
@@ -65,6 +67,8 @@ void MpcSettings::validate() const {
 
 MpcPlanner::MpcPlanner(const MismatchModel& model, const MpcSettings& settings) : model_(model), s_(settings) {
   s_.validate();
+  dalpha_limit_ = s_.dalpha_max_rad;
+  df_limit_ = s_.df_max_hz;
   drift_ = model_.velocity(0.0, 0.0);  // field off: the drift alone
   const double f_ref = s_.f_model_hz > 0 ? s_.f_model_hz : 0.5 * (s_.f_min_hz + s_.f_max_hz);
   double sum = 0;
@@ -82,6 +86,7 @@ MpcPlanner::MpcPlanner(const MismatchModel& model, const MpcSettings& settings) 
     }
   }
   if (s_.table) build_table();
+  if (s_.global_candidate) build_inverse();
   reset(0.0, f_ref);
 }
 
@@ -343,8 +348,8 @@ void MpcPlanner::project(Eigen::VectorXd& u) const {
       f_prev = f;
       continue;
     }
-    a = std::clamp(a, a_prev - s_.dalpha_max_rad, a_prev + s_.dalpha_max_rad);
-    const double lo = std::max(s_.f_min_hz, f_prev - s_.df_max_hz), hi = std::min(s_.f_max_hz, f_prev + s_.df_max_hz);
+    a = std::clamp(a, a_prev - dalpha_limit_, a_prev + dalpha_limit_);
+    const double lo = std::max(s_.f_min_hz, f_prev - df_limit_), hi = std::min(s_.f_max_hz, f_prev + df_limit_);
     if (lo <= hi) {
       f = std::clamp(f, lo, hi);
     } else {
@@ -416,6 +421,9 @@ MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& re
   if (!p0.allFinite() || !ref.allFinite() || !bias.allFinite())
     throw std::invalid_argument("MpcPlanner.step: position, reference or bias is not finite");
   int iters = s_.iterations;
+  const bool near_cell = nearest_cell_on(ref) >= 0;
+  dalpha_limit_ = near_cell ? std::min(s_.dalpha_max_rad, s_.dalpha_max_near_cell_rad) : s_.dalpha_max_rad;
+  df_limit_ = near_cell ? std::min(s_.df_max_hz, s_.df_max_near_cell_hz) : s_.df_max_hz;
   if (!warm_) {
     cold_start(p0, ref, bias, u_);
     iters *= 4;
@@ -425,6 +433,19 @@ MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& re
   }
   int done = 0;
   double J = refine(p0, ref, bias, u_, iters, done);
+  global_taken_ = false;
+  if (s_.global_candidate && !near_cell) {
+    Eigen::VectorXd cand;
+    global_start(p0, ref, bias, cand);
+    int more = 0;
+    const double Jc = refine(p0, ref, bias, cand, iters, more);
+    done += more;
+    if (Jc < J) {
+      u_ = cand;
+      J = Jc;
+      global_taken_ = true;
+    }
+  }
   J = choose_route(p0, ref, bias, J, done);
   warm_ = true;
   free_start_ = false;

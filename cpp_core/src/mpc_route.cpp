@@ -57,6 +57,22 @@ double MpcPlanner::pursuit_cost(const Eigen::Vector2d& p0, const Eigen::MatrixX2
   return c;
 }
 
+int MpcPlanner::nearest_cell_on(const Eigen::MatrixX2d& ref) const {
+  int nearest = -1;
+  double best = kDetourExtraUm;
+  for (int i = 0; i < static_cast<int>(obstacles_.size()); ++i) {
+    const auto& o = obstacles_[i];
+    for (int k = 0; k < s_.horizon; ++k) {
+      const double d = (ref.row(k).transpose() - Eigen::Vector2d(o.x_um, o.y_um)).norm() - margin_um(k + 1, o);
+      if (d < best) {
+        best = d;
+        nearest = i;
+      }
+    }
+  }
+  return nearest;
+}
+
 double MpcPlanner::choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
                                 double J, int& done) {
   const int H = s_.horizon;
@@ -67,20 +83,7 @@ double MpcPlanner::choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2
   // speed, and the side whose pursuit stays closer to the reference wins, with hysteresis.
   // When the plan runs on the other side it restarts from the chosen side's detour.
   detour_taken_ = false;
-  int nearest = -1;
-  if (s_.detours && !obstacles_.empty()) {
-    double best = kDetourExtraUm;
-    for (int i = 0; i < static_cast<int>(obstacles_.size()); ++i) {
-      const auto& o = obstacles_[i];
-      for (int k = 0; k < H; ++k) {
-        const double d = (ref.row(k).transpose() - Eigen::Vector2d(o.x_um, o.y_um)).norm() - margin_um(k + 1, o);
-        if (d < best) {
-          best = d;
-          nearest = i;
-        }
-      }
-    }
-  }
+  const int nearest = s_.detours ? nearest_cell_on(ref) : -1;
   if (nearest < 0) {
     route_obstacle_ = -1;
   } else {

@@ -211,6 +211,57 @@ TEST(Mpc, GoesAroundAnObstacleOnThePath) {
   EXPECT_LT(end_err, 3.0);  // back on the path after the cell
 }
 
+// The reference turns back: the warm plan, heading the old way, sits where the velocity
+// error's gradient in α vanishes; the global-inverse candidate turns the bot round.
+TEST(Mpc, GlobalCandidateTurnsWhereTheWarmPlanIsStuck) {
+  auto s = settings(true, 30);
+  s.kappa = 0.0;
+  s.dalpha_max_rad = s.dalpha_max_near_cell_rad = 10.0;
+  s.df_max_hz = 10.0;
+  double cost[2], alpha[2];
+  bool taken[2];
+  for (int global = 0; global < 2; ++global) {
+    s.global_candidate = global == 1;
+    ubot::MpcPlanner p(model(true), s);
+    p.reset(0.0, 10.0);
+    const double speed = (p.eval(0.0, 10.0).v - p.eval(0.0, 0.0).v).norm();
+    const Eigen::Vector2d pos(0, 0);
+    Eigen::MatrixX2d ref(30, 2);
+    for (int k = 0; k < 30; ++k) ref.row(k) << speed * s.dt_s * (k + 1), 0.0;
+    p.step(pos, ref, Eigen::RowVector2d::Zero());
+    for (int k = 0; k < 30; ++k) ref.row(k) << -speed * s.dt_s * (k + 1), 0.0;
+    const auto r = p.step(pos, ref, Eigen::RowVector2d::Zero());
+    cost[global] = r.cost;
+    alpha[global] = r.alpha_rad;
+    taken[global] = p.global_taken();
+  }
+  EXPECT_FALSE(taken[0]);
+  EXPECT_TRUE(taken[1]);
+  EXPECT_LT(cost[1], 0.5 * cost[0]) << cost[0] << " " << cost[1];
+  EXPECT_LT(std::abs(std::remainder(alpha[1] - M_PI, 2 * M_PI)), 0.5) << alpha[1];
+}
+
+// A cell on the reference: the α rate limit is the near-cell one while it is there.
+TEST(Mpc, NearACellTheHeadingRateLimitIsTheNearCellOne) {
+  auto s = settings(false, 30);
+  s.kappa = 0.0;
+  s.dalpha_max_rad = 3.0;
+  s.dalpha_max_near_cell_rad = 0.2;
+  ubot::MpcPlanner p(model(false), s);
+  p.set_obstacles({ubot::MpcObstacle{3.0, 0.0, 1.0}});
+  p.reset(0.0, 10.0);
+  Eigen::MatrixX2d ref(30, 2);
+  for (int k = 0; k < 30; ++k) ref.row(k) << -0.5 * (k + 1), 0.0;  // backwards, through the cell's margin
+  p.step(Eigen::Vector2d(0, 0), ref, Eigen::RowVector2d::Zero());
+  const auto plan = p.plan();
+  EXPECT_LE(std::abs(plan(0)), 0.2 + 1e-12);
+  for (int k = 1; k < 30; ++k) EXPECT_LE(std::abs(plan(2 * k) - plan(2 * k - 2)), 0.2 + 1e-12);
+  p.set_obstacles({});
+  p.reset(0.0, 10.0);
+  p.step(Eigen::Vector2d(0, 0), ref, Eigen::RowVector2d::Zero());
+  EXPECT_GT(std::abs(p.plan()(0)), 0.2 + 1e-6);  // without the cell it turns faster
+}
+
 TEST(Mpc, RefusesBadSettingsByName) {
   auto s = settings(false, 30);
   s.f_min_hz = -1;

@@ -95,6 +95,8 @@ class MpcSettings:
     f_max_hz: float
     df_max_hz: float
     dalpha_max_rad: float
+    dalpha_max_near_cell_rad: float
+    df_max_near_cell_hz: float
     f_model_hz: float
     w_pos: float
     w_terminal: float
@@ -110,6 +112,7 @@ class MpcSettings:
     delay_frames: float
     iterations: int
     detours: bool
+    global_candidate: bool
     table: bool
     table_alpha: int
     table_f: int
@@ -124,6 +127,7 @@ class MpcPlanner:
     route_obstacle: int
     route_side: int
     detour_taken: bool
+    global_taken: bool
     def __init__(self, model: Model, settings: MpcSettings) -> None: ...
     def set_obstacles(self, xyr_um: np.ndarray) -> None: ...
     def reset(self, alpha_rad: float, f_hz: float) -> None: ...

@@ -209,3 +209,38 @@ def test_mpc_takes_the_short_way_round_a_cell_on_a_path_run_at_top_speed(model_p
     assert bound > 3.0  # the cell really blocks the path
     assert rms[True] < 1.6 * bound, (rms, bound)
     assert rms[False] > 2.0 * rms[True], (rms, bound)
+
+
+def _riccati_gain(q_um2_s, sigma_um, dt_s, steps=5000):
+    """The scalar Kalman filter of a random walk seen through white noise, iterated."""
+    p, r = 1.0, sigma_um**2
+    for _ in range(steps):
+        prior = p + q_um2_s * dt_s
+        k = prior / (prior + r)
+        p = (1 - k) * prior
+    return k
+
+
+@pytest.mark.parametrize("q, sigma, expect", [(0.0358, 0.1, 0.29), (0.429, 0.1, 0.67), (1e-4, 0.1, 0.018)])
+def test_mpc_observer_gain_is_the_steady_state_kalman_gain_of_the_learned_noise(q, sigma, expect):
+    from types import SimpleNamespace
+
+    from ubot.policies.mpc import DEFAULT_POSITION_GAIN, observer_gain
+
+    model = SimpleNamespace(noise={"tracking_um": sigma, "process_um2_s": q})
+    g = observer_gain(model, 1 / 30)
+    assert g == pytest.approx(_riccati_gain(q, sigma, 1 / 30), rel=1e-9)
+    assert g == pytest.approx(expect, abs=0.01)
+    assert observer_gain(SimpleNamespace(noise={}), 1 / 30) == DEFAULT_POSITION_GAIN  # the paper learner's models
+
+
+@pytest.mark.skipif(not HAVE_CORE, reason="the MPC needs the C++ core")
+def test_mpc_observer_gain_comes_from_the_model_unless_set(model_path):
+    from ubot.learn.model import MismatchModel
+    from ubot.policies.mpc import observer_gain
+
+    model = MismatchModel.load(model_path)
+    assert Mpc.from_model(model_path).position_gain == pytest.approx(observer_gain(model, 1 / 30))
+    assert Mpc.from_model(model_path, observer_position_gain=0.8).position_gain == 0.8
+    with pytest.raises(PolicyError, match="observer_position_gain"):
+        Mpc.from_model(model_path, observer_position_gain=1.5)

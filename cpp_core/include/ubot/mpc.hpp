@@ -15,7 +15,8 @@
 // Hard constraints, kept by projection after every step: f_min ≤ f_k ≤ f_max,
 // |f_k − f_{k−1}| ≤ df_max, |α_k − α_{k−1}| ≤ dalpha_max.
 // Method: Levenberg–Marquardt (Gauss–Newton) on the exact residual Jacobian, warm-started
-// from the previous plan shifted by one frame; near a cell on the reference, the side to
+// from the previous plan shifted by one frame, beside a plan from the model's global
+// inverse (global_candidate), the cheaper kept; near a cell on the reference, the side to
 // pass it on is chosen by a top-speed pursuit of each side's detour (detours).  The library holds no pybind11 code.
 #pragma once
 
@@ -32,6 +33,10 @@ struct MpcSettings {
   double f_min_hz = 1.0, f_max_hz = 20.0;
   double df_max_hz = 1.0;        // per frame
   double dalpha_max_rad = 0.6;   // per frame
+  // per frame while a cell is on the reference: successive plans must keep to one side of it,
+  // which commands free to swing far each frame do not
+  double dalpha_max_near_cell_rad = 0.6;
+  double df_max_near_cell_hz = 0.5;
   double f_model_hz = 0.0;       // > 0: a fixed-f model learned at this f (scaled by eq. 2); 0: f is an input
   double w_pos = 1.0;            // per µm²
   double w_terminal = 10.0;      // the last step's tracking weighs (1 + w_terminal)·w_pos: the error left after the horizon
@@ -47,6 +52,11 @@ struct MpcSettings {
   double delay_frames = 0.0;       // p0 is a prediction this far ahead of the measurement (commands in flight)
   int iterations = 3;              // LM iterations per warm-started frame (×4 from cold)
   bool detours = true;             // choose the side of the nearest cell on the reference by a top-speed pursuit of each
+  // Each frame also refine a plan seeded by the model's global inverse along the reference
+  // (the nearest of a grid of (α, f) to each frame's needed velocity), keep the cheaper: on
+  // a rig where several (α, f) give one velocity, the warm plan alone stays on its branch.
+  // Not near a cell on the reference, where the route past it decides (detours).
+  bool global_candidate = true;
   // The model's mean as a cubic Hermite table on its exact values and derivatives (α
   // periodic, and f when it is an input): O(1) per evaluation whatever the model's size.
   bool table = true;
@@ -104,10 +114,16 @@ class MpcPlanner {
   int route_obstacle() const { return route_obstacle_; }
   int route_side() const { return route_turn_; }  // +1: past the cell counter-clockwise, −1: clockwise
   bool detour_taken() const { return detour_taken_; }
+  // Whether the last step's plan came from the global-inverse candidate.
+  bool global_taken() const { return global_taken_; }
 
  private:
   void cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
                   Eigen::VectorXd& u) const;
+  // The plan of each frame's nearest inverse-grid command to the velocity the reference needs.
+  void global_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
+                    Eigen::VectorXd& u) const;
+  void build_inverse();
   // The reference pushed out of obstacle o's margin on one side (+1 left of its chord, −1
   // right); false when the reference keeps clear of o.
   bool detour_reference(const Eigen::MatrixX2d& ref, const MpcObstacle& o, int side, Eigen::MatrixX2d& guide) const;
@@ -116,6 +132,9 @@ class MpcPlanner {
   // plan u_ on the chosen side; returns the plan's cost.
   double choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
                       double J, int& done);
+  // The cell whose margin the reference comes nearest (within 1 µm of it or inside) over
+  // the horizon; −1: none.
+  int nearest_cell_on(const Eigen::MatrixX2d& ref) const;
   // Tracking cost of a point pursuing guide (H×2) at the bot's top speed from p0.
   double pursuit_cost(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& guide) const;
   double refine(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
@@ -138,7 +157,10 @@ class MpcPlanner {
   Eigen::MatrixXd var_tab_;  // n_alpha × n_f
   Eigen::VectorXd u_;
   bool warm_ = false, free_start_ = false;
-  bool detour_taken_ = false;
+  bool detour_taken_ = false, global_taken_ = false;
+  double dalpha_limit_ = 0.6, df_limit_ = 1.0;  // this step's rate limits (the settings', or the near-cell ones)
+  Eigen::MatrixX2d inv_v_;  // the inverse grid: the model's velocity at each node ...
+  Eigen::MatrixX2d inv_u_;  // ... (α, f)
   int route_obstacle_ = -1, route_side_ = 0;  // the cell whose side is chosen (−1: none), and the detour (0: +1, 1: −1 of its chord)
   int route_turn_ = 1;  // the chosen route's turn about the cell: +1 counter-clockwise, −1 clockwise
   long frame_ = 0;  // steps taken: which side a detour tries

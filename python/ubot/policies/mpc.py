@@ -24,25 +24,53 @@ class MpcSettings(PolicySettings):
     dt_s: float = 1.0 / 30.0      # frame interval the plan is made in
     f_min_hz: float = 0.0         # 0: 0.25·f_hz (a fixed-f model) or the model's lowest learned f
     f_max_hz: float = 0.0         # 0: 1.5·f_hz or the model's highest learned f
-    df_max_hz: float = 0.5        # rate limit on f, per frame
-    dalpha_max_rad: float = 0.6   # rate limit on α, per frame
+    # rate limits per frame: loose, because on a rig where several (α, f) give one velocity
+    # the best command jumps between them (the bot follows a new field within a few ms)
+    df_max_hz: float = 5.0        # rate limit on f, per frame
+    dalpha_max_rad: float = 3.2   # rate limit on α, per frame (> π: any heading)
+    # ... while a cell is on the reference: successive plans keep to one side of it
+    dalpha_max_near_cell_rad: float = 0.6
+    df_max_near_cell_hz: float = 0.5
     kappa: float = 0.0            # weight of the model's variance (eq. 14's κ)
     w_terminal: float = 10.0      # the horizon's last step weighs 1 + this: the error it leaves persists
     w_df: float = 2e-3            # smoothness, µm² per Hz²
     w_dalpha: float = 2e-2        # smoothness, µm² per rad²
     w_obs: float = 3e3            # obstacle margin violated, per µm²
     bot_radius_um: float = 12.0
-    n_sigma: float = 2.0          # obstacle margin: this many position std beyond the radii
+    n_sigma: float = 3.0          # obstacle margin: this many position std beyond the radii (at 2, a 2 µm
+                                  # bot riding the margin crosses it by Brownian motion alone)
     position_sigma_um: float = 0.1   # tracking noise std
     diffusion_um2_s: float = 0.02    # Brownian D (the margin grows with it along the horizon)
     velocity_sigma_um_s: float = 4.0  # the model's velocity error std, over the frames before a re-plan acts
-    iterations: int = 3           # Levenberg–Marquardt iterations per frame
+    iterations: int = 6           # Levenberg–Marquardt iterations per frame (and per candidate)
     detours: bool = True          # choose the side of the nearest cell on the reference by a top-speed pursuit
-    observer_position_gain: float = 0.3  # weight of the measured position against the prediction
+    global_candidate: bool = True  # also refine a plan from the model's global inverse each frame, keep the cheaper
+    # weight of the measured position against the prediction; None: the steady-state Kalman
+    # gain of the model's learned tracking noise and process (Brownian) noise
+    observer_position_gain: float | None = None
     observer_bias_gain: float = 0.03     # how fast the velocity bias follows the prediction error
     bias_bins: int = 24           # the bias is a periodic table over the heading (1: one constant bias)
     table: bool = True            # model mean as an exact-derivative Hermite table (fast)
     lag_s: float | None = None    # command-to-motion delay (s); None: the model's (its lag_s)
+
+
+DEFAULT_POSITION_GAIN = 0.3  # a model without learned noise: the gain of a 24 µm bot at 0.1 µm tracking noise
+
+
+def observer_gain(model, dt_s: float) -> float:
+    """Steady-state Kalman gain of a random walk (the learned process noise q, µm²/s, per
+    axis: 2D for Brownian motion) seen through the learned tracking noise σ_p (µm): the
+    prior variance P⁻ = (Q + √(Q² + 4QR))/2 with Q = q·dt, R = σ_p², and gain P⁻/(P⁻ + R).
+    0.29 for a 24 µm bot at 0.1 µm tracking noise and 30 frames/s, 0.67 for a 2 µm bot."""
+    noise = getattr(model, "noise", None) or {}
+    q, sp = noise.get("process_um2_s"), noise.get("tracking_um")
+    if q is None or sp is None or not (math.isfinite(q) and math.isfinite(sp)) or q < 0 or sp < 0:
+        return DEFAULT_POSITION_GAIN
+    qd, r = q * dt_s, sp * sp
+    if qd + r <= 0:
+        return DEFAULT_POSITION_GAIN
+    prior = 0.5 * (qd + math.sqrt(qd * qd + 4.0 * qd * r))
+    return float(prior / (prior + r))
 
 
 class Mpc(Policy):
@@ -67,14 +95,17 @@ class Mpc(Policy):
         c.f_min_hz = s.f_min_hz or lo
         c.f_max_hz = s.f_max_hz or hi
         c.f_model_hz = 0.0 if f_is_input else float(model.f_fixed_hz)
-        for k in ("df_max_hz", "dalpha_max_rad", "kappa", "w_terminal", "w_df", "w_dalpha", "w_obs", "bot_radius_um", "n_sigma",
-                  "position_sigma_um", "diffusion_um2_s", "velocity_sigma_um_s", "iterations", "detours", "table"):
+        for k in ("df_max_hz", "dalpha_max_rad", "dalpha_max_near_cell_rad", "df_max_near_cell_hz", "kappa", "w_terminal", "w_df", "w_dalpha", "w_obs", "bot_radius_um", "n_sigma",
+                  "position_sigma_um", "diffusion_um2_s", "velocity_sigma_um_s", "iterations", "detours", "global_candidate", "table"):
             setattr(c, k, getattr(s, k))
         if not (isinstance(s.bias_bins, int) and 1 <= s.bias_bins <= 4096):
             raise PolicyError(f"Mpc: bias_bins must be an integer in [1, 4096], got {s.bias_bins!r}")
         for k in ("observer_position_gain", "observer_bias_gain"):
-            if not (0 <= getattr(s, k) <= 1):
-                raise PolicyError(f"Mpc: {k} must be in [0, 1], got {getattr(s, k)!r}")
+            v = getattr(s, k)
+            if not (v is None and k == "observer_position_gain") and not (isinstance(v, (int, float)) and 0 <= v <= 1):
+                raise PolicyError(f"Mpc: {k} must be in [0, 1], got {v!r}")
+        self.position_gain = (observer_gain(model, s.dt_s) if s.observer_position_gain is None
+                              else float(s.observer_position_gain))
         try:
             c.validate()
         except ValueError as e:
@@ -130,7 +161,7 @@ class Mpc(Policy):
         pred = self._p_hat + dt * (v + self.bias_um_s(a)[0])
         innov = p_um - pred
         s = self.settings
-        self._p_hat = pred + s.observer_position_gain * innov
+        self._p_hat = pred + self.position_gain * innov
         if dt > 0:
             j0, j1, w = self._bins(a)
             self._bias_tab[j0] += s.observer_bias_gain * (1 - w) * innov / dt
