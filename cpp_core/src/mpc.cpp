@@ -361,22 +361,27 @@ void MpcPlanner::project(Eigen::VectorXd& u) const {
 }
 
 void MpcPlanner::cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
-                            Eigen::VectorXd& u) const {
-  // eq. 7 along the reference: the heading of each frame's needed rolling velocity
+                            Eigen::VectorXd& u, bool grid) const {
   u.resize(2 * s_.horizon);
   Eigen::Vector2d prev = p0;
-  for (int k = 0; k < s_.horizon; ++k) {
-    const Eigen::Vector2d w = (ref.row(k).transpose() - prev) / s_.dt_s - drift_ - bias_at(bias, k);
-    prev = ref.row(k).transpose();
-    u(2 * k) = w.norm() > 1e-9 ? std::atan2(w(1), w(0)) : prev_alpha_;
-    u(2 * k + 1) = w.norm() / a0_est_;
-  }
-  // keep the heading continuous with the last command (the plan's α is not wrapped)
   double a_prev = prev_alpha_;
   for (int k = 0; k < s_.horizon; ++k) {
-    double& a = u(2 * k);
-    a -= kTwoPi * std::round((a - a_prev) / kTwoPi);
+    const Eigen::Vector2d need = (ref.row(k).transpose() - prev) / s_.dt_s;  // reaches r_k in one frame
+    prev = ref.row(k).transpose();
+    double a, f;
+    if (grid) {  // the model's velocity (with the drift) nearest to it
+      const Eigen::Index n = inverse_node(need - bias_at(bias, k));
+      a = inv_u_(n, 0);
+      f = inv_u_(n, 1);
+    } else {  // eq. 7: the heading and speed of the rolling velocity it needs
+      const Eigen::Vector2d w = need - drift_ - bias_at(bias, k);
+      a = w.norm() > 1e-9 ? std::atan2(w(1), w(0)) : prev_alpha_;
+      f = w.norm() / a0_est_;
+    }
+    a -= kTwoPi * std::round((a - a_prev) / kTwoPi);  // continuous with the last command (α is not wrapped)
     a_prev = a;
+    u(2 * k) = a;
+    u(2 * k + 1) = f;
   }
   project(u);
 }
@@ -421,7 +426,8 @@ MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& re
   if (!p0.allFinite() || !ref.allFinite() || !bias.allFinite())
     throw std::invalid_argument("MpcPlanner.step: position, reference or bias is not finite");
   int iters = s_.iterations;
-  const bool near_cell = nearest_cell_on(ref) >= 0;
+  const int nearest = nearest_cell_on(ref);
+  const bool near_cell = nearest >= 0;
   dalpha_limit_ = near_cell ? std::min(s_.dalpha_max_rad, s_.dalpha_max_near_cell_rad) : s_.dalpha_max_rad;
   df_limit_ = near_cell ? std::min(s_.df_max_hz, s_.df_max_near_cell_hz) : s_.df_max_hz;
   if (!warm_) {
@@ -436,7 +442,7 @@ MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& re
   global_taken_ = false;
   if (s_.global_candidate && !near_cell) {
     Eigen::VectorXd cand;
-    global_start(p0, ref, bias, cand);
+    cold_start(p0, ref, bias, cand, true);
     int more = 0;
     const double Jc = refine(p0, ref, bias, cand, iters, more);
     done += more;
@@ -446,7 +452,7 @@ MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& re
       global_taken_ = true;
     }
   }
-  J = choose_route(p0, ref, bias, J, done);
+  J = choose_route(p0, ref, bias, J, done, s_.detours ? nearest : -1);
   warm_ = true;
   free_start_ = false;
   MpcResult r;

@@ -1,5 +1,5 @@
-// The planner's second candidate each frame (mpc.hpp, global_candidate): a plan seeded by
-// the model's global inverse along the reference, refined beside the warm plan.
+// The model's global inverse grid (mpc.hpp, global_candidate): the seed of the planner's
+// second candidate plan each frame (cold_start with grid), refined beside the warm plan.
 #include <cmath>
 
 #include "ubot/mpc.hpp"
@@ -29,24 +29,10 @@ void MpcPlanner::build_inverse() {
   }
 }
 
-void MpcPlanner::global_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
-                              Eigen::VectorXd& u) const {
-  u.resize(2 * s_.horizon);
-  Eigen::Vector2d prev = p0;
-  double a_prev = prev_alpha_;
-  for (int k = 0; k < s_.horizon; ++k) {
-    // the model's velocity (with the drift) that takes the bot to r_k in one frame
-    const Eigen::Vector2d w = (ref.row(k).transpose() - prev) / s_.dt_s - bias.row(bias.rows() == 1 ? 0 : k).transpose();
-    prev = ref.row(k).transpose();
-    Eigen::Index best = 0;
-    (inv_v_.rowwise() - w.transpose()).rowwise().squaredNorm().minCoeff(&best);
-    double a = inv_u_(best, 0);
-    a -= kTwoPi * std::round((a - a_prev) / kTwoPi);  // continuous with the last command
-    a_prev = a;
-    u(2 * k) = a;
-    u(2 * k + 1) = inv_u_(best, 1);
-  }
-  project(u);
+Eigen::Index MpcPlanner::inverse_node(const Eigen::Vector2d& v) const {
+  Eigen::Index best = 0;
+  (inv_v_.rowwise() - v.transpose()).rowwise().squaredNorm().minCoeff(&best);
+  return best;
 }
 
 }  // namespace ubot

@@ -74,7 +74,7 @@ int MpcPlanner::nearest_cell_on(const Eigen::MatrixX2d& ref) const {
 }
 
 double MpcPlanner::choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
-                                double J, int& done) {
+                                double J, int& done, int nearest) {
   const int H = s_.horizon;
   // Gauss–Newton only finds the optimum of the route it starts on, and a horizon of a
   // second cannot tell a detour that loses the path from one that keeps it.  So the route
@@ -83,7 +83,6 @@ double MpcPlanner::choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2
   // speed, and the side whose pursuit stays closer to the reference wins, with hysteresis.
   // When the plan runs on the other side it restarts from the chosen side's detour.
   detour_taken_ = false;
-  const int nearest = s_.detours ? nearest_cell_on(ref) : -1;
   if (nearest < 0) {
     route_obstacle_ = -1;
   } else {

@@ -118,20 +118,20 @@ class MpcPlanner {
   bool global_taken() const { return global_taken_; }
 
  private:
+  // A plan along the reference: each frame's command for the velocity that reaches the next
+  // reference point, by eq. 7 or (grid) the nearest node of the model's inverse grid.
   void cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
-                  Eigen::VectorXd& u) const;
-  // The plan of each frame's nearest inverse-grid command to the velocity the reference needs.
-  void global_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
-                    Eigen::VectorXd& u) const;
+                  Eigen::VectorXd& u, bool grid = false) const;
   void build_inverse();
+  Eigen::Index inverse_node(const Eigen::Vector2d& v) const;  // the inverse grid's node nearest to velocity v
   // The reference pushed out of obstacle o's margin on one side (+1 left of its chord, −1
   // right); false when the reference keeps clear of o.
   bool detour_reference(const Eigen::MatrixX2d& ref, const MpcObstacle& o, int side, Eigen::MatrixX2d& guide) const;
   // Levenberg–Marquardt from u (in place), at most iters steps; returns the cost.
-  // The route past the nearest cell the reference crosses (mpc_route.cpp): may restart the
-  // plan u_ on the chosen side; returns the plan's cost.
+  // The route past cell `nearest`, the one the reference crosses (nearest_cell_on; −1:
+  // none; mpc_route.cpp): may restart the plan u_ on the chosen side; returns the plan's cost.
   double choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
-                      double J, int& done);
+                      double J, int& done, int nearest);
   // The cell whose margin the reference comes nearest (within 1 µm of it or inside) over
   // the horizon; −1: none.
   int nearest_cell_on(const Eigen::MatrixX2d& ref) const;

@@ -100,12 +100,12 @@ class Mpc(Policy):
             setattr(c, k, getattr(s, k))
         if not (isinstance(s.bias_bins, int) and 1 <= s.bias_bins <= 4096):
             raise PolicyError(f"Mpc: bias_bins must be an integer in [1, 4096], got {s.bias_bins!r}")
-        for k in ("observer_position_gain", "observer_bias_gain"):
-            v = getattr(s, k)
-            if not (v is None and k == "observer_position_gain") and not (isinstance(v, (int, float)) and 0 <= v <= 1):
-                raise PolicyError(f"Mpc: {k} must be in [0, 1], got {v!r}")
         self.position_gain = (observer_gain(model, s.dt_s) if s.observer_position_gain is None
-                              else float(s.observer_position_gain))
+                              else s.observer_position_gain)
+        for k, v in (("observer_position_gain", self.position_gain), ("observer_bias_gain", s.observer_bias_gain)):
+            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
+                raise PolicyError(f"Mpc: {k} must be in [0, 1], got {v!r}")
+        self.position_gain = float(self.position_gain)
         try:
             c.validate()
         except ValueError as e:
