@@ -56,15 +56,17 @@ def main() -> None:
     print(f"{'H':>4} {'settings':<22} {'step p50 ms':>11} {'p99 ms':>7} {'max ms':>7} {'cpu p50 ms':>10} {'cpu p99 ms':>10} "
           f"{'act p99 ms':>10} {'frames':>6}")
     # "local": Gauss–Newton on the warm plan only; "+detours": a second plan on the route past
-    # the other side of the nearest cell the reference crosses; "+global" (the default): a
-    # plan from the model's global inverse as well; "before": the settings before the global
-    # candidate (3 iterations, tight rate limits); "no table": the model evaluated exactly
-    configs = (("local", dict(detours=False, global_candidate=False)),
-               ("+detours", dict(global_candidate=False)),
-               ("+detours +global", {}),
-               ("before", dict(global_candidate=False, iterations=3, df_max_hz=0.5, dalpha_max_rad=0.6,
-                               w_df=2e-3, w_dalpha=2e-2)),
-               ("+global, no table", dict(table=False)))
+    # the other side of the nearest cell the reference crosses; "+global": a plan from the
+    # model's global inverse as well; "+barrier" (the default): the first command's barrier
+    # near a cell; "before": the settings before the global candidate (3 iterations, tight
+    # rate limits); "no table": the default with the model evaluated exactly
+    configs = (("local", dict(detours=False, global_candidate=False, barrier_rate=0.0)),
+               ("+detours", dict(global_candidate=False, barrier_rate=0.0)),
+               ("+detours +global", dict(barrier_rate=0.0)),
+               ("+barrier (default)", {}),
+               ("before", dict(global_candidate=False, barrier_rate=0.0, iterations=3, df_max_hz=0.5,
+                               dalpha_max_rad=0.6, w_df=2e-3, w_dalpha=2e-2)),
+               ("default, no table", dict(table=False)))
     for label, kw in configs:
         for h in args.horizons:
             pol = Mpc(model, horizon_s=h / 30.0, path_size_um=100.0, **kw)

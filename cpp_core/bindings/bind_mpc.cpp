@@ -34,6 +34,8 @@ void bind_mpc(py::module_& m) {
       .def_readwrite("delay_frames", &ubot::MpcSettings::delay_frames)
       .def_readwrite("detours", &ubot::MpcSettings::detours)
       .def_readwrite("global_candidate", &ubot::MpcSettings::global_candidate)
+      .def_readwrite("barrier_rate", &ubot::MpcSettings::barrier_rate)
+      .def_readwrite("barrier_n_sigma", &ubot::MpcSettings::barrier_n_sigma)
       .def_readwrite("table", &ubot::MpcSettings::table)
       .def_readwrite("table_alpha", &ubot::MpcSettings::table_alpha)
       .def_readwrite("table_f", &ubot::MpcSettings::table_f)
@@ -101,5 +103,6 @@ void bind_mpc(py::module_& m) {
       .def_property_readonly("route_obstacle", &ubot::MpcPlanner::route_obstacle)
       .def_property_readonly("route_side", &ubot::MpcPlanner::route_side)
       .def_property_readonly("detour_taken", &ubot::MpcPlanner::detour_taken)
-      .def_property_readonly("global_taken", &ubot::MpcPlanner::global_taken);
+      .def_property_readonly("global_taken", &ubot::MpcPlanner::global_taken)
+      .def_property_readonly("barrier_taken", &ubot::MpcPlanner::barrier_taken);
 }

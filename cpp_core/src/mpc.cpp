@@ -60,6 +60,8 @@ void MpcSettings::validate() const {
   require(std::isfinite(diffusion_um2_s) && diffusion_um2_s >= 0, "diffusion_um2_s must be >= 0");
   require(std::isfinite(velocity_sigma_um_s) && velocity_sigma_um_s >= 0, "velocity_sigma_um_s must be >= 0");
   require(std::isfinite(delay_frames) && delay_frames >= 0 && delay_frames <= 100, "delay_frames must be in [0, 100]");
+  require(std::isfinite(barrier_n_sigma) && barrier_n_sigma >= 0, "barrier_n_sigma must be >= 0");
+  require(std::isfinite(barrier_rate) && barrier_rate >= 0 && barrier_rate <= 1, "barrier_rate must be in [0, 1]");
   require(iterations >= 1 && iterations <= 100, "iterations must be in [1, 100]");
   require(table_alpha >= 16 && table_alpha <= 1 << 16, "table_alpha must be in [16, 65536]");
   require(table_f >= 2 && table_f <= 4096, "table_f must be in [2, 4096]");
@@ -86,7 +88,7 @@ MpcPlanner::MpcPlanner(const MismatchModel& model, const MpcSettings& settings) 
     }
   }
   if (s_.table) build_table();
-  if (s_.global_candidate) build_inverse();
+  if (s_.global_candidate || s_.barrier_rate > 0) build_inverse();
   reset(0.0, f_ref);
 }
 
@@ -176,6 +178,7 @@ MpcEval MpcPlanner::eval_model(double a, double f) const {
 void MpcPlanner::reset(double alpha_rad, double f_hz) {
   warm_ = false;
   route_obstacle_ = -1;
+  detour_taken_ = false;
   free_start_ = !(f_hz > 0);  // coils off: the first command is not rate-limited from it
   prev_alpha_ = alpha_rad;
   prev_f_ = f_hz;
@@ -217,13 +220,15 @@ MpcEval MpcPlanner::eval(double a, double f) const {
   return e;
 }
 
-double MpcPlanner::margin_um(int k, const MpcObstacle& o) const {
+double MpcPlanner::margin_um(int k, const MpcObstacle& o) const { return margin_um(k, o, s_.n_sigma); }
+
+double MpcPlanner::margin_um(int k, const MpcObstacle& o, double n_sigma) const {
   // p0 is already a prediction delay_frames ahead (the commands in flight): the spread grows
   // from the last measurement.  The model's velocity error counts over the frames no re-plan
   // can correct (those in flight and the next), not over the whole horizon: the loop is closed.
   const double tk = (k + s_.delay_frames) * s_.dt_s, sv = s_.velocity_sigma_um_s * (1 + s_.delay_frames) * s_.dt_s;
   const double sig = std::sqrt(s_.position_sigma_um * s_.position_sigma_um + 2.0 * s_.diffusion_um2_s * tk + sv * sv);
-  return o.radius_um + s_.bot_radius_um + s_.n_sigma * sig;
+  return o.radius_um + s_.bot_radius_um + n_sigma * sig;
 }
 
 Eigen::MatrixX2d MpcPlanner::predict(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& bias,
@@ -453,6 +458,7 @@ MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& re
     }
   }
   J = choose_route(p0, ref, bias, J, done, s_.detours ? nearest : -1);
+  barrier_taken_ = s_.barrier_rate > 0 && keep_barrier(p0, ref, bias);
   warm_ = true;
   free_start_ = false;
   MpcResult r;

@@ -1,6 +1,10 @@
-// The model's global inverse grid (mpc.hpp, global_candidate): the seed of the planner's
-// second candidate plan each frame (cold_start with grid), refined beside the warm plan.
+// The model's global inverse grid (mpc.hpp): the seed of the planner's second candidate
+// plan each frame (global_candidate: cold_start with grid), refined beside the warm plan;
+// and the commands the barrier on the first command chooses from (barrier_rate).
+#include <algorithm>
 #include <cmath>
+#include <utility>
+#include <vector>
 
 #include "ubot/mpc.hpp"
 
@@ -33,6 +37,74 @@ Eigen::Index MpcPlanner::inverse_node(const Eigen::Vector2d& v) const {
   Eigen::Index best = 0;
   (inv_v_.rowwise() - v.transpose()).rowwise().squaredNorm().minCoeff(&best);
   return best;
+}
+
+bool MpcPlanner::keep_barrier(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias) {
+  if (obstacles_.empty()) return false;
+  const Eigen::Vector2d b0 = bias.row(0).transpose();
+  // the clearance from the barrier's one-frame margins: now (h0), and after velocity v
+  auto clearance = [&](const Eigen::Vector2d& p) {
+    double h = 1e300;
+    for (const auto& o : obstacles_)
+      h = std::min(h, (p - Eigen::Vector2d(o.x_um, o.y_um)).norm() - margin_um(1, o, s_.barrier_n_sigma));
+    return h;
+  };
+  const double floor_h = (1.0 - s_.barrier_rate) * clearance(p0);
+  auto after = [&](const Eigen::Vector2d& v) { return clearance(p0 + s_.dt_s * (v + b0)); };
+  const Eigen::Vector2d v_plan = eval(u_(0), u_(1)).v;
+  if (after(v_plan) >= floor_h) return false;
+  // The nodes that keep the barrier, within the rate limits if any node there does (the
+  // limits keep successive plans to one side of a cell; a bot the limits hold on a branch
+  // that runs into the cell must leave it); of the kCandidates nearest the plan's first
+  // velocity, the one whose plan (the rest unchanged) costs least: the nearest alone can
+  // send the bot along the margin's tangent, the long way round, while the plan turns.  If
+  // no node keeps the barrier, the one that keeps the most clearance.
+  constexpr int kCandidates = 24;
+  std::vector<std::pair<double, Eigen::Index>> keep;
+  Eigen::Index most = -1;
+  double best_h = -1e300;
+  for (int limited = 1; limited >= 0 && keep.empty(); --limited) {
+    for (Eigen::Index n = 0; n < inv_v_.rows(); ++n) {
+      double a = inv_u_(n, 0);
+      a -= kTwoPi * std::round((a - prev_alpha_) / kTwoPi);  // continuous with the last command
+      const double f = inv_u_(n, 1);
+      if (limited && !free_start_ && (std::abs(a - prev_alpha_) > dalpha_limit_ || std::abs(f - prev_f_) > df_limit_))
+        continue;
+      const Eigen::Vector2d v = inv_v_.row(n).transpose();
+      const double h = after(v);
+      if (h >= floor_h) {
+        keep.emplace_back((v - v_plan).squaredNorm(), n);
+      } else if (h > best_h) {
+        best_h = h;
+        most = n;
+      }
+    }
+  }
+  auto command = [&](Eigen::Index n, Eigen::VectorXd& u) {
+    double a = inv_u_(n, 0);
+    a -= kTwoPi * std::round((a - prev_alpha_) / kTwoPi);
+    u(0) = a;
+    u(1) = inv_u_(n, 1);
+  };
+  if (keep.empty()) {
+    if (most < 0) return false;  // no grid (cannot happen once built)
+    command(most, u_);
+    return true;
+  }
+  const size_t m = std::min<size_t>(kCandidates, keep.size());
+  std::partial_sort(keep.begin(), keep.begin() + m, keep.end());
+  Eigen::VectorXd trial = u_, best_u = u_;
+  double best_J = 1e300;
+  for (size_t i = 0; i < m; ++i) {
+    command(keep[i].second, trial);
+    const double J = cost(p0, ref, bias, trial);
+    if (J < best_J) {
+      best_J = J;
+      best_u = trial;
+    }
+  }
+  u_ = best_u;
+  return true;
 }
 
 }  // namespace ubot

@@ -82,6 +82,7 @@ double MpcPlanner::choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2
   // detour (the reference pushed out of the margin on that side) is pursued at the bot's top
   // speed, and the side whose pursuit stays closer to the reference wins, with hysteresis.
   // When the plan runs on the other side it restarts from the chosen side's detour.
+  const bool restarted_last = detour_taken_;
   detour_taken_ = false;
   if (nearest < 0) {
     route_obstacle_ = -1;
@@ -117,7 +118,9 @@ double MpcPlanner::choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2
     if (d_route > 2.0 * d_other) {  // clearly on the other side (an ambiguous plan is left alone)
       cold_start(p0, guide[route_side_], bias, u_);
       int d = 0;
-      J = refine(p0, ref, bias, u_, 4 * s_.iterations, d);
+      // a cold plan takes 4× a warm one's iterations, except right after another restart,
+      // when the guide has barely moved: a bot held behind a cell restarts frame after frame
+      J = refine(p0, ref, bias, u_, (restarted_last ? 1 : 4) * s_.iterations, d);
       done += d;
       detour_taken_ = true;
     }

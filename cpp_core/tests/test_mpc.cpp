@@ -247,6 +247,7 @@ TEST(Mpc, NearACellTheHeadingRateLimitIsTheNearCellOne) {
   s.kappa = 0.0;
   s.dalpha_max_rad = 3.0;
   s.dalpha_max_near_cell_rad = 0.2;
+  s.barrier_rate = 0.0;  // the bot starts inside the margin, where the barrier may break the limits to leave it
   ubot::MpcPlanner p(model(false), s);
   p.set_obstacles({ubot::MpcObstacle{3.0, 0.0, 1.0}});
   p.reset(0.0, 10.0);
@@ -262,6 +263,45 @@ TEST(Mpc, NearACellTheHeadingRateLimitIsTheNearCellOne) {
   EXPECT_GT(std::abs(p.plan()(0)), 0.2 + 1e-6);  // without the cell it turns faster
 }
 
+TEST(Mpc, TheBarrierKeepsTheBotOutOfAMarginItsTrackingOutweighs) {
+  // A reference far ahead, beyond a cell on the line to it: with a weak margin cost the plan
+  // cuts through the margin; with the barrier the clearance the model predicts never shrinks
+  // by more than barrier_rate per frame, so the bot stays out.
+  double worst[2];
+  int taken = 0;
+  for (int on = 0; on < 2; ++on) {
+    auto s = settings(false, 30);
+    s.kappa = 0.0;
+    s.w_obs = 5.0;
+    s.barrier_rate = on ? 0.5 : 0.0;
+    ubot::MpcPlanner p(model(false), s);
+    const ubot::MpcObstacle cell{12.0, 0.0, 2.0};
+    p.set_obstacles({cell});
+    p.reset(0.0, 10.0);
+    // the barrier's margin and the clearance from it (one frame ahead, as the planner has it)
+    const double sig = std::sqrt(s.position_sigma_um * s.position_sigma_um + 2.0 * s.diffusion_um2_s * s.dt_s);
+    const double margin = cell.radius_um + s.bot_radius_um + s.barrier_n_sigma * sig;
+    auto clearance = [&](const Eigen::Vector2d& q) { return (q - Eigen::Vector2d(cell.x_um, cell.y_um)).norm() - margin; };
+    Eigen::Vector2d q(0.0, 0.3);
+    worst[on] = clearance(q);
+    for (int frame = 0; frame < 90; ++frame) {
+      Eigen::MatrixX2d ref(30, 2);
+      for (int k = 0; k < 30; ++k) ref.row(k) << 40.0 + 0.5 * (frame + k + 1), 0.0;
+      const auto r = p.step(q, ref, Eigen::RowVector2d::Zero());
+      const Eigen::Vector2d next = q + s.dt_s * p.eval(r.alpha_rad, r.f_hz).v;
+      if (on) {
+        EXPECT_GE(clearance(next), 0.5 * clearance(q) - 1e-9) << "frame " << frame;
+        taken += p.barrier_taken();
+      }
+      q = next;
+      worst[on] = std::min(worst[on], clearance(q));
+    }
+  }
+  EXPECT_LT(worst[0], -0.5);  // the soft cost alone lets the plan cut through
+  EXPECT_GT(worst[1], 0.0);
+  EXPECT_GT(taken, 0);
+}
+
 TEST(Mpc, RefusesBadSettingsByName) {
   auto s = settings(false, 30);
   s.f_min_hz = -1;
@@ -270,5 +310,13 @@ TEST(Mpc, RefusesBadSettingsByName) {
     FAIL();
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("f_min_hz"), std::string::npos);
+  }
+  s = settings(false, 30);
+  s.barrier_rate = 1.5;
+  try {
+    ubot::MpcPlanner p(model(false), s);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("barrier_rate"), std::string::npos);
   }
 }

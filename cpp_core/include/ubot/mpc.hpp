@@ -57,6 +57,15 @@ struct MpcSettings {
   // a rig where several (α, f) give one velocity, the warm plan alone stays on its branch.
   // Not near a cell on the reference, where the route past it decides (detours).
   bool global_candidate = true;
+  // A hard edge to the soft margin cost, on the first command only: the clearance h of the
+  // model's next position from each cell's one-frame margin may shrink by at most this share
+  // per frame (a discrete control-barrier condition h₁ ≥ (1 − rate)·h₀; inside the margin,
+  // h₀ < 0, it must grow).  A plan that breaks it has its first command replaced by the
+  // inverse grid's node nearest in velocity that keeps it, within the rate limits.  A plan
+  // far behind its reference otherwise cuts through a margin whose cost its tracking
+  // outweighs.  0: off.
+  double barrier_rate = 0.5;
+  double barrier_n_sigma = 2.0;  // the barrier's margin: this many position std (n_sigma's for the cost)
   // The model's mean as a cubic Hermite table on its exact values and derivatives (α
   // periodic, and f when it is an input): O(1) per evaluation whatever the model's size.
   bool table = true;
@@ -116,6 +125,8 @@ class MpcPlanner {
   bool detour_taken() const { return detour_taken_; }
   // Whether the last step's plan came from the global-inverse candidate.
   bool global_taken() const { return global_taken_; }
+  // Whether the barrier (barrier_rate) replaced the last step's first command.
+  bool barrier_taken() const { return barrier_taken_; }
 
  private:
   // A plan along the reference: each frame's command for the velocity that reaches the next
@@ -124,6 +135,8 @@ class MpcPlanner {
                   Eigen::VectorXd& u, bool grid = false) const;
   void build_inverse();
   Eigen::Index inverse_node(const Eigen::Vector2d& v) const;  // the inverse grid's node nearest to velocity v
+  // The barrier on u_'s first command (barrier_rate); true: it was replaced.
+  bool keep_barrier(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias);
   // The reference pushed out of obstacle o's margin on one side (+1 left of its chord, −1
   // right); false when the reference keeps clear of o.
   bool detour_reference(const Eigen::MatrixX2d& ref, const MpcObstacle& o, int side, Eigen::MatrixX2d& guide) const;
@@ -139,7 +152,8 @@ class MpcPlanner {
   double pursuit_cost(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& guide) const;
   double refine(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
                 Eigen::VectorXd& u, int iters, int& done) const;
-  double margin_um(int k, const MpcObstacle& o) const;
+  double margin_um(int k, const MpcObstacle& o) const;  // with n_sigma
+  double margin_um(int k, const MpcObstacle& o, double n_sigma) const;
 
   MismatchModel model_;
   MpcSettings s_;
@@ -157,7 +171,7 @@ class MpcPlanner {
   Eigen::MatrixXd var_tab_;  // n_alpha × n_f
   Eigen::VectorXd u_;
   bool warm_ = false, free_start_ = false;
-  bool detour_taken_ = false, global_taken_ = false;
+  bool detour_taken_ = false, global_taken_ = false, barrier_taken_ = false;
   double dalpha_limit_ = 0.6, df_limit_ = 1.0;  // this step's rate limits (the settings', or the near-cell ones)
   Eigen::MatrixX2d inv_v_;  // the inverse grid: the model's velocity at each node ...
   Eigen::MatrixX2d inv_u_;  // ... (α, f)

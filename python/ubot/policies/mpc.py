@@ -45,6 +45,10 @@ class MpcSettings(PolicySettings):
     iterations: int = 6           # Levenberg–Marquardt iterations per frame (and per candidate)
     detours: bool = True          # choose the side of the nearest cell on the reference by a top-speed pursuit
     global_candidate: bool = True  # also refine a plan from the model's global inverse each frame, keep the cheaper
+    # the first command's hard edge to the margin cost: the model's next position may close on
+    # a cell's one-frame margin by at most this share of its clearance per frame (0: off)
+    barrier_rate: float = 0.5
+    barrier_n_sigma: float = 2.0  # the barrier's margin: the radii and this many position std
     # weight of the measured position against the prediction; None: the steady-state Kalman
     # gain of the model's learned tracking noise and process (Brownian) noise
     observer_position_gain: float | None = None
@@ -96,7 +100,7 @@ class Mpc(Policy):
         c.f_max_hz = s.f_max_hz or hi
         c.f_model_hz = 0.0 if f_is_input else float(model.f_fixed_hz)
         for k in ("df_max_hz", "dalpha_max_rad", "dalpha_max_near_cell_rad", "df_max_near_cell_hz", "kappa", "w_terminal", "w_df", "w_dalpha", "w_obs", "bot_radius_um", "n_sigma",
-                  "position_sigma_um", "diffusion_um2_s", "velocity_sigma_um_s", "iterations", "detours", "global_candidate", "table"):
+                  "position_sigma_um", "diffusion_um2_s", "velocity_sigma_um_s", "iterations", "detours", "global_candidate", "barrier_rate", "barrier_n_sigma", "table"):
             setattr(c, k, getattr(s, k))
         if not (isinstance(s.bias_bins, int) and 1 <= s.bias_bins <= 4096):
             raise PolicyError(f"Mpc: bias_bins must be an integer in [1, 4096], got {s.bias_bins!r}")
