@@ -9,9 +9,6 @@
 namespace ubot {
 
 namespace {
-inline Eigen::Vector2d bias_at(const Eigen::MatrixX2d& bias, int k) {
-  return bias.row(bias.rows() == 1 ? 0 : k).transpose();
-}
 constexpr double kTwoPi = 6.283185307179586;
 constexpr int kVarAlpha = 256;  // σ² table: headings
 constexpr int kVarF = 16;       // σ² table: frequencies (f as input only)
@@ -305,31 +302,47 @@ double MpcPlanner::linearise(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& 
     // the last step also stands for what follows the horizon: an error left there persists
     const double wp = step == H ? s_.w_pos * (1.0 + s_.w_terminal) : s_.w_pos;
     J += wp * e_pos.squaredNorm();
+    // the barrier on the first step (barrier_rate): its margin per cell, set from p0 by step()
+    const bool barrier = step == 1 && barrier_margin_.size() == obstacles_.size();
+    const double w_bar = kBarrierWeight * s_.w_obs;
     if (!want) {
-      for (const auto& o : obstacles_) {
+      for (size_t i = 0; i < obstacles_.size(); ++i) {
+        const auto& o = obstacles_[i];
         const double d = (p - Eigen::Vector2d(o.x_um, o.y_um)).norm(), viol = margin_um(step, o) - d;
         if (viol > 0) J += s_.w_obs * viol * viol;
+        const double vb = barrier ? barrier_margin_[i] - d : 0.0;
+        if (vb > 0) J += w_bar * vb * vb;
       }
       continue;
     }
     // Gather G (m×2): the residual gradients w.r.t. p, and rv (m): the residuals.
-    Eigen::Matrix<double, Eigen::Dynamic, 2> G(2 + obstacles_.size(), 2);
-    Eigen::VectorXd rv(2 + obstacles_.size());
+    Eigen::Matrix<double, Eigen::Dynamic, 2> G(2 + 2 * obstacles_.size(), 2);
+    Eigen::VectorXd rv(2 + 2 * obstacles_.size());
     int m = 0;
     const double sw = std::sqrt(wp);
     G.row(m) << sw, 0;
     rv(m++) = sw * e_pos(0);
     G.row(m) << 0, sw;
     rv(m++) = sw * e_pos(1);
-    for (const auto& o : obstacles_) {
+    for (size_t i = 0; i < obstacles_.size(); ++i) {
+      const auto& o = obstacles_[i];
       const Eigen::Vector2d dc = p - Eigen::Vector2d(o.x_um, o.y_um);
       const double d = dc.norm(), viol = margin_um(step, o) - d;
-      if (viol <= 0) continue;
-      J += s_.w_obs * viol * viol;
-      const double so = std::sqrt(s_.w_obs);
+      const double vb = barrier ? barrier_margin_[i] - d : 0.0;
+      if (viol <= 0 && vb <= 0) continue;
       const Eigen::Vector2d dir = d > 1e-12 ? Eigen::Vector2d(dc / d) : Eigen::Vector2d(1.0, 0.0);
-      G.row(m) = -so * dir.transpose();
-      rv(m++) = so * viol;
+      if (viol > 0) {
+        J += s_.w_obs * viol * viol;
+        const double so = std::sqrt(s_.w_obs);
+        G.row(m) = -so * dir.transpose();
+        rv(m++) = so * viol;
+      }
+      if (vb > 0) {
+        J += w_bar * vb * vb;
+        const double sb = std::sqrt(w_bar);
+        G.row(m) = -sb * dir.transpose();
+        rv(m++) = sb * vb;
+      }
     }
     // A = G · [B_0 … B_k] (m × 2(k+1)); grad += 2 Aᵀ r; gn += Aᵀ A
     const int c = 2 * step;
@@ -363,32 +376,6 @@ void MpcPlanner::project(Eigen::VectorXd& u) const {
     a_prev = a;
     f_prev = f;
   }
-}
-
-void MpcPlanner::cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
-                            Eigen::VectorXd& u, bool grid) const {
-  u.resize(2 * s_.horizon);
-  Eigen::Vector2d prev = p0;
-  double a_prev = prev_alpha_;
-  for (int k = 0; k < s_.horizon; ++k) {
-    const Eigen::Vector2d need = (ref.row(k).transpose() - prev) / s_.dt_s;  // reaches r_k in one frame
-    prev = ref.row(k).transpose();
-    double a, f;
-    if (grid) {  // the model's velocity (with the drift) nearest to it
-      const Eigen::Index n = inverse_node(need - bias_at(bias, k));
-      a = inv_u_(n, 0);
-      f = inv_u_(n, 1);
-    } else {  // eq. 7: the heading and speed of the rolling velocity it needs
-      const Eigen::Vector2d w = need - drift_ - bias_at(bias, k);
-      a = w.norm() > 1e-9 ? std::atan2(w(1), w(0)) : prev_alpha_;
-      f = w.norm() / a0_est_;
-    }
-    a -= kTwoPi * std::round((a - a_prev) / kTwoPi);  // continuous with the last command (α is not wrapped)
-    a_prev = a;
-    u(2 * k) = a;
-    u(2 * k + 1) = f;
-  }
-  project(u);
 }
 
 double MpcPlanner::refine(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
@@ -431,6 +418,7 @@ MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& re
   if (!p0.allFinite() || !ref.allFinite() || !bias.allFinite())
     throw std::invalid_argument("MpcPlanner.step: position, reference or bias is not finite");
   int iters = s_.iterations;
+  set_barrier(p0);
   const int nearest = nearest_cell_on(ref);
   const bool near_cell = nearest >= 0;
   dalpha_limit_ = near_cell ? std::min(s_.dalpha_max_rad, s_.dalpha_max_near_cell_rad) : s_.dalpha_max_rad;
@@ -459,6 +447,7 @@ MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& re
   }
   J = choose_route(p0, ref, bias, J, done, s_.detours ? nearest : -1);
   barrier_taken_ = s_.barrier_rate > 0 && keep_barrier(p0, ref, bias);
+  barrier_margin_.clear();  // cost() and linearise() outside a step: without the barrier
   warm_ = true;
   free_start_ = false;
   MpcResult r;

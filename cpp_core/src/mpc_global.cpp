@@ -1,6 +1,7 @@
-// The model's global inverse grid (mpc.hpp): the seed of the planner's second candidate
-// plan each frame (global_candidate: cold_start with grid), refined beside the warm plan;
-// and the commands the barrier on the first command chooses from (barrier_rate).
+// The planner's starts and its barrier (mpc.hpp): the cold start along the reference (eq. 7,
+// or the model's global inverse grid: the seed of the second candidate plan each frame,
+// global_candidate), and the barrier on the first command (barrier_rate), whose grid step
+// chooses from the same grid.
 #include <algorithm>
 #include <cmath>
 #include <utility>
@@ -37,6 +38,42 @@ Eigen::Index MpcPlanner::inverse_node(const Eigen::Vector2d& v) const {
   Eigen::Index best = 0;
   (inv_v_.rowwise() - v.transpose()).rowwise().squaredNorm().minCoeff(&best);
   return best;
+}
+
+void MpcPlanner::cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
+                            Eigen::VectorXd& u, bool grid) const {
+  u.resize(2 * s_.horizon);
+  Eigen::Vector2d prev = p0;
+  double a_prev = prev_alpha_;
+  for (int k = 0; k < s_.horizon; ++k) {
+    const Eigen::Vector2d need = (ref.row(k).transpose() - prev) / s_.dt_s;  // reaches r_k in one frame
+    prev = ref.row(k).transpose();
+    double a, f;
+    if (grid) {  // the model's velocity (with the drift) nearest to it
+      const Eigen::Index n = inverse_node(need - bias_at(bias, k));
+      a = inv_u_(n, 0);
+      f = inv_u_(n, 1);
+    } else {  // eq. 7: the heading and speed of the rolling velocity it needs
+      const Eigen::Vector2d w = need - drift_ - bias_at(bias, k);
+      a = w.norm() > 1e-9 ? std::atan2(w(1), w(0)) : prev_alpha_;
+      f = w.norm() / a0_est_;
+    }
+    a -= kTwoPi * std::round((a - a_prev) / kTwoPi);  // continuous with the last command (α is not wrapped)
+    a_prev = a;
+    u(2 * k) = a;
+    u(2 * k + 1) = f;
+  }
+  project(u);
+}
+
+void MpcPlanner::set_barrier(const Eigen::Vector2d& p0) {
+  // per cell, h1 >= (1 − rate)·h0 with h = d − m_b is d1 >= m_b + (1 − rate)·(d0 − m_b)
+  barrier_margin_.clear();
+  if (s_.barrier_rate <= 0) return;
+  for (const auto& o : obstacles_) {
+    const double mb = margin_um(1, o, s_.barrier_n_sigma), d0 = (p0 - Eigen::Vector2d(o.x_um, o.y_um)).norm();
+    barrier_margin_.push_back(mb + (1.0 - s_.barrier_rate) * (d0 - mb));
+  }
 }
 
 bool MpcPlanner::keep_barrier(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias) {

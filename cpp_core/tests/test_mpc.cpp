@@ -265,15 +265,15 @@ TEST(Mpc, NearACellTheHeadingRateLimitIsTheNearCellOne) {
 
 TEST(Mpc, TheBarrierKeepsTheBotOutOfAMarginItsTrackingOutweighs) {
   // A reference far ahead, beyond a cell on the line to it: with a weak margin cost the plan
-  // cuts through the margin; with the barrier the clearance the model predicts never shrinks
-  // by more than barrier_rate per frame, so the bot stays out.
+  // cuts through the margin; with the barrier (in the solve, and on the grid where the solve
+  // still breaks it) the clearance the model predicts never shrinks by more than
+  // barrier_rate per frame, so the bot stays out.
   double worst[2];
-  int taken = 0;
   for (int on = 0; on < 2; ++on) {
     auto s = settings(false, 30);
     s.kappa = 0.0;
     s.w_obs = 5.0;
-    s.barrier_rate = on ? 0.5 : 0.0;
+    if (!on) s.barrier_rate = 0.0;  // else the default
     ubot::MpcPlanner p(model(false), s);
     const ubot::MpcObstacle cell{12.0, 0.0, 2.0};
     p.set_obstacles({cell});
@@ -290,8 +290,7 @@ TEST(Mpc, TheBarrierKeepsTheBotOutOfAMarginItsTrackingOutweighs) {
       const auto r = p.step(q, ref, Eigen::RowVector2d::Zero());
       const Eigen::Vector2d next = q + s.dt_s * p.eval(r.alpha_rad, r.f_hz).v;
       if (on) {
-        EXPECT_GE(clearance(next), 0.5 * clearance(q) - 1e-9) << "frame " << frame;
-        taken += p.barrier_taken();
+        EXPECT_GE(clearance(next), (1.0 - s.barrier_rate) * clearance(q) - 1e-9) << "frame " << frame;
       }
       q = next;
       worst[on] = std::min(worst[on], clearance(q));
@@ -299,7 +298,6 @@ TEST(Mpc, TheBarrierKeepsTheBotOutOfAMarginItsTrackingOutweighs) {
   }
   EXPECT_LT(worst[0], -0.5);  // the soft cost alone lets the plan cut through
   EXPECT_GT(worst[1], 0.0);
-  EXPECT_GT(taken, 0);
 }
 
 TEST(Mpc, RefusesBadSettingsByName) {

@@ -57,14 +57,15 @@ struct MpcSettings {
   // a rig where several (α, f) give one velocity, the warm plan alone stays on its branch.
   // Not near a cell on the reference, where the route past it decides (detours).
   bool global_candidate = true;
-  // A hard edge to the soft margin cost, on the first command only: the clearance h of the
-  // model's next position from each cell's one-frame margin may shrink by at most this share
-  // per frame (a discrete control-barrier condition h₁ ≥ (1 − rate)·h₀; inside the margin,
-  // h₀ < 0, it must grow).  A plan that breaks it has its first command replaced by the
-  // inverse grid's node nearest in velocity that keeps it, within the rate limits.  A plan
-  // far behind its reference otherwise cuts through a margin whose cost its tracking
-  // outweighs.  0: off.
-  double barrier_rate = 0.5;
+  // A hard edge to the soft margin cost, on the first command: the clearance h of the model's
+  // next position from each cell's barrier margin (the radii and barrier_n_sigma position
+  // std) may shrink by at most this share per frame (a discrete control-barrier condition
+  // h₁ ≥ (1 − rate)·h₀; inside the margin, h₀ < 0, it must grow).  It enters the solve as a
+  // stiff residual on the first planned position (kBarrierWeight × w_obs); a first command
+  // that still breaks it is replaced by an inverse-grid node that keeps it (keep_barrier).
+  // A plan far behind its reference otherwise cuts through a margin whose cost its
+  // tracking outweighs.  0: off.
+  double barrier_rate = 0.7;
   double barrier_n_sigma = 2.0;  // the barrier's margin: this many position std (n_sigma's for the cost)
   // The model's mean as a cubic Hermite table on its exact values and derivatives (α
   // periodic, and f when it is an input): O(1) per evaluation whatever the model's size.
@@ -95,7 +96,10 @@ class MpcPlanner {
   MpcPlanner(const MismatchModel& model, const MpcSettings& settings);
 
   const MpcSettings& settings() const { return s_; }
-  void set_obstacles(std::vector<MpcObstacle> obstacles) { obstacles_ = std::move(obstacles); }
+  void set_obstacles(std::vector<MpcObstacle> obstacles) {
+    obstacles_ = std::move(obstacles);
+    barrier_margin_.clear();
+  }
   const std::vector<MpcObstacle>& obstacles() const { return obstacles_; }
   // Forget the plan: the next step starts cold, from (alpha, f) as the last command; f <= 0
   // (coils off) leaves the first command free of the rate limits and the smoothness cost.
@@ -125,7 +129,7 @@ class MpcPlanner {
   bool detour_taken() const { return detour_taken_; }
   // Whether the last step's plan came from the global-inverse candidate.
   bool global_taken() const { return global_taken_; }
-  // Whether the barrier (barrier_rate) replaced the last step's first command.
+  // Whether the barrier's grid step (keep_barrier) replaced the last step's first command.
   bool barrier_taken() const { return barrier_taken_; }
 
  private:
@@ -135,7 +139,9 @@ class MpcPlanner {
                   Eigen::VectorXd& u, bool grid = false) const;
   void build_inverse();
   Eigen::Index inverse_node(const Eigen::Vector2d& v) const;  // the inverse grid's node nearest to velocity v
-  // The barrier on u_'s first command (barrier_rate); true: it was replaced.
+  // The barrier's margins for this step's first planned position, from p0 (barrier_margin_).
+  void set_barrier(const Eigen::Vector2d& p0);
+  // The barrier's grid step on u_'s first command (barrier_rate); true: it was replaced.
   bool keep_barrier(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias);
   // The reference pushed out of obstacle o's margin on one side (+1 left of its chord, −1
   // right); false when the reference keeps clear of o.
@@ -152,6 +158,8 @@ class MpcPlanner {
   double pursuit_cost(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& guide) const;
   double refine(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
                 Eigen::VectorXd& u, int iters, int& done) const;
+  // the bias of planned frame k: one row for all frames, or one per frame
+  static Eigen::Vector2d bias_at(const Eigen::MatrixX2d& bias, int k) { return bias.row(bias.rows() == 1 ? 0 : k).transpose(); }
   double margin_um(int k, const MpcObstacle& o) const;  // with n_sigma
   double margin_um(int k, const MpcObstacle& o, double n_sigma) const;
 
@@ -179,6 +187,9 @@ class MpcPlanner {
   int route_turn_ = 1;  // the chosen route's turn about the cell: +1 counter-clockwise, −1 clockwise
   long frame_ = 0;  // steps taken: which side a detour tries
   double prev_alpha_ = 0, prev_f_ = 0;
+  // this step's barrier margin per cell, for the first planned position (empty: none)
+  std::vector<double> barrier_margin_;
+  static constexpr double kBarrierWeight = 30.0;  // the barrier's weight in the solve, × w_obs
 };
 
 }  // namespace ubot
