@@ -133,6 +133,8 @@ def test_settings_and_inputs_are_checked_by_name(model_path, tmp_path):
     if HAVE_CORE:
         with pytest.raises(PolicyError, match="df_max_hz"):
             Mpc.from_model(model_path, df_max_hz=0.0)
+        with pytest.raises(PolicyError, match="barrier_rate"):
+            Mpc.from_model(model_path, barrier_rate=1.5)
     with pytest.raises(PolicyError, match="kappa"):
         Corrected.from_model(model_path, kappa=-1.0)
     with pytest.raises(PolicyError, match="unknown setting 'kappa'"):

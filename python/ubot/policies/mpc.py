@@ -53,8 +53,7 @@ class MpcSettings(PolicySettings):
     # gain of the model's learned tracking noise and process (Brownian) noise
     observer_position_gain: float | None = None
     observer_bias_gain: float = 0.03     # how fast the velocity bias follows the prediction error
-    bias_bins: int = 24           # the bias is a periodic table over the heading (1: one constant bias) ...
-    bias_f_bins: int = 1          # ... and f (linear, over the plan's f range; 1: the same at every f)
+    bias_bins: int = 24           # the bias is a periodic table over the heading (1: one constant bias)
     table: bool = True            # model mean as an exact-derivative Hermite table (fast)
     lag_s: float | None = None    # command-to-motion delay (s); None: the model's (its lag_s)
 
@@ -103,10 +102,8 @@ class Mpc(Policy):
         for k in ("df_max_hz", "dalpha_max_rad", "dalpha_max_near_cell_rad", "df_max_near_cell_hz", "kappa", "w_terminal", "w_df", "w_dalpha", "w_obs", "bot_radius_um", "n_sigma",
                   "position_sigma_um", "diffusion_um2_s", "velocity_sigma_um_s", "iterations", "detours", "global_candidate", "barrier_rate", "barrier_n_sigma", "table"):
             setattr(c, k, getattr(s, k))
-        for k in ("bias_bins", "bias_f_bins"):
-            v = getattr(s, k)
-            if not (isinstance(v, int) and 1 <= v <= 4096):
-                raise PolicyError(f"Mpc: {k} must be an integer in [1, 4096], got {v!r}")
+        if not (isinstance(s.bias_bins, int) and 1 <= s.bias_bins <= 4096):
+            raise PolicyError(f"Mpc: bias_bins must be an integer in [1, 4096], got {s.bias_bins!r}")
         self.position_gain = (observer_gain(model, s.dt_s) if s.observer_position_gain is None
                               else s.observer_position_gain)
         for k, v in (("observer_position_gain", self.position_gain), ("observer_bias_gain", s.observer_bias_gain)):
@@ -139,35 +136,23 @@ class Mpc(Policy):
         self.planner.set_obstacles(self.obstacles_um)
         self.planner.reset(0.0, 0.0)  # coils off: the first command is free of the rate limits
         self._p_hat = None
-        self._bias_tab = np.zeros((self.settings.bias_bins, self.settings.bias_f_bins, 2))
+        self._bias_tab = np.zeros((self.settings.bias_bins, 2))
         self._last = None  # (t, command) of the previous frame
         self._sent = []    # (alpha, f) of the last lag_frames + 1 commands, oldest first
         self.last_cost = math.nan
 
-    def _bins(self, alpha_rad, f_hz):
-        """Table cells and weights of (heading, f): linear interpolation, periodic in α,
-        clamped in f; four (row, column, weight) arrays."""
-        n, m = self.settings.bias_bins, self.settings.bias_f_bins
+    def _bins(self, alpha_rad):
+        """Table rows and weights of headings (linear interpolation, periodic)."""
+        n = self.settings.bias_bins
         t = (np.asarray(alpha_rad, float) + math.pi) / (2 * math.pi) * n
         j0 = np.floor(t).astype(int)
         w = t - j0
-        lo, hi = self.core_settings.f_min_hz, self.core_settings.f_max_hz
-        if m == 1 or hi <= lo:
-            c0 = np.zeros_like(j0)
-            u = np.zeros_like(w)
-        else:
-            tf = np.clip((np.asarray(f_hz, float) - lo) / (hi - lo) * (m - 1), 0.0, m - 1)
-            c0 = np.minimum(np.floor(tf).astype(int), m - 2)
-            u = tf - c0
-        rows = (j0 % n, (j0 + 1) % n)
-        cols = (c0, np.minimum(c0 + 1, m - 1))
-        return [(rows[i], cols[k], (w if i else 1 - w) * (u if k else 1 - u)) for i in (0, 1) for k in (0, 1)]
+        return j0 % n, (j0 + 1) % n, w
 
-    def bias_um_s(self, alpha_rad, f_hz) -> np.ndarray:
-        """The estimated velocity bias (N, 2) µm/s at commands (the model's remaining error)."""
-        a = np.atleast_1d(np.asarray(alpha_rad, float))
-        f = np.broadcast_to(np.asarray(f_hz, float), a.shape)
-        return sum(wt[:, None] * self._bias_tab[r, c] for r, c, wt in self._bins(a, f))
+    def bias_um_s(self, alpha_rad) -> np.ndarray:
+        """The estimated velocity bias (N, 2) µm/s at headings (the model's remaining error)."""
+        j0, j1, w = self._bins(np.atleast_1d(alpha_rad))
+        return (1 - w)[:, None] * self._bias_tab[j0] + w[:, None] * self._bias_tab[j1]
 
     def _observe(self, t_s: float, p_um: np.ndarray) -> np.ndarray:
         if self._p_hat is None or self._last is None:
@@ -177,20 +162,21 @@ class Mpc(Policy):
         a, f = self._sent[0] if len(self._sent) > self.lag_frames else (0.0, 0.0)  # the command rolling last frame
         dt = max(t_s - t_prev, 0.0)
         v = self.planner.eval(a, f)[0] if f > 0 else self._drift
-        pred = self._p_hat + dt * (v + self.bias_um_s(a, f)[0])
+        pred = self._p_hat + dt * (v + self.bias_um_s(a)[0])
         innov = p_um - pred
         s = self.settings
         self._p_hat = pred + self.position_gain * innov
         if dt > 0:
-            for r, c, wt in self._bins(np.array([a]), np.array([f])):
-                self._bias_tab[r[0], c[0]] += s.observer_bias_gain * wt[0] * innov / dt
+            j0, j1, w = self._bins(a)
+            self._bias_tab[j0] += s.observer_bias_gain * (1 - w) * innov / dt
+            self._bias_tab[j1] += s.observer_bias_gain * w * innov / dt
         return self._p_hat
 
     def _pending(self, p: np.ndarray) -> np.ndarray:
         """Where the commands already sent but not yet rolling (the lag) take the bot from p."""
         dt = self.settings.dt_s
         for a, f in self._sent[-self.lag_frames:] if self.lag_frames else ():
-            p = p + dt * ((self.planner.eval(a, f)[0] + self.bias_um_s(a, f)[0]) if f > 0 else self._drift)
+            p = p + dt * ((self.planner.eval(a, f)[0] + self.bias_um_s(a)[0]) if f > 0 else self._drift)
         return p
 
     def _command(self, t_s, p_um):
@@ -205,10 +191,9 @@ class Mpc(Policy):
         ref += (t - tc)[:, None] * (r.points_um[-1] - r.points_um[-2]) / (r.t_s[-1] - r.t_s[-2])
         if self._last is None:
             bias = np.zeros((1, 2))
-        else:  # each step's bias at the command the last plan, one frame on, has there
-            plan = self.planner.plan
-            alpha, f_plan = plan[0::2], plan[1::2]
-            bias = self.bias_um_s(np.append(alpha[1:], alpha[-1]), np.append(f_plan[1:], f_plan[-1]))
+        else:  # each step's bias at the heading the last plan, one frame on, has there
+            alpha = self.planner.plan[0::2]
+            bias = self.bias_um_s(np.append(alpha[1:], alpha[-1]))
         a, f, cost, _it = self.planner.step(p, ref, bias)
         self.last_cost = cost
         self._last = (t_s, a, f)
