@@ -448,6 +448,7 @@ MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& re
   J = choose_route(p0, ref, bias, J, done, s_.detours ? nearest : -1);
   barrier_taken_ = s_.barrier_rate > 0 && keep_barrier(p0, ref, bias);
   barrier_margin_.clear();  // cost() and linearise() outside a step: without the barrier
+  J = cost(p0, ref, bias, u_);  // of the plan returned, as cost() has it
   warm_ = true;
   free_start_ = false;
   MpcResult r;

@@ -4,7 +4,6 @@
 // chooses from the same grid.
 #include <algorithm>
 #include <cmath>
-#include <utility>
 #include <vector>
 
 #include "ubot/mpc.hpp"
@@ -77,63 +76,72 @@ void MpcPlanner::set_barrier(const Eigen::Vector2d& p0) {
 }
 
 bool MpcPlanner::keep_barrier(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias) {
-  if (obstacles_.empty()) return false;
+  if (obstacles_.empty() || barrier_margin_.size() != obstacles_.size()) return false;
   const Eigen::Vector2d b0 = bias.row(0).transpose();
-  // the clearance from the barrier's one-frame margins: now (h0), and after velocity v
-  auto clearance = [&](const Eigen::Vector2d& p) {
+  // the slack of the position after velocity v: ≥ 0 where every cell's condition holds
+  auto slack = [&](const Eigen::Vector2d& v) {
+    const Eigen::Vector2d p1 = p0 + s_.dt_s * (v + b0);
     double h = 1e300;
-    for (const auto& o : obstacles_)
-      h = std::min(h, (p - Eigen::Vector2d(o.x_um, o.y_um)).norm() - margin_um(1, o, s_.barrier_n_sigma));
+    for (size_t i = 0; i < obstacles_.size(); ++i)
+      h = std::min(h, (p1 - Eigen::Vector2d(obstacles_[i].x_um, obstacles_[i].y_um)).norm() - barrier_margin_[i]);
     return h;
   };
-  const double floor_h = (1.0 - s_.barrier_rate) * clearance(p0);
-  auto after = [&](const Eigen::Vector2d& v) { return clearance(p0 + s_.dt_s * (v + b0)); };
   const Eigen::Vector2d v_plan = eval(u_(0), u_(1)).v;
-  if (after(v_plan) >= floor_h) return false;
-  // The nodes that keep the barrier, within the rate limits if any node there does (the
-  // limits keep successive plans to one side of a cell; a bot the limits hold on a branch
-  // that runs into the cell must leave it); of the kCandidates nearest the plan's first
-  // velocity, the one whose plan (the rest unchanged) costs least: the nearest alone can
-  // send the bot along the margin's tangent, the long way round, while the plan turns.  If
-  // no node keeps the barrier, the one that keeps the most clearance.
-  constexpr int kCandidates = 24;
-  std::vector<std::pair<double, Eigen::Index>> keep;
-  Eigen::Index most = -1;
-  double best_h = -1e300;
-  for (int limited = 1; limited >= 0 && keep.empty(); --limited) {
-    for (Eigen::Index n = 0; n < inv_v_.rows(); ++n) {
-      double a = inv_u_(n, 0);
-      a -= kTwoPi * std::round((a - prev_alpha_) / kTwoPi);  // continuous with the last command
-      const double f = inv_u_(n, 1);
-      if (limited && !free_start_ && (std::abs(a - prev_alpha_) > dalpha_limit_ || std::abs(f - prev_f_) > df_limit_))
-        continue;
-      const Eigen::Vector2d v = inv_v_.row(n).transpose();
-      const double h = after(v);
-      if (h >= floor_h) {
-        keep.emplace_back((v - v_plan).squaredNorm(), n);
-      } else if (h > best_h) {
-        best_h = h;
-        most = n;
+  const double h_plan = slack(v_plan);
+  if (h_plan >= 0) return false;
+  // Commands that keep the barrier: first a grid over the rate limits' box about the last
+  // command (the limits keep successive plans to one side of a cell), then, if none there
+  // does, the inverse grid (a bot the limits hold on a branch that runs into the cell must
+  // leave it).  Of the kCandidates nearest the plan's first velocity, the one whose plan (the
+  // rest unchanged) costs least: the nearest alone can send the bot along the margin's
+  // tangent, the long way round, while the plan turns.  If none keeps the barrier, the one
+  // that keeps the most slack, if more than the plan's own.
+  constexpr int kCandidates = 24, kBoxAlpha = 25, kBoxF = 5;
+  struct Command {
+    double dist, alpha, f;
+  };
+  std::vector<Command> keep;
+  Command most{0, 0, 0};
+  double best_h = h_plan;
+  auto consider = [&](double a, double f, const Eigen::Vector2d& v) {
+    const double h = slack(v);
+    if (h >= 0) {
+      keep.push_back({(v - v_plan).squaredNorm(), a, f});
+    } else if (h > best_h) {
+      best_h = h;
+      most = {0, a, f};
+    }
+  };
+  if (!free_start_) {
+    for (int j = 0; j < kBoxF; ++j) {
+      const double f = std::clamp(prev_f_ + df_limit_ * (2.0 * j / (kBoxF - 1) - 1.0), s_.f_min_hz, s_.f_max_hz);
+      for (int i = 0; i < kBoxAlpha; ++i) {
+        const double a = prev_alpha_ + dalpha_limit_ * (2.0 * i / (kBoxAlpha - 1) - 1.0);
+        consider(a, f, eval(a, f).v);
       }
     }
   }
-  auto command = [&](Eigen::Index n, Eigen::VectorXd& u) {
-    double a = inv_u_(n, 0);
-    a -= kTwoPi * std::round((a - prev_alpha_) / kTwoPi);
-    u(0) = a;
-    u(1) = inv_u_(n, 1);
-  };
   if (keep.empty()) {
-    if (most < 0) return false;  // no grid (cannot happen once built)
-    command(most, u_);
+    for (Eigen::Index n = 0; n < inv_v_.rows(); ++n) {
+      double a = inv_u_(n, 0);
+      a -= kTwoPi * std::round((a - prev_alpha_) / kTwoPi);  // continuous with the last command
+      consider(a, inv_u_(n, 1), inv_v_.row(n).transpose());
+    }
+  }
+  if (keep.empty()) {
+    if (best_h <= h_plan) return false;  // nothing keeps more slack than the plan
+    u_(0) = most.alpha;
+    u_(1) = most.f;
     return true;
   }
   const size_t m = std::min<size_t>(kCandidates, keep.size());
-  std::partial_sort(keep.begin(), keep.begin() + m, keep.end());
+  std::partial_sort(keep.begin(), keep.begin() + m, keep.end(),
+                    [](const Command& x, const Command& y) { return x.dist < y.dist; });
   Eigen::VectorXd trial = u_, best_u = u_;
   double best_J = 1e300;
   for (size_t i = 0; i < m; ++i) {
-    command(keep[i].second, trial);
+    trial(0) = keep[i].alpha;
+    trial(1) = keep[i].f;
     const double J = cost(p0, ref, bias, trial);
     if (J < best_J) {
       best_J = J;

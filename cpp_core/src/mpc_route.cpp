@@ -82,7 +82,9 @@ double MpcPlanner::choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2
   // detour (the reference pushed out of the margin on that side) is pursued at the bot's top
   // speed, and the side whose pursuit stays closer to the reference wins, with hysteresis.
   // When the plan runs on the other side it restarts from the chosen side's detour.
+  // a restart last frame, onto the route around the same cell on the same side
   const bool restarted_last = detour_taken_;
+  const int last_obstacle = route_obstacle_, last_turn = route_turn_;
   detour_taken_ = false;
   if (nearest < 0) {
     route_obstacle_ = -1;
@@ -120,7 +122,8 @@ double MpcPlanner::choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2
       int d = 0;
       // a cold plan takes 4× a warm one's iterations, except right after another restart,
       // when the guide has barely moved: a bot held behind a cell restarts frame after frame
-      J = refine(p0, ref, bias, u_, (restarted_last ? 1 : 4) * s_.iterations, d);
+      const bool again = restarted_last && last_obstacle == nearest && last_turn == route_turn_;
+      J = refine(p0, ref, bias, u_, (again ? 1 : 4) * s_.iterations, d);
       done += d;
       detour_taken_ = true;
     }

@@ -95,7 +95,7 @@ TEST(Mpc, FixedFModelIsScaledByEq2) {
   }
 }
 
-TEST(Mpc, GradientMatchesFiniteDifferencesWithObstaclesActive) {
+TEST(Mpc, GradientMatchesFiniteDifferencesWithObstaclesAndTheBarrierActive) {
   for (bool use_f : {false, true}) {
     const int H = 8;
     ubot::MpcPlanner p(model(use_f), settings(use_f, H));
@@ -105,10 +105,21 @@ TEST(Mpc, GradientMatchesFiniteDifferencesWithObstaclesActive) {
     Eigen::VectorXd u(2 * H);
     for (int k = 0; k < H; ++k) u.segment<2>(2 * k) << 0.1 * k - 0.3, 6.1 + 0.4 * k;
     const auto path = p.predict(p0, bias, u);
-    // two obstacles whose margins the predicted path crosses
-    p.set_obstacles({{path(3, 0) + 1.0, path(3, 1) + 0.5, 0.5}, {path(6, 0) - 0.8, path(6, 1), 1.0}});
-    for (double f_last : {7.0, 0.0}) {  // from a last command, and from coils off (first frame untied)
+    for (int variant = 0; variant < 4; ++variant) {
+      const double f_last = variant & 1 ? 0.0 : 7.0;  // from a last command, and from coils off (first frame untied)
+      const bool barrier = variant & 2;
+      // two obstacles whose margins the predicted path crosses; with the barrier, a third that
+      // the first planned position closes on faster than it allows
+      std::vector<ubot::MpcObstacle> cells = {{path(3, 0) + 1.0, path(3, 1) + 0.5, 0.5},
+                                              {path(6, 0) - 0.8, path(6, 1), 1.0}};
+      if (barrier) cells.push_back({path(1, 0) + 2.6, path(1, 1) + 0.3, 0.3});
+      p.set_obstacles(cells);
       p.reset(-0.2, f_last);
+      if (barrier) {
+        const double plain = p.cost(p0, ref, bias, u);
+        p.set_barrier(p0);
+        EXPECT_GT(p.cost(p0, ref, bias, u), plain + 1e-6);  // the barrier's term is active
+      }
       Eigen::VectorXd g(2 * H);
       Eigen::MatrixXd gn(2 * H, 2 * H);
       p.linearise(p0, ref, bias, u, g, gn);
@@ -118,7 +129,7 @@ TEST(Mpc, GradientMatchesFiniteDifferencesWithObstaclesActive) {
         up(i) += h;
         um(i) -= h;
         const double fd = (p.cost(p0, ref, bias, up) - p.cost(p0, ref, bias, um)) / (2 * h);
-        EXPECT_NEAR(g(i), fd, 1e-4 * (1 + std::abs(fd))) << "use_f " << use_f << " f_last " << f_last << " i " << i;
+        EXPECT_NEAR(g(i), fd, 1e-4 * (1 + std::abs(fd))) << "use_f " << use_f << " variant " << variant << " i " << i;
       }
       EXPECT_LT((gn - gn.transpose()).norm(), 1e-9);
       EXPECT_GT(gn.ldlt().vectorD().minCoeff(), -1e-9);  // positive semi-definite

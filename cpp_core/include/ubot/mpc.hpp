@@ -66,7 +66,7 @@ struct MpcSettings {
   // A plan far behind its reference otherwise cuts through a margin whose cost its
   // tracking outweighs.  0: off.
   double barrier_rate = 0.7;
-  double barrier_n_sigma = 2.0;  // the barrier's margin: this many position std (n_sigma's for the cost)
+  double barrier_n_sigma = 2.0;  // the barrier's margin: the radii and this many std of the margin's σ (n_sigma's for the cost)
   // The model's mean as a cubic Hermite table on its exact values and derivatives (α
   // periodic, and f when it is an input): O(1) per evaluation whatever the model's size.
   bool table = true;
@@ -119,6 +119,9 @@ class MpcPlanner {
                    const Eigen::VectorXd& u, Eigen::VectorXd& grad, Eigen::MatrixXd& gn) const;
   Eigen::MatrixX2d predict(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& bias, const Eigen::VectorXd& u) const;
   void project(Eigen::VectorXd& u) const;  // onto the bounds and rate limits, from the last command
+  // The barrier's condition on the first planned position, per cell, from p0: cost() and
+  // linearise() include it until the next step() ends (step() sets it itself).
+  void set_barrier(const Eigen::Vector2d& p0);
   const Eigen::VectorXd& plan() const { return u_; }
   double last_alpha_rad() const { return prev_alpha_; }
   double last_f_hz() const { return prev_f_; }
@@ -139,8 +142,6 @@ class MpcPlanner {
                   Eigen::VectorXd& u, bool grid = false) const;
   void build_inverse();
   Eigen::Index inverse_node(const Eigen::Vector2d& v) const;  // the inverse grid's node nearest to velocity v
-  // The barrier's margins for this step's first planned position, from p0 (barrier_margin_).
-  void set_barrier(const Eigen::Vector2d& p0);
   // The barrier's grid step on u_'s first command (barrier_rate); true: it was replaced.
   bool keep_barrier(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias);
   // The reference pushed out of obstacle o's margin on one side (+1 left of its chord, −1
