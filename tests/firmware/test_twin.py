@@ -173,8 +173,13 @@ def test_emulator_lockstep_holds_time_still_between_runs(fw_build):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_and_sigterm_end_the_run_with_the_coils_off(fw_build, tmp_path, sig):
     out = tmp_path / "stopped"
+    # a learning sweep 10x the others': the signal, sent once 60 rows are logged, must land in
+    # it even on a loaded machine (with SMALL's 240 steps a fresh clone's full suite once
+    # finished the sweep before the test's poll woke); the run never gets that far
+    args = [*SMALL]
+    args[args.index("--learn-steps") + 1] = "2400"
     # its own process group, signalled as a whole: what a Ctrl-C at a terminal does
-    p = subprocess.Popen([sys.executable, "-m", "ubot.cli", "run", "experiment", *SMALL, "--out", str(out)],
+    p = subprocess.Popen([sys.executable, "-m", "ubot.cli", "run", "experiment", *args, "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
     try:
