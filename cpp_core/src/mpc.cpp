@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 #include <stdexcept>
 #include <string>
 
@@ -331,17 +332,13 @@ double MpcPlanner::linearise(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& 
       const double vb = barrier ? barrier_margin_[i] - d : 0.0;
       if (viol <= 0 && vb <= 0) continue;
       const Eigen::Vector2d dir = d > 1e-12 ? Eigen::Vector2d(dc / d) : Eigen::Vector2d(1.0, 0.0);
-      if (viol > 0) {
-        J += s_.w_obs * viol * viol;
-        const double so = std::sqrt(s_.w_obs);
-        G.row(m) = -so * dir.transpose();
-        rv(m++) = so * viol;
-      }
-      if (vb > 0) {
-        J += w_bar * vb * vb;
-        const double sb = std::sqrt(w_bar);
-        G.row(m) = -sb * dir.transpose();
-        rv(m++) = sb * vb;
+      // one residual √w·(margin − d) per margin crossed: the soft one and the barrier's
+      for (const auto& [w, v] : {std::pair<double, double>{s_.w_obs, viol}, {w_bar, vb}}) {
+        if (v <= 0) continue;
+        J += w * v * v;
+        const double sq = std::sqrt(w);
+        G.row(m) = -sq * dir.transpose();
+        rv(m++) = sq * v;
       }
     }
     // A = G · [B_0 … B_k] (m × 2(k+1)); grad += 2 Aᵀ r; gn += Aᵀ A
@@ -446,9 +443,13 @@ MpcResult MpcPlanner::step(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& re
     }
   }
   J = choose_route(p0, ref, bias, J, done, s_.detours ? nearest : -1);
-  barrier_taken_ = s_.barrier_rate > 0 && keep_barrier(p0, ref, bias);
-  barrier_margin_.clear();  // cost() and linearise() outside a step: without the barrier
-  J = cost(p0, ref, bias, u_);  // of the plan returned, as cost() has it
+  if (!barrier_margin_.empty()) {  // (empty: the solve's cost is cost()'s already)
+    barrier_taken_ = keep_barrier(p0, ref, bias);
+    barrier_margin_.clear();  // cost() and linearise() outside a step: without the barrier
+    J = cost(p0, ref, bias, u_);  // of the plan returned, as cost() has it
+  } else {
+    barrier_taken_ = false;
+  }
   warm_ = true;
   free_start_ = false;
   MpcResult r;

@@ -76,7 +76,7 @@ void MpcPlanner::set_barrier(const Eigen::Vector2d& p0) {
 }
 
 bool MpcPlanner::keep_barrier(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias) {
-  if (obstacles_.empty() || barrier_margin_.size() != obstacles_.size()) return false;
+  if (barrier_margin_.empty() || barrier_margin_.size() != obstacles_.size()) return false;
   const Eigen::Vector2d b0 = bias.row(0).transpose();
   // the slack of the position after velocity v: ≥ 0 where every cell's condition holds
   auto slack = [&](const Eigen::Vector2d& v) {
