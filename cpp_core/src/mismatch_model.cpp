@@ -119,6 +119,10 @@ SpectralAxis parse_spectral_axis(const json& a, const std::string& where, bool u
   ax.f_projector = dense(a, "f_projector", where);
   ax.mean_weights = vector(a, "mean_weights", where);
   ax.posterior_cov = dense(a, "posterior_cov", where);
+  if (a.contains("prior_mean") && !a["prior_mean"].is_null()) ax.prior_mean = vector(a, "prior_mean", where);
+  if (a.contains("prior_mean_cov_factor") && !a["prior_mean_cov_factor"].is_null()) {
+    ax.prior_cov_factor = dense(a, "prior_mean_cov_factor", where);
+  }
   try {
     ax.validate();
   } catch (const std::invalid_argument& e) {
@@ -216,7 +220,14 @@ void MismatchModel::prepare_std() {
 bool MismatchModel::has_std() const { return version == 2 || (axes[0].has_std() && axes[1].has_std()); }
 
 double MismatchModel::alpha_length_scale() const {
-  if (version == 2) return std::min(spectral[0].length_scale_rad, spectral[1].length_scale_rad);
+  if (version == 2) {
+    // a step-out prior mean of K harmonics varies on ~1/K rad
+    double ls = std::min(spectral[0].length_scale_rad, spectral[1].length_scale_rad);
+    for (const auto& ax : spectral) {
+      if (ax.prior_harmonics() > 0) ls = std::min(ls, 1.0 / ax.prior_harmonics());
+    }
+    return ls;
+  }
   double ls = std::numeric_limits<double>::infinity();
   for (const auto& ax : axes) ls = std::min({ls, ax.length_scale(0), ax.length_scale(1)});
   return ls;

@@ -18,7 +18,7 @@ PKG = REPO / "python" / "ubot"
 # other rooms nor from above.
 LAYERS = (
     ("ubot._core",),
-    ("ubot",),
+    ("ubot", "ubot.rolling"),
     ("ubot.io", "ubot.firmware"),
     ("ubot.vision",),
     ("ubot.sim", "ubot.learn"),

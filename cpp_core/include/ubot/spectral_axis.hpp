@@ -5,6 +5,9 @@
 // t = a (x) b (index h*r + s) and
 //   mean = y_mean + t . mean_weights                         O(M)
 //   latent variance = amplitude - t.t + t^T posterior_cov t    O(M^2)
+// plus, on a fixed-f model, an optional step-out prior mean c . [1, cos a, sin a, ...] (raw
+// Fourier coefficients, python/ubot/learn/stepout.py), added to the mean, and the variance of
+// its fitted parameters, |[1, cos a, sin a, ...] prior_cov_factor|^2, added to the variance.
 #pragma once
 
 #include <Eigen/Dense>
@@ -26,9 +29,12 @@ class SpectralAxis {
   Eigen::MatrixXd posterior_cov;  // (M, M)
   double y_mean = 0.0;
   double observation_var = 0.0;   // one measured velocity row's noise variance, (µm/s)^2
+  Eigen::VectorXd prior_mean;     // (2K_p+1) raw Fourier coefficients (µm/s), or empty
+  Eigen::MatrixXd prior_cov_factor;  // (2K_p+1, r_p), or empty
 
   bool uses_f() const { return length_scale_f > 0.0; }
   int harmonics() const { return static_cast<int>((sqrt_weights.size() - 1) / 2); }
+  int prior_harmonics() const { return prior_mean.size() > 0 ? static_cast<int>((prior_mean.size() - 1) / 2) : 0; }
   Eigen::Index rank_f() const { return f_projector.cols(); }
   Eigen::Index size() const { return mean_weights.size(); }
   // Checks the shapes; throws std::invalid_argument naming the problem.

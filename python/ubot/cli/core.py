@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -120,7 +121,8 @@ def _train_one(args, log, output) -> None:
         bar = _progress_bar(PROGRESS_STEPS, "ubot train", args.quiet)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", FitWarning)
-            model = fit_from_log(log, lag=args.lag, restarts=not args.no_restarts, threads=args.threads, bar=bar)
+            model = fit_from_log(log, lag=args.lag, restarts=not args.no_restarts, threads=args.threads, bar=bar,
+                                 stepout_mean=not args.no_stepout_mean)
         bar.close()
         for w in caught:
             say(f"warning: {w.message}")
@@ -137,6 +139,13 @@ def _train_one(args, log, output) -> None:
         say(f"noise: tracking sigma_p = {nz['tracking_um']:.4g} µm (on positions), process q = {d:.4g} µm²/s "
             f"(Brownian D = q/2 = {d / 2:.4g} µm²/s); lag = {model.lag_frames:.2f} frames "
             f"({1e3 * model.lag_s:.0f} ms); {model.training.get('n_rows')} rows, every one used")
+        so = model.training.get("stepout_mean")
+        if so:
+            say(f"step-out mean: {'kept' if so['kept'] else 'not kept'} (log likelihood {so['log_likelihood_gain']:+.1f} "
+                f"against a penalty of {so['penalty']:.1f}; {so['harmonics']} harmonics, circular-field step-out "
+                f"{math.exp(so['params']['log_f_stepout_hz']):.3g} Hz)"
+                + (f"; nothing left that varies with heading on the {' and '.join(so['flat_axes'])} axis"
+                   if so["kept"] and so["flat_axes"] else ""))
         from ..learn.heldout import train_heldout
 
         h = train_heldout(log, model)
@@ -344,6 +353,9 @@ def add_commands(sub) -> None:
                    help="command-to-motion lag in frames, or 'auto' to estimate it (structured; default: %(default)s)")
     t.add_argument("--no-restarts", action="store_true", help="structured: one optimiser start only")
     t.add_argument("--threads", type=int, default=None, help="BLAS threads (threadpoolctl; default 1, fastest here)")
+    t.add_argument("--no-stepout-mean", action="store_true",
+                   help="structured, fixed f: no grey-box step-out prior mean (by default it is tried and kept when "
+                        "it pays: docs/learning.md)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.add_argument("--span", type=int, default=1, help="paper: velocity difference span, odd (default: %(default)s)")
     t.add_argument("--restarts", type=int, default=0, help="paper: GP optimiser restarts (default: %(default)s)")

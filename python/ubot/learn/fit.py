@@ -105,7 +105,8 @@ def _starts(s0: float, use_f: bool):
 
 
 def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bool = True,
-        fixed_noise: bool = False, coarse: bool = False, more_harmonics=None) -> FitResult:
+        fixed_noise: bool = False, coarse: bool = False, more_harmonics=None,
+        ell_min: float = spectral.ELL_MIN) -> FitResult:
     """Fit the noise and each axis' kernel parameters by maximum marginal likelihood.
 
     ``noise0`` are starting variances (one per ``noise.terms``); ``fixed_noise`` keeps them;
@@ -114,6 +115,7 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
     design with at least K harmonics: ``design`` may then hold fewer than the shortest
     length scale needs, and grows only if a fit reaches the length scale it represents (at
     N ~ 1e5 the full ``spectral.ELL_MIN`` design is ~200 columns, most of them never used).
+    ``ell_min``: the heading length scale's lower bound (≥ ``spectral.ELL_MIN``).
     """
     use_f = design.n_groups > 1
     kfull = design.max_harmonics if more_harmonics is None else spectral.harmonics_needed(spectral.ELL_MIN)
@@ -144,7 +146,7 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
             kcap[0] = min(kmax, max(spectral.harmonics_needed(math.exp(th[1]) / WARM_ELL_ROOM) for th in warm.values()))
         while True:
             stats = noise_stats(design_for(kcap[0]), noise, np.exp(log_noise), y, kcap[0])
-            floor = spectral.length_scale_floor(kcap[0]) if kcap[0] < kmax else spectral.ELL_MIN
+            floor = max(ell_min, spectral.length_scale_floor(kcap[0]) if kcap[0] < kmax else spectral.ELL_MIN)
             posts = []
             for axis in range(y.shape[1]):
                 bounds, s0 = _axis_bounds(stats, axis, use_f, design.f_points, floor)
@@ -156,7 +158,7 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
                 warm[axis] = post.theta
                 posts.append(post)
             at_floor = any(abs(p.theta[1] - math.log(max(spectral.ELL_MIN, floor))) < BOUND_TOL for p in posts)
-            if kcap[0] >= kmax or not at_floor:
+            if kcap[0] >= kmax or not at_floor or floor <= ell_min:
                 break
             kcap[0] = min(kmax, int(math.ceil(kcap[0] * 1.6)) + 1)
         cache.clear()
@@ -237,20 +239,22 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
             break
     result = FitResult(noise.terms, np.exp(log_noise), posts, float(sum(p.lml for p in posts)),
                        evaluations=counter[0], restarts=n_restarts)
-    result.warnings = bound_warnings(result, stats, nb, use_f, design.f_points)
+    result.warnings = bound_warnings(result, stats, nb, use_f, design.f_points, ell_min)
     return result
 
 
-def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool, f_points=None) -> list:
+def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool, f_points=None,
+                   ell_min: float = spectral.ELL_MIN) -> list:
     """One sentence per fitted parameter that ended on a bound, with what it means."""
     out = []
     for axis, post in enumerate(result.posts):
-        bounds, _ = _axis_bounds(stats, axis, use_f, f_points)
+        bounds, _ = _axis_bounds(stats, axis, use_f, f_points, ell_min)
         lo = [abs(t - b[0]) < BOUND_TOL for t, b in zip(post.theta, bounds)]
         hi = [abs(t - b[1]) < BOUND_TOL for t, b in zip(post.theta, bounds)]
         name = AXES[axis] if axis < 2 else str(axis)
         if lo[1]:
-            out.append(f"{name}-axis heading length scale is on its lower bound {spectral.ELL_MIN:g} (~5° of heading): "
+            out.append(f"{name}-axis heading length scale is on its lower bound {max(ell_min, spectral.ELL_MIN):g} "
+                       f"(~{math.degrees(max(ell_min, spectral.ELL_MIN)):.0f}° of heading): "
                        "the data ask for finer structure than a rolling bot's mismatch has: noise the noise model "
                        "does not explain (outliers, a lag that is not modelled) is being fitted")
         if hi[1]:

@@ -56,6 +56,19 @@ def lag_sources(n_rows: int, lag_frames: float):
     return k - n, k - n - 1, 1.0 - d, d
 
 
+def mix(log: runlog.RunLog, lag_frames: float, rows: np.ndarray, per_command: np.ndarray) -> np.ndarray:
+    """Row k's share of a quantity that is linear in V: ``wa·on·q[ia] + wb·on·q[ib]`` of
+    ``per_command`` (one value or row per log row, zero where the field is off), for the
+    velocity rows ``rows`` at a lag of ``lag_frames``."""
+    ia, ib, wa, wb = lag_sources(len(log), lag_frames)
+    ia, ib = ia[rows], ib[rows]
+    q = np.asarray(per_command, float)
+    ca, cb = wa * (log.f[ia] > 0), wb * (log.f[ib] > 0)
+    if q.ndim > 1:
+        ca, cb = ca[:, None], cb[:, None]
+    return ca * q[ia] + cb * q[ib]
+
+
 def _velocity(log: runlog.RunLog):
     return estimate_velocity(log, span=1)
 

@@ -13,6 +13,10 @@ every row of the run log (``fit_from_log(..., learner="structured")``).
    switching on after the idle phase, or the frequency changing) show the delay directly.
 3. **Fit** (``fit.fit``) at τ̂: shared tracking and process noise, each axis' kernel, with
    restarts; a parameter on a bound is reported in ``warnings``.
+4. **Step-out mean** (fixed f; ``stepout``): the grey-box rolling velocity fitted to the
+   same rows, its part of the targets as a prior mean, and the GP fitted again on what
+   remains; kept if the marginal likelihood gains more than ``STEPOUT_PENALTY_PER_PARAM``·
+   log N per parameter (BIC's ½), else the plain fit stands.
 """
 from __future__ import annotations
 
@@ -25,7 +29,7 @@ from scipy.optimize import minimize_scalar
 
 from ..io import runlog
 from . import fit as fitmod
-from . import lagged, spectral
+from . import lagged, spectral, stepout
 from .errors import TrainingError
 from .noise import initial_noise
 from .posterior import SpectralAxis
@@ -36,6 +40,13 @@ LAG_GRID_STEP = 0.5
 # harmonics the designs start with: what the shortest starting length scale needs; a fit
 # that goes shorter asks for more (``fit.fit``'s ``more_harmonics``)
 FIRST_HARMONICS = spectral.harmonics_needed(min(fitmod.ELL_STARTS))
+STEPOUT_PENALTY_PER_PARAM = 0.5  # × log N nats per grey-box parameter: BIC's
+# with the dips in the mean, the GP has only the smooth mismatch left to follow: a shorter ℓ
+# than ~11° of heading would be fitting noise (the plain fit, whose floor is ELL_MIN, stays
+# the alternative the likelihood chooses from)
+STEPOUT_ELL_MIN = 0.2
+FLAT_AMPLITUDE = 1e-4  # (µm/s)²: a GP of σ ≤ 0.01 µm/s adds nothing a controller would notice
+NOTHING_LEFT = ("heading length scale is on its upper bound", "amplitude is on its lower bound")
 
 
 class FitWarning(UserWarning):
@@ -115,16 +126,63 @@ def blas_threads(threads: int | None):
 
 def fit_structured(log: runlog.RunLog, lag="auto", terms=("tracking", "process"), restarts: bool = True,
                    max_lag_frames: float = LAG_MAX_FRAMES, warn: bool = True, threads: int | None = None,
-                   bar=None):
+                   bar=None, stepout_mean: bool = True):
     """Train a ``MismatchModel`` (file version 2) by the structured learner.
 
     ``threads``: BLAS threads (None: 1, fastest for these matrix sizes); ``bar``: a progress
-    bar advanced by ``PROGRESS_STEPS`` in all (tqdm's interface)."""
+    bar advanced by ``PROGRESS_STEPS`` in all (tqdm's interface); ``stepout_mean``: try the
+    grey-box step-out mean (fixed-f sweeps only)."""
     with blas_threads(threads):
-        return _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, _NoBar() if bar is None else bar)
+        return _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, _NoBar() if bar is None else bar,
+                               stepout_mean)
 
 
-def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar):
+def _stepout_mean(log, tr):
+    """The grey-box mean fitted to ``tr``'s steady rows, its (2, 2K + 1) coefficients and
+    its share of each row's targets (N, 2); None if it does not fit."""
+    f_hz = float(tr.f_values_hz[0])
+    ia, ib, wa, wb = lagged.lag_sources(len(log), tr.lag_frames)
+    ia, ib = ia[tr.rows], ib[tr.rows]
+    steady = (log.f[ia] > 0) & (log.f[ib] > 0) & (tr.on > 1 - 1e-12)
+    alpha = np.angle(wa * np.exp(1j * log.alpha[ia[steady]]) + wb * np.exp(1j * log.alpha[ib[steady]]))
+    learn = log.phase_mask("learn")
+    gamma = float(np.median(log.gamma[learn])) if learn.any() else math.pi / 2
+    mean = stepout.fit(alpha, tr.v[steady] - tr.drift_hat_um_s, f_hz, gamma, tr.a0_hat_um)
+    if mean is None:
+        return None
+    coef = stepout.error_harmonics(mean, f_hz, tr.a0_hat_um, tr.y_mean)
+    per_command = np.column_stack([spectral.series_value(c, log.alpha) for c in coef])
+    return mean, coef, lagged.mix(log, tr.lag_frames, tr.rows, per_command)
+
+
+def _stepout_prior(log, tr, res, more_harmonics, restarts):
+    """Step 4: (fit result, (coefficients, uncertainty factor), info) with the grey-box
+    mean; (None, None, info) when it does not pay its parameters; None if it does not fit."""
+    got = _stepout_mean(log, tr)
+    if got is None:
+        return None
+    mean, coef, shift = got
+    f_hz = float(tr.f_values_hz[0])
+    res_gb = fitmod.fit(tr.design, tr.noise, tr.y - shift, res.noise_theta, restarts=restarts,
+                        more_harmonics=more_harmonics, ell_min=STEPOUT_ELL_MIN)
+    gain = res_gb.lml - res.lml
+    penalty = STEPOUT_PENALTY_PER_PARAM * stepout.N_PARAMS * math.log(tr.design.n)
+    # with the physics in the mean, a GP with nothing left that varies with heading is the
+    # expected outcome, not a fit gone wrong: said in the info, not warned
+    # (an amplitude below FLAT_AMPLITUDE leaves the length scale unidentified: its bound says nothing)
+    quiet = {fitmod.AXES[i] for i, p in enumerate(res_gb.posts) if p.amplitude <= FLAT_AMPLITUDE}
+    flat = [w for w in res_gb.warnings if any(k in w for k in NOTHING_LEFT)
+            or (w.split("-axis")[0] in quiet and "-axis" in w)]
+    res_gb.warnings = [w for w in res_gb.warnings if w not in flat]
+    info = {**mean.to_json(), "harmonics": (coef.shape[1] - 1) // 2, "log_likelihood_gain": float(gain),
+            "penalty": float(penalty), "kept": bool(gain > penalty),
+            "flat_axes": [w.split("-axis")[0] for w in flat if "length scale" in w]}
+    if not gain > penalty:
+        return None, None, info
+    return res_gb, (coef, stepout.error_harmonics_cov_factor(mean, f_hz, (coef.shape[1] - 1) // 2)), info
+
+
+def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar, stepout_mean=True):
     from .model import MismatchModel
 
     dt = _dt(log)
@@ -150,13 +208,20 @@ def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar):
     if terms == ("white",):
         n0 = (float(np.var(tr.y)),)
     res = fitmod.fit(tr.design, tr.noise, tr.y, n0, restarts=restarts, more_harmonics=lambda k: at_lag(k).design)
+    prior = [(None, None), (None, None)]
+    if stepout_mean and not tr.fmap.use_f:
+        got = _stepout_prior(log, tr, res, lambda k: at_lag(k).design, restarts)
+        if got is not None:
+            res_gb, parts, info["stepout_mean"] = got
+            if res_gb is not None:
+                res, prior = res_gb, list(zip(*parts))
     bar.update()
     if warn:
         for w in res.warnings:
             warnings.warn(f"{log.source}: {w}", FitWarning, stacklevel=3)
     noise = dict(zip(res.noise_terms, (float(v) for v in res.noise_theta)))
     obs_var = noise.get("white", 0.0) + 2.0 * noise.get("tracking", 0.0) / dt**2 + noise.get("process", 0.0) / dt
-    axes = [SpectralAxis.from_posterior(p, obs_var, tr.y_mean[i]) for i, p in enumerate(res.posts)]
+    axes = [SpectralAxis.from_posterior(p, obs_var, tr.y_mean[i], *prior[i]) for i, p in enumerate(res.posts)]
     f_lo, f_hi = float(tr.f_values_hz.min()), float(tr.f_values_hz.max())
     learn = log.phase_mask("learn")
     model = MismatchModel(
@@ -191,8 +256,9 @@ def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar):
 
 def condition(log: runlog.RunLog, model, rows_mask=None):
     """The posterior of ``model``'s hyperparameters (noise, kernels, lag) given only the
-    idle/learn rows in ``rows_mask`` of ``log``: D̂, â0 and the weights are estimated again,
-    nothing is optimised (one O(N·M²) pass)."""
+    idle/learn rows in ``rows_mask`` of ``log``: D̂, â0, the weights and a step-out mean
+    (if the model has one) are estimated again, nothing else is optimised (one O(N·M²)
+    pass; the mean's least squares is ~0.2 s)."""
     from .model import MismatchModel
 
     phase = log.phase.copy()
@@ -207,13 +273,20 @@ def condition(log: runlog.RunLog, model, rows_mask=None):
         th_noise = [{"white": model.noise.get("white_um2_s2"),
                      "tracking": (model.noise.get("tracking_um") or 0.0) ** 2,
                      "process": model.noise.get("process_um2_s")}[t] for t in terms]
-        st = noise_stats(tr.design, tr.noise, th_noise, tr.y)
+        y, prior = tr.y, [(None, None), (None, None)]
+        got = _stepout_mean(sub, tr) if model.axes[0].prior_mean is not None else None
+        if got is not None:
+            mean, coef, shift = got
+            y = y - shift
+            factor = stepout.error_harmonics_cov_factor(mean, float(tr.f_values_hz[0]), (coef.shape[1] - 1) // 2)
+            prior = list(zip(coef, factor))
+        st = noise_stats(tr.design, tr.noise, th_noise, y)
         axes = []
         for i, ax in enumerate(model.axes):
             th = [math.log(ax.amplitude), math.log(ax.length_scale_rad)]
             if ax.length_scale_f:
                 th.append(math.log(ax.length_scale_f))
             post = axis_lml(st, i, np.array(th), tr.design.f_points, grad=False)
-            axes.append(SpectralAxis.from_posterior(post, ax.observation_var, tr.y_mean[i]))
+            axes.append(SpectralAxis.from_posterior(post, ax.observation_var, tr.y_mean[i], *prior[i]))
     return MismatchModel(tr.a0_hat_um, tr.drift_hat_um_s, model.gamma_rad, model.f_train_hz, model.features, axes,
                          training={}, lag_s=model.lag_s, dt_s=model.dt_s, noise=model.noise)

@@ -116,7 +116,7 @@ class OnlineMismatch:
 
     def _mix(self):
         """Lagged mix of the commands in force over the latest interval: features (per axis),
-        parametric velocity (2,), share of field on."""
+        parametric velocity and prior mean (2,), share of field on."""
         m = self.model
 
         def cmd(j):
@@ -132,6 +132,8 @@ class OnlineMismatch:
                 feats[i] += w * ft
             if f > 0:
                 par += w * m.a0_hat_um * f * np.array([math.cos(a), math.sin(a)])
+                # a step-out prior mean is fixed: the weights learn what remains of it
+                par += w * np.array([float(ax.prior_value(a)[0]) for ax in m.axes])
                 on += w
         return feats, par, on
 

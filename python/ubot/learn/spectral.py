@@ -208,3 +208,20 @@ class FrequencyBasis:
         if self.points.size == 1 or self.length_scale_f is None:
             return np.ones((np.size(f_scaled), 1))
         return f_gram(np.atleast_1d(f_scaled), self.points, self.length_scale_f) @ self.projector
+
+
+def series_value(coef, alpha_rad) -> np.ndarray:
+    """``coef · [1, cos α, sin α, …, cos Kα, sin Kα]`` for raw coefficients ``coef`` (2K + 1,)
+    at headings ``alpha_rad`` (N,): Horner's rule in e^{iα}, O(N·K) with no (N, 2K + 1) array."""
+    c = np.asarray(coef, float)
+    a = np.atleast_1d(np.asarray(alpha_rad, float))
+    k_max = (c.size - 1) // 2
+    if k_max == 0:
+        return np.full(a.shape, c[0])
+    z = np.exp(1j * a)
+    ck = 0.5 * (c[1::2] - 1j * c[2::2])  # complex coefficient of e^{ikα}, k = 1..K
+    acc = np.full(a.shape, ck[-1], dtype=complex)
+    for k in range(k_max - 2, -1, -1):
+        acc *= z
+        acc += ck[k]
+    return c[0] + 2.0 * (acc * z).real

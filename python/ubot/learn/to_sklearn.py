@@ -15,7 +15,9 @@ observation noise), as scikit-learn's GP does.  The predictions equal the model'
   query features ``t(α, f)`` plus one column ``e = √(σ² − tᵀt)``, the part of the prior
   variance outside the features) and a ``BayesianRidge`` whose coefficients are the
   posterior mean ``[m, 0]``, ``sigma_ = diag(P, 1)`` and ``alpha_`` the observation
-  precision.  The file keeps no training rows, and its correlated (tracking + process)
+  precision; a model with a step-out prior mean (``stepout``) has more columns: the prior
+  mean's value (coefficient 1, no variance) and its uncertainty's ``φ(α)ᵀ E_j``
+  (coefficient 0, variance 1).  The file keeps no training rows, and its correlated (tracking + process)
   noise is no ``GaussianProcessRegressor``'s, so a GP object cannot be rebuilt from it.
 """
 from __future__ import annotations
@@ -24,13 +26,20 @@ import math
 
 import numpy as np
 
+from .spectral import series_value as spectral_series
+
 
 def spectral_design(X, axis):
-    """(N, M + 1) rows ``[t(α, f), √(σ² − tᵀt)]`` of a ``SpectralAxis`` at GP feature rows."""
+    """(N, M + 1) rows ``[t(α, f), √(σ² − tᵀt)]`` of a ``SpectralAxis`` at GP feature rows
+    (and the prior mean's value, if it has one)."""
     X = np.asarray(X, dtype=float)
-    t = axis.query_features(np.arctan2(X[:, 1], X[:, 0]), X[:, 2] if axis.length_scale_f is not None else None)
+    alpha = np.arctan2(X[:, 1], X[:, 0])
+    t = axis.query_features(alpha, X[:, 2] if axis.length_scale_f is not None else None)
     rest = np.sqrt(np.maximum(axis.amplitude - np.einsum("ij,ij->i", t, t), 0.0))
-    return np.column_stack([t, rest])
+    cols = [t, rest] + ([axis.prior_value(alpha)] if axis.prior_mean is not None else [])
+    if axis.prior_cov_factor is not None:
+        cols += [spectral_series(axis.prior_cov_factor[:, j], alpha) for j in range(axis.prior_cov_factor.shape[1])]
+    return np.column_stack(cols)
 
 
 def _gpr_v1(ax):
@@ -50,22 +59,26 @@ def _ridge_v2(ax, n_inputs: int):
     from sklearn.preprocessing import FunctionTransformer
 
     m = ax.n_terms
+    n_unc = 0 if ax.prior_cov_factor is None else ax.prior_cov_factor.shape[1]
+    extra = (1 if ax.prior_mean is None else 2) + n_unc
     design = FunctionTransformer(spectral_design, kw_args={"axis": ax}, validate=False)
     x0 = np.zeros((1, n_inputs))
     x0[0, 0] = 1.0  # α = 0
     design.fit(x0)
     ridge = BayesianRidge()
-    ridge.coef_ = np.concatenate([ax.mean_weights, [0.0]])
+    ridge.coef_ = np.concatenate([ax.mean_weights, [0.0, 1.0][:extra - n_unc], np.zeros(n_unc)])
     ridge.intercept_ = float(ax.y_mean)
-    sigma = np.zeros((m + 1, m + 1))
+    sigma = np.zeros((m + extra, m + extra))
     sigma[:m, :m] = ax.posterior_cov
     sigma[m, m] = 1.0
+    for j in range(n_unc):
+        sigma[m + extra - n_unc + j, m + extra - n_unc + j] = 1.0
     ridge.sigma_ = sigma
     ridge.alpha_ = 1.0 / ax.observation_var if ax.observation_var > 0 else math.inf
     ridge.lambda_ = 1.0  # the whitened weights' prior precision
-    ridge.X_offset_ = np.zeros(m + 1)
-    ridge.X_scale_ = np.ones(m + 1)
-    ridge.n_features_in_ = m + 1
+    ridge.X_offset_ = np.zeros(m + extra)
+    ridge.X_scale_ = np.ones(m + extra)
+    ridge.n_features_in_ = m + extra
     ridge.n_iter_ = 0
     return Pipeline([("features", design), ("posterior", ridge)])
 

@@ -73,12 +73,13 @@ LEARNERS = ("structured", "paper")
 def fit_from_log(log: runlog.RunLog, learner: str = "structured", span: int = 1, length_scale=0.5,
                  n_restarts_optimizer=0, random_state=0, max_points=2000, hyperparameter_points=600,
                  lag="auto", restarts: bool = True, noise_terms=("tracking", "process"), warn: bool = True,
-                 threads: int | None = None, bar=None) -> MismatchModel:
+                 threads: int | None = None, bar=None, stepout_mean: bool = True) -> MismatchModel:
     """Train a ``MismatchModel`` on the ``idle`` and ``learn`` rows of a run log.
 
     ``learner="structured"`` (``learner.fit_structured``): the exact structured GP on every
     row, tracking + process noise, the lag (``lag="auto"`` or frames), restarts; file
-    version 2.  ``learner="paper"``: the paper's method as published — one scikit-learn GP
+    version 2; ``stepout_mean``: try the grey-box step-out prior mean (fixed f; kept only if
+    the marginal likelihood pays for it: docs/learning.md).  ``learner="paper"``: the paper's method as published — one scikit-learn GP
     per axis, ``C·RBF + White`` on thinned points (``span``, ``length_scale``, …); file
     version 1.
     """
@@ -86,7 +87,7 @@ def fit_from_log(log: runlog.RunLog, learner: str = "structured", span: int = 1,
         from .learner import fit_structured
 
         return fit_structured(log, lag=lag, terms=tuple(noise_terms), restarts=restarts, warn=warn, threads=threads,
-                              bar=bar)
+                              bar=bar, stepout_mean=stepout_mean)
     if learner != "paper":
         raise ValueError(f"unknown learner {learner!r}: choose one of {', '.join(LEARNERS)}")
     from .estimator import MismatchGP  # scikit-learn, imported only when training

@@ -27,6 +27,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .. import rolling
+from ..rolling import field_basis  # noqa: F401  (part of this module's interface)
+
 BOLTZMANN_J_K = 1.380649e-23
 
 
@@ -44,15 +47,6 @@ def field_eq1(alpha_rad, gamma_rad, f_hz, t_s):
         ],
         axis=-1,
     )
-
-
-def field_basis(alpha_rad, gamma_rad):
-    """Eq. 1 as ``B(t) = cos(2πft)·u + sin(2πft)·w``: returns (u, w), each (..., 3)."""
-    alpha = np.asarray(alpha_rad, float)
-    gamma = np.broadcast_to(np.asarray(gamma_rad, float), alpha.shape)
-    u = np.stack([np.cos(gamma) * np.cos(alpha), -np.cos(gamma) * np.sin(alpha), np.sin(gamma)], axis=-1)
-    w = np.stack([np.sin(alpha), np.cos(alpha), np.zeros_like(alpha)], axis=-1)
-    return u, w
 
 
 def rotation_matrix(axis, angle_rad) -> np.ndarray:
@@ -169,33 +163,9 @@ def rolling_velocity(alpha_rad, gamma_rad, f_hz, rig: RigParams, amplitude: floa
     Averaged over a field period: the dipole turns once per period about the normal of
     the field's plane while synchronous, slower above step-out.
     """
-    alpha, gamma, f = np.broadcast_arrays(
-        np.asarray(alpha_rad, float), np.asarray(gamma_rad, float), np.asarray(f_hz, float)
-    )
-    u, w = field_basis(alpha, gamma)
-    gain = np.asarray(rig.coil_gain, float)
     tilt = rotation_matrix(rig.coil_tilt_axis, rig.coil_tilt_rad)
-    u = amplitude * (u * gain) @ tilt.T
-    w = amplitude * (w * gain) @ tilt.T
-    normal = np.cross(u, w)
-    nnorm = np.linalg.norm(normal, axis=-1)
-    safe = np.where(nnorm > 0, nnorm, 1.0)
-    n_hat = normal / safe[..., None]
-    # Semi-axes of the field ellipse from the Gram matrix of (u, w).
-    uu, ww, uw = (u * u).sum(-1), (w * w).sum(-1), (u * w).sum(-1)
-    half_tr, det = 0.5 * (uu + ww), uu * ww - uw**2
-    disc = np.sqrt(np.maximum(half_tr**2 - det, 0.0))
-    b_max = np.sqrt(np.maximum(half_tr + disc, 0.0))
-    b_min = np.sqrt(np.maximum(half_tr - disc, 0.0))
-    f_so = rig.f_stepout_hz * np.where(b_max > 0, b_min**2 / np.where(b_max > 0, b_max, 1.0), 0.0)
-    f_abs = np.abs(f)
-    f_rot = np.where(f_abs <= f_so, f_abs, f_abs - np.sqrt(np.maximum(f_abs**2 - f_so**2, 0.0)))
-    f_rot = np.sign(f) * f_rot
-    # No-slip rolling about axis n on the floor: v = r·Ω (n × z).
-    v_slide = np.stack([n_hat[..., 1], -n_hat[..., 0]], axis=-1)
-    speed = 2 * np.pi * rig.radius_um * rig.slip * f_rot
-    v = (speed * (nnorm > 0))[..., None] * v_slide
-    return v @ camera_from_slide(rig).T
+    return rolling.rolling_velocity(alpha_rad, gamma_rad, f_hz, rig.a0_um, rig.f_stepout_hz, rig.coil_gain, tilt,
+                                    camera_from_slide(rig), amplitude)
 
 
 def nominal_velocity(alpha_rad, f_hz, a0_um: float, drift_um_s=(0.0, 0.0)) -> np.ndarray:

@@ -1,0 +1,254 @@
+"""The grey-box step-out mean of the structured learner (fixed-f sweeps).
+
+A stationary kernel on α cannot follow a step-out dip: where the field ellipse of eq. 1 is
+thin (a weak coil pair, a tilted coil frame) the dipole steps out at a lower frequency, so
+at the sweep's f the speed drops over a band of headings some 20–40° wide, with edges as
+sharp as Adler's ``f − sqrt(f² − f_so²)``.  A short length scale follows the dip and
+ripples elsewhere; a long one smooths it away (docs/learning.md).  So the physics goes into
+the prior mean: the rolling velocity of ``ubot.rolling`` with seven parameters
+
+    log a (µm/turn), log f_so (Hz), log g_y/g_x, log g_z/g_x, tilt vector (t_x, t_y) (rad),
+    camera rotation φ (rad),
+
+fitted by least squares to the sweep's velocities, and the GP learns what remains.  The
+mean is kept only when it raises the marginal likelihood by more than a BIC penalty for
+its parameters (``learner``); on a rig without a dip it is smooth and the GP's part small.
+
+In the model file the mean is a truncated Fourier series in α (``prior_mean``: raw
+coefficients on ``[1, cos α, sin α, …]``, ``MEAN_HARMONICS_MAX`` harmonics at most), so
+the C++ core's fixed-f paths (the heading solver's Fourier series, the MPC's derivatives)
+take it as they take the GP's own harmonics.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import rolling
+
+N_PARAMS = 7
+BINS = 360  # heading bins of the least-squares fit (1°): its cost does not grow with N
+MEAN_HARMONICS_MAX = 128
+MEAN_TAIL_TOL_UM_S = 0.01  # rms of the dropped harmonics of the mean (µm/s)
+FFT_POINTS = 4096
+COARSE_BINS = 180  # (2°) where the starts run
+TILT_STARTS = ((0.0, 0.0), (0.3, 0.0), (-0.3, 0.0), (0.0, 0.3), (0.0, -0.3))  # rad
+DIRECTIONS_KEPT = 3
+GRID_F, GRID_GZ = 48, 25  # stage 2's grid over the circular-field step-out and log g_z/g_x
+SPEED_STARTS = 2  # per direction, into stage 3
+REFINED = 2  # of those, refined in all seven on the coarse bins
+_MIRROR = np.array([[0.0, 1.0], [1.0, 0.0]])
+
+
+def _rotation(tx: float, ty: float) -> np.ndarray:
+    """Rotation by the vector (t_x, t_y, 0) (Rodrigues; the identity at 0)."""
+    ang = math.hypot(tx, ty)
+    if ang < 1e-12:
+        return np.eye(3)
+    a = np.array([tx / ang, ty / ang, 0.0])
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(ang) * k + (1 - math.cos(ang)) * (k @ k)
+
+
+@dataclass
+class StepoutMean:
+    """A fitted grey-box rolling velocity (µm/s, camera frame) at attitude ``gamma_rad``."""
+
+    params: np.ndarray  # the seven parameters of the module docstring
+    gamma_rad: float
+    rms_um_s: float  # rms of the fit's residual per bin (µm/s)
+    cov: np.ndarray | None = None  # (7, 7) the parameters' covariance (Laplace: s² (JᵀJ)⁺)
+
+    @property
+    def f_stepout_hz(self) -> float:
+        return float(math.exp(self.params[1]))
+
+    def velocity(self, alpha_rad, f_hz) -> np.ndarray:
+        return velocity(self.params, alpha_rad, self.gamma_rad, f_hz)
+
+    def to_json(self) -> dict:
+        names = ("log_a_um", "log_f_stepout_hz", "log_gain_y", "log_gain_z", "tilt_x_rad", "tilt_y_rad",
+                 "camera_rotation_rad")
+        return {"params": dict(zip(names, (float(v) for v in self.params))), "gamma_rad": self.gamma_rad,
+                "fit_rms_um_s": self.rms_um_s}
+
+
+def velocity(params, alpha_rad, gamma_rad, f_hz) -> np.ndarray:
+    """The grey-box rolling velocity (µm/s), shape (..., 2)."""
+    p = np.asarray(params, float)
+    c, s = math.cos(p[6]), math.sin(p[6])
+    camera = np.array([[c, -s], [s, c]]) @ _MIRROR
+    return rolling.rolling_velocity(alpha_rad, gamma_rad, f_hz, math.exp(p[0]), math.exp(p[1]),
+                                    (1.0, math.exp(p[2]), math.exp(p[3])), _rotation(p[4], p[5]), camera)
+
+
+def binned(alpha_rad: np.ndarray, v_um_s: np.ndarray, bins: int = BINS):
+    """Circular-mean heading, mean velocity and count of each non-empty heading bin."""
+    idx = np.floor((np.mod(alpha_rad + math.pi, 2 * math.pi)) / (2 * math.pi) * bins).astype(int) % bins
+    n = np.bincount(idx, minlength=bins).astype(float)
+    cs = np.bincount(idx, np.cos(alpha_rad), bins), np.bincount(idx, np.sin(alpha_rad), bins)
+    vs = [np.bincount(idx, v_um_s[:, j], bins) for j in range(2)]
+    on = n > 0
+    return np.arctan2(cs[1][on], cs[0][on]), np.column_stack([vs[0][on], vs[1][on]]) / n[on, None], n[on]
+
+
+def fit(alpha_rad: np.ndarray, v_um_s: np.ndarray, f_hz: float, gamma_rad: float, a0_um: float) -> StepoutMean | None:
+    """Least-squares fit to rows of heading ``alpha_rad`` (the command in force, lag
+    applied) and drift-free velocity ``v_um_s`` (N, 2) at one frequency; None if it fails.
+
+    In three stages, because the parameters split.  The direction of motion is the field
+    plane's normal: g_y/g_x, the tilt and the camera rotation set it, and the step-out
+    does not.  The field ellipse (g_y, g_z; the tilt rotates it rigidly) and f_so set
+    where and how deep the speed dips.
+    1. direction: (g_y, tilt, camera) from each bin's velocity against its measured speed
+       times the model's direction, from ``TILT_STARTS``;
+    2. speed: for each of the ``DIRECTIONS_KEPT`` best directions, every (f_so, g_z) of a
+       ``GRID_F`` × ``GRID_GZ`` grid with its best a in closed form (the speed is linear in
+       a; the ellipse does not depend on the tilt): a global search, no start to miss;
+    3. all seven from the ``REFINED`` best, on the coarse bins, the best of them on ``BINS``
+       bins.  Bounds keep the parameters physical (``bounds``).
+    """
+    from scipy.optimize import least_squares
+
+    alpha_rad, v_um_s = np.asarray(alpha_rad, float), np.asarray(v_um_s, float)
+    a, v, n = binned(alpha_rad, v_um_s, COARSE_BINS)
+    if a.size < 2 * N_PARAMS:
+        return None
+    w = np.sqrt(n)[:, None]
+    speed = np.hypot(v[:, 0], v[:, 1])
+    # the camera rotation: the mean angle from the command to the motion
+    phi0 = float(np.angle(np.sum(n * (v[:, 0] + 1j * v[:, 1]) * np.exp(-1j * a))))
+    lo, hi = bounds(f_hz, a0_um, phi0)
+    scale = np.array([0.1, 0.3, 0.3, 0.3, 0.1, 0.1, 0.05])
+
+    def full(part, idx, base):
+        p = base.copy()
+        p[idx] = part
+        return p
+
+    def lsq(fun, p0, idx, nfev):
+        return least_squares(fun, np.clip(p0, lo[idx], hi[idx]), bounds=(lo[idx], hi[idx]), x_scale=scale[idx],
+                             max_nfev=nfev)
+
+    try:
+        # 1. direction, synchronous everywhere (f_so at its upper bound)
+        base = np.array([0.0, hi[1], 0.0, 0.0, 0.0, 0.0, phi0])
+        i_dir = np.array([2, 4, 5, 6])
+
+        def dir_resid(q):
+            u = velocity(full(q, i_dir, base), a, gamma_rad, f_hz)
+            u = u / np.maximum(np.hypot(u[:, 0], u[:, 1]), 1e-12)[:, None]
+            return ((speed[:, None] * u - v) * w).ravel()
+
+        fits = sorted((lsq(dir_resid, np.array([0.0, tx, ty, phi0]), i_dir, 40) for tx, ty in TILT_STARTS),
+                      key=lambda r: r.cost)
+        directions = []  # the best few distinct ones: the tilt's sign is weakly seen in the direction
+        for r in fits:
+            if len(directions) < DIRECTIONS_KEPT and all(np.abs(r.x - d).max() > 0.05 for d in directions):
+                directions.append(r.x)
+        # 2. speed, by brute force: for each direction, every (f_so, g_z) of a grid with
+        # the best a in closed form (the speed is linear in a)
+        cands = []
+        for d in directions:
+            b0 = full(d, i_dir, base)
+            unit = np.hypot(*velocity(b0, a, gamma_rad, f_hz).T) / f_hz  # synchronous speed per a and Hz
+            gzs = np.linspace(lo[3], hi[3], GRID_GZ)
+            ratios = np.array([rolling.stepout_ratio(*rolling.field_plane(a, gamma_rad, (1.0, math.exp(b0[2]),
+                                                                                       math.exp(g)), np.eye(3)))
+                               for g in gzs])  # (G, B)
+            fso_circ = np.geomspace(math.exp(lo[1]), math.exp(hi[1]), GRID_F)
+            fso = fso_circ[:, None, None] * ratios[None]  # (F, G, B)
+            rot = np.where(f_hz <= fso, f_hz, f_hz - np.sqrt(np.maximum(f_hz**2 - fso**2, 0.0)))
+            shape = rot * unit  # speed per unit a
+            a_best = np.clip((shape * (n * speed)).sum(-1) / np.maximum((shape**2 * n).sum(-1), 1e-30),
+                             math.exp(lo[0]), math.exp(hi[0]))
+            cost = (n * (speed - a_best[..., None] * shape) ** 2).sum(-1)
+            for flat in np.argsort(cost, axis=None)[:SPEED_STARTS]:
+                i_f, i_g = np.unravel_index(flat, cost.shape)
+                p = b0.copy()
+                p[0], p[1], p[3] = math.log(a_best[i_f, i_g]), math.log(fso_circ[i_f]), gzs[i_g]
+                cands.append((float(cost[i_f, i_g]), p))
+        i_all = np.arange(N_PARAMS)
+
+        def all_resid(p):
+            return ((velocity(p, a, gamma_rad, f_hz) - v) * w).ravel()
+
+        fits = [lsq(all_resid, p0, i_all, 60) for _, p0 in sorted(cands, key=lambda t: t[0])[:REFINED]]
+        base = min(fits, key=lambda r: r.cost).x
+        # 3. all seven, on the fine bins
+        a, v, n = binned(alpha_rad, v_um_s, BINS)
+        w = np.sqrt(n)[:, None]
+        r = lsq(lambda p: ((velocity(p, a, gamma_rad, f_hz) - v) * w).ravel(), base, np.arange(N_PARAMS), 100)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    if not np.all(np.isfinite(r.x)):
+        return None
+    # Laplace: the weighted residuals have the velocity noise's variance; the pseudo-inverse
+    # leaves out directions the function does not depend on (f_so·g_z² where g_z is the minor axis)
+    s2 = 2.0 * r.cost / max(r.fun.size - N_PARAMS, 1)
+    cov = s2 * np.linalg.pinv(r.jac.T @ r.jac, rcond=1e-10)
+    return StepoutMean(r.x, float(gamma_rad), math.sqrt(2.0 * r.cost / n.sum()), 0.5 * (cov + cov.T))
+
+
+def bounds(f_hz: float, a0_um: float, phi0_rad: float):
+    """Lower and upper bounds of the seven parameters: a within 0.5–8× the sweep's â0 (a
+    bot stepped out at every heading is far slower than a·f), the
+    circular-field step-out within 0.3–10× the sweep's f, gain ratios 0.2–5, tilt below
+    0.8 rad, camera rotation within 0.5 rad of the data's mean turn."""
+    lo = np.array([math.log(0.5 * a0_um), math.log(0.3 * f_hz), math.log(0.2), math.log(0.2), -0.8, -0.8,
+                   phi0_rad - 0.5])
+    hi = np.array([math.log(8.0 * a0_um), math.log(10.0 * f_hz), math.log(5.0), math.log(5.0), 0.8, 0.8,
+                   phi0_rad + 0.5])
+    return lo, hi
+
+
+def error_harmonics_cov_factor(mean: StepoutMean, f_hz: float, n_harmonics: int, step: float = 1e-5) -> np.ndarray:
+    """(2, 2K + 1, r) per axis: the harmonic coefficients of the mean's parameter
+    uncertainty, ``D L`` with D the coefficients of ∂v_gb/∂p (central differences) and
+    L Lᵀ the parameters' covariance; the mean's variance at α is ``‖φ(α)ᵀ D L‖²`` (µm²/s²)."""
+    cov = np.zeros((N_PARAMS, N_PARAMS)) if mean.cov is None else mean.cov
+    w, v = np.linalg.eigh(cov)
+    keep = w > 1e-12 * max(float(w.max()), 1e-300)
+    factor = v[:, keep] * np.sqrt(w[keep])  # (7, r): L
+    cols = []
+    for j in range(N_PARAMS):
+        dp = np.zeros(N_PARAMS)
+        dp[j] = step
+        up, dn = StepoutMean(mean.params + dp, mean.gamma_rad, 0.0), StepoutMean(mean.params - dp, mean.gamma_rad, 0.0)
+        cols.append((_harmonics(up, f_hz, n_harmonics) - _harmonics(dn, f_hz, n_harmonics)) / (2 * step))
+    d = np.stack(cols, axis=-1)  # (2, 2K + 1, 7)
+    return d @ factor
+
+
+def _harmonics(mean: StepoutMean, f_hz: float, k_max: int) -> np.ndarray:
+    """(2, 2K + 1) raw Fourier coefficients of the mean's velocity (µm/s)."""
+    al = -math.pi + 2 * math.pi * np.arange(FFT_POINTS) / FFT_POINTS
+    c = np.fft.rfft(mean.velocity(al, f_hz), axis=0) / FFT_POINTS * np.exp(1j * math.pi * np.arange(FFT_POINTS // 2 + 1))[:, None]
+    out = np.zeros((2, 2 * k_max + 1))
+    out[:, 0] = c[0].real
+    out[:, 1::2] = 2.0 * c[1:k_max + 1].real.T
+    out[:, 2::2] = -2.0 * c[1:k_max + 1].imag.T
+    return out
+
+
+def error_harmonics(mean: StepoutMean, f_hz: float, a0_hat_um: float, y_mean) -> np.ndarray:
+    """(2, 2K + 1) raw Fourier coefficients on ``[1, cos α, sin α, …, cos Kα, sin Kα]`` of
+    the mean's part of the GP targets, ``v_gb(α) − â0·f·[cos α, sin α] − ȳ`` (µm/s), with
+    the fewest harmonics whose dropped tail is ≤ ``MEAN_TAIL_TOL_UM_S`` rms (at most
+    ``MEAN_HARMONICS_MAX``)."""
+    al = -math.pi + 2 * math.pi * np.arange(FFT_POINTS) / FFT_POINTS
+    g = mean.velocity(al, f_hz) - a0_hat_um * f_hz * np.column_stack([np.cos(al), np.sin(al)]) - np.asarray(y_mean)
+    # the grid starts at −π: shift the phases to α's origin
+    c = np.fft.rfft(g, axis=0) / FFT_POINTS * np.exp(1j * math.pi * np.arange(FFT_POINTS // 2 + 1))[:, None]
+    power = (np.abs(c) ** 2).sum(1)
+    power[1:] *= 2.0
+    tail = np.sqrt(np.maximum(np.cumsum(power[::-1])[::-1], 0.0))  # tail[k]: rms of harmonics ≥ k
+    below = np.flatnonzero(tail[1:] <= MEAN_TAIL_TOL_UM_S)
+    k_max = min(int(below[0]) if below.size else MEAN_HARMONICS_MAX, MEAN_HARMONICS_MAX)
+    out = np.zeros((2, 2 * k_max + 1))
+    out[:, 0] = c[0].real
+    out[:, 1::2] = 2.0 * c[1:k_max + 1].real.T
+    out[:, 2::2] = -2.0 * c[1:k_max + 1].imag.T
+    return out

@@ -1,0 +1,130 @@
+"""The grey-box step-out prior mean (``learn.stepout``): on a rig whose weak x pair makes
+the bot step out over two bands of heading at 10 Hz, the mean follows the dips that a
+stationary kernel smooths away; the C++ core, scikit-learn's rebuild and a saved file all
+give the same predictions; files with a bad prior mean are refused by both readers."""
+import copy
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ubot import _core as core
+from ubot.experiment import accuracy
+from ubot.experiment.schedules import simulate_learning
+from ubot.learn import MismatchModel, fit_from_log, spectral
+from ubot.sim import RigParams, RollingUbotEnv
+
+
+def test_series_value_is_the_feature_product():
+    rng = np.random.default_rng(0)
+    c = rng.normal(size=2 * 40 + 1)
+    a = rng.uniform(-4, 4, 500)
+    np.testing.assert_allclose(spectral.series_value(c, a), spectral.circle_features(a, 40) @ c, rtol=0, atol=1e-11)
+    assert np.allclose(spectral.series_value(c[:1], a), c[0])
+
+
+@pytest.fixture(scope="module")
+def dip_rig_models():
+    rig = RigParams.sample(np.random.default_rng([11, 100]), 1.0)  # x gain 0.55: dips near ±90°
+    log = simulate_learning(RollingUbotEnv(model_mismatch=True, rig=rig), 100, 1800, 10.0, 3, None, 0)
+    return rig, fit_from_log(log, warn=False, stepout_mean=False), fit_from_log(log, warn=False), log
+
+
+def test_stepout_mean_follows_the_dips(dip_rig_models):
+    rig, plain, grey, _ = dip_rig_models
+    info = grey.training["stepout_mean"]
+    assert info["kept"] and info["log_likelihood_gain"] > info["penalty"]
+    assert grey.axes[0].prior_mean is not None and grey.axes[0].prior_mean.size == 2 * info["harmonics"] + 1
+    rms_plain, rms_grey = accuracy.rms_error(plain, rig, 10.0), accuracy.rms_error(grey, rig, 10.0)
+    assert rms_grey < 0.4 * rms_plain, (rms_grey, rms_plain)
+    assert "stepout_mean" not in plain.training and plain.axes[0].prior_mean is None
+
+
+def test_core_sklearn_and_file_agree_with_the_prior_mean(dip_rig_models, tmp_path):
+    _, _, grey, _ = dip_rig_models
+    p = tmp_path / "m.json"
+    grey.save(p)
+    again = MismatchModel.load(p)
+    cm = core.Model.load(str(p))
+    a = np.random.default_rng(1).uniform(-math.pi, math.pi, 2000)
+    f = np.full(a.size, 10.0)
+    want, want_sd = grey.predict_error(a, f, return_std=True, include_noise=True)
+    np.testing.assert_array_equal(again.predict_error(a, f), grey.predict_error(a, f))
+    got, got_sd = cm.predict(a, f, True, True)
+    assert np.abs(got - want).max() <= 1e-9 and np.abs(got_sd - want_sd).max() <= 1e-7
+    for k, reg in enumerate(grey.to_sklearn()):
+        m, s = reg.predict(grey.features(a, f), return_std=True)
+        assert np.abs(m - want[:, k]).max() <= 1e-9 and np.abs(s - want_sd[:, k]).max() <= 1e-7
+    # the heading solver's Fourier series carries the prior mean: its predicted velocity is the model's
+    sol = core.HeadingSolver(cm, 10.0).solve(np.array([[30.0, 5.0], [-10.0, 40.0], [0.0, -35.0]]))
+    np.testing.assert_allclose(sol[3], grey.predict_velocity(sol[0], 10.0), rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d["axes"][1].__setitem__("prior_mean", [1.0, 2.0]), r"axes\[1\]\.prior_mean"),
+    (lambda d: d["axes"][0].__setitem__("prior_mean", [1.0, "x", 0.0]), r"axes\[0\]\.prior_mean"),
+])
+def test_bad_prior_means_are_refused(dip_rig_models, tmp_path, change, message):
+    _, _, grey, _ = dip_rig_models
+    d = grey.to_json()
+    change(d)
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(ValueError, match=message):
+        MismatchModel.load(p)
+    with pytest.raises(ValueError, match=r"axes\[[01]\]"):
+        core.Model.load(str(p))
+
+
+def test_online_updates_learn_around_the_prior_mean(dip_rig_models):
+    """Fed a second sweep of the same rig, the online model stays as close to the truth as
+    the batch fit: the fixed prior mean is taken out of every row's target (were it not,
+    the weights would learn the dips a second time)."""
+    import copy
+
+    from ubot.learn.online import OnlineMismatch
+
+    rig, _, grey, _ = dip_rig_models
+    model = copy.deepcopy(grey)
+    log = simulate_learning(RollingUbotEnv(model_mismatch=True, rig=rig), 100, 1800, 10.0, 3, None, 1)
+    om = OnlineMismatch(model)
+    for i in range(len(log)):
+        om.observe(log.t[i], (log.x[i], log.y[i]), log.alpha[i], log.f[i])
+    assert om.changed > 1000
+    assert accuracy.rms_error(model, rig, 10.0) <= 1.5 * accuracy.rms_error(grey, rig, 10.0) + 0.02
+
+
+def test_the_mean_carries_its_parameters_uncertainty(dip_rig_models):
+    """The GP left after the mean may have almost no amplitude: the mean's own parameter
+    uncertainty (Laplace) keeps the model's std at the size of its real error, neither
+    ~0 (a controller's κ·σ² would see certainty) nor far above it."""
+    from ubot.experiment.schedules import GAMMA_VERTICAL_RAD
+    from ubot.sim import true_velocity
+
+    rig, _, grey, _ = dip_rig_models
+    a = accuracy.ALPHA_GRID
+    mean, sd = grey.predict_velocity(a, 10.0, return_std=True)
+    err = np.sqrt(((mean - true_velocity(a, GAMMA_VERTICAL_RAD, 10.0, rig)) ** 2).mean(0))
+    ratio = np.sqrt((sd ** 2).mean(0)) / err
+    assert np.all((ratio > 0.7) & (ratio < 6.0)), (ratio, err)
+    assert np.all(grey.axes[0].prior_variance(a) > 0)
+
+
+def test_held_out_conditioning_fits_the_mean_on_the_training_blocks_only(dip_rig_models):
+    """``ubot train``'s held-out score (``learner.condition``): the mean is fitted again on
+    the kept rows (not the model's, fitted on all), and moving the held-out blocks'
+    positions changes nothing the conditioned model says."""
+    from ubot.learn.heldout import heldout_split
+    from ubot.learn.learner import condition
+
+    rig, _, grey, log = dip_rig_models
+    held = heldout_split(log.t, 2)
+    m1 = condition(log, grey, ~held)
+    assert m1.axes[0].prior_mean is not None and accuracy.rms_error(m1, rig, 10.0) < 0.2
+    assert not np.array_equal(m1.axes[0].prior_mean, grey.axes[0].prior_mean)  # fitted again, on fewer rows
+    shifted = copy.deepcopy(log)
+    shifted.x[held] += 5.0 * (log.t[held] - log.t[held].min())  # a made-up flow in the held-out blocks only
+    m2 = condition(shifted, grey, ~held)
+    a = accuracy.ALPHA_GRID
+    np.testing.assert_allclose(m2.predict_velocity(a, 10.0), m1.predict_velocity(a, 10.0), rtol=0, atol=1e-9)
