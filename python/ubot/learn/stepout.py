@@ -34,7 +34,8 @@ MEAN_HARMONICS_MAX = 128
 MEAN_TAIL_TOL_UM_S = 0.01  # rms of the dropped harmonics of the mean (µm/s)
 FFT_POINTS = 4096
 COARSE_BINS = 180  # (2°) where the starts run
-TILT_STARTS = ((0.0, 0.0), (0.3, 0.0), (-0.3, 0.0), (0.0, 0.3), (0.0, -0.3))  # rad
+TILT_STARTS = ((0.0, 0.0), (0.3, 0.0), (-0.3, 0.0), (0.0, 0.3), (0.0, -0.3),
+               (0.35, 0.35), (0.35, -0.35), (-0.35, 0.35), (-0.35, -0.35))  # rad
 DIRECTIONS_KEPT = 3
 GRID_F, GRID_GZ = 48, 25  # stage 2's grid over the circular-field step-out and log g_z/g_x
 SPEED_STARTS = 2  # per direction, into stage 3
