@@ -212,12 +212,17 @@ class FrequencyBasis:
 
 def series_value(coef, alpha_rad) -> np.ndarray:
     """``coef · [1, cos α, sin α, …, cos Kα, sin Kα]`` for raw coefficients ``coef`` (2K + 1,)
-    at headings ``alpha_rad`` (N,): Horner's rule in e^{iα}, O(N·K) with no (N, 2K + 1) array."""
+    at headings ``alpha_rad`` (N,): Horner's rule in e^{iα}, O(N·K) with no (N, 2K + 1) array;
+    for a few headings (online updates: one per frame) the (N, K) angles directly, without
+    Horner's K passes of numpy calls."""
     c = np.asarray(coef, float)
     a = np.atleast_1d(np.asarray(alpha_rad, float))
     k_max = (c.size - 1) // 2
     if k_max == 0:
         return np.full(a.shape, c[0])
+    if a.size * k_max <= 4096:
+        ang = np.multiply.outer(a, np.arange(1, k_max + 1))
+        return c[0] + np.cos(ang) @ c[1::2] + np.sin(ang) @ c[2::2]
     z = np.exp(1j * a)
     ck = 0.5 * (c[1::2] - 1j * c[2::2])  # complex coefficient of e^{ikα}, k = 1..K
     acc = np.full(a.shape, ck[-1], dtype=complex)

@@ -178,10 +178,10 @@ def fit(alpha_rad: np.ndarray, v_um_s: np.ndarray, f_hz: float, gamma_rad: float
 
         fits = [lsq(all_resid, p0, i_all, 60) for _, p0 in sorted(cands, key=lambda t: t[0])[:REFINED]]
         base = min(fits, key=lambda r: r.cost).x
-        # 3. all seven, on the fine bins
+        # 3. all seven, on the fine bins (all_resid reads the rebound a, v, w)
         a, v, n = binned(alpha_rad, v_um_s, BINS)
         w = np.sqrt(n)[:, None]
-        r = lsq(lambda p: ((velocity(p, a, gamma_rad, f_hz) - v) * w).ravel(), base, np.arange(N_PARAMS), 100)
+        r = lsq(all_resid, base, i_all, 100)
     except (ValueError, np.linalg.LinAlgError):
         return None
     if not np.all(np.isfinite(r.x)):
@@ -218,15 +218,24 @@ def error_harmonics_cov_factor(mean: StepoutMean, f_hz: float, n_harmonics: int,
         dp = np.zeros(N_PARAMS)
         dp[j] = step
         up, dn = StepoutMean(mean.params + dp, mean.gamma_rad, 0.0), StepoutMean(mean.params - dp, mean.gamma_rad, 0.0)
-        cols.append((_harmonics(up, f_hz, n_harmonics) - _harmonics(dn, f_hz, n_harmonics)) / (2 * step))
+        cols.append((_raw(_fourier(up.velocity(_FFT_ALPHA, f_hz)), n_harmonics)
+                     - _raw(_fourier(dn.velocity(_FFT_ALPHA, f_hz)), n_harmonics)) / (2 * step))
     d = np.stack(cols, axis=-1)  # (2, 2K + 1, 7)
     return d @ factor
 
 
-def _harmonics(mean: StepoutMean, f_hz: float, k_max: int) -> np.ndarray:
-    """(2, 2K + 1) raw Fourier coefficients of the mean's velocity (µm/s)."""
-    al = -math.pi + 2 * math.pi * np.arange(FFT_POINTS) / FFT_POINTS
-    c = np.fft.rfft(mean.velocity(al, f_hz), axis=0) / FFT_POINTS * np.exp(1j * math.pi * np.arange(FFT_POINTS // 2 + 1))[:, None]
+_FFT_ALPHA = -math.pi + 2 * math.pi * np.arange(FFT_POINTS) / FFT_POINTS
+
+
+def _fourier(values: np.ndarray) -> np.ndarray:
+    """Complex coefficients C_k of e^{ikα} (k = 0..FFT_POINTS/2) of (FFT_POINTS, 2) values on
+    ``_FFT_ALPHA``; the grid starts at −π, so the phases are shifted to α's origin."""
+    return (np.fft.rfft(values, axis=0) / FFT_POINTS
+            * np.exp(1j * math.pi * np.arange(FFT_POINTS // 2 + 1))[:, None])
+
+
+def _raw(c: np.ndarray, k_max: int) -> np.ndarray:
+    """(2, 2K + 1) raw coefficients on ``[1, cos α, sin α, …]`` from ``_fourier``'s C_k."""
     out = np.zeros((2, 2 * k_max + 1))
     out[:, 0] = c[0].real
     out[:, 1::2] = 2.0 * c[1:k_max + 1].real.T
@@ -239,17 +248,11 @@ def error_harmonics(mean: StepoutMean, f_hz: float, a0_hat_um: float, y_mean) ->
     the mean's part of the GP targets, ``v_gb(α) − â0·f·[cos α, sin α] − ȳ`` (µm/s), with
     the fewest harmonics whose dropped tail is ≤ ``MEAN_TAIL_TOL_UM_S`` rms (at most
     ``MEAN_HARMONICS_MAX``)."""
-    al = -math.pi + 2 * math.pi * np.arange(FFT_POINTS) / FFT_POINTS
-    g = mean.velocity(al, f_hz) - a0_hat_um * f_hz * np.column_stack([np.cos(al), np.sin(al)]) - np.asarray(y_mean)
-    # the grid starts at −π: shift the phases to α's origin
-    c = np.fft.rfft(g, axis=0) / FFT_POINTS * np.exp(1j * math.pi * np.arange(FFT_POINTS // 2 + 1))[:, None]
+    al = _FFT_ALPHA
+    c = _fourier(mean.velocity(al, f_hz) - a0_hat_um * f_hz * np.column_stack([np.cos(al), np.sin(al)])
+                 - np.asarray(y_mean))
     power = (np.abs(c) ** 2).sum(1)
     power[1:] *= 2.0
     tail = np.sqrt(np.maximum(np.cumsum(power[::-1])[::-1], 0.0))  # tail[k]: rms of harmonics ≥ k
     below = np.flatnonzero(tail[1:] <= MEAN_TAIL_TOL_UM_S)
-    k_max = min(int(below[0]) if below.size else MEAN_HARMONICS_MAX, MEAN_HARMONICS_MAX)
-    out = np.zeros((2, 2 * k_max + 1))
-    out[:, 0] = c[0].real
-    out[:, 1::2] = 2.0 * c[1:k_max + 1].real.T
-    out[:, 2::2] = -2.0 * c[1:k_max + 1].imag.T
-    return out
+    return _raw(c, min(int(below[0]) if below.size else MEAN_HARMONICS_MAX, MEAN_HARMONICS_MAX))
