@@ -36,6 +36,7 @@ NOISE_BOUNDS = {"white": (1e-10, 1e6), "tracking": (1e-10, 1e2), "process": (1e-
 WARM_ELL_ROOM = 1.3
 FAILED = 1e30  # objective value of a trial point whose factorisation failed
 BOUND_TOL = 1e-3  # in log units: closer than this to a bound counts as on it
+FLAT_AMPLITUDE = 1e-4  # (µm/s)²: a GP of σ ≤ 0.01 µm/s adds nothing a controller would notice
 AXES = ("x", "y")
 
 
@@ -48,6 +49,7 @@ class FitResult:
     warnings: list = field(default_factory=list)
     evaluations: int = 0
     restarts: int = 0
+    flat_axes: list = field(default_factory=list)  # with ``nothing_left_ok``: axes with nothing left, not warned
 
 
 def _amplitude_start(stats, axis: int, k0: int = 4) -> float:
@@ -106,7 +108,7 @@ def _starts(s0: float, use_f: bool):
 
 def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bool = True,
         fixed_noise: bool = False, coarse: bool = False, more_harmonics=None,
-        ell_min: float = spectral.ELL_MIN) -> FitResult:
+        ell_min: float = spectral.ELL_MIN, nothing_left_ok: bool = False) -> FitResult:
     """Fit the noise and each axis' kernel parameters by maximum marginal likelihood.
 
     ``noise0`` are starting variances (one per ``noise.terms``); ``fixed_noise`` keeps them;
@@ -115,7 +117,9 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
     design with at least K harmonics: ``design`` may then hold fewer than the shortest
     length scale needs, and grows only if a fit reaches the length scale it represents (at
     N ~ 1e5 the full ``spectral.ELL_MIN`` design is ~200 columns, most of them never used).
-    ``ell_min``: the heading length scale's lower bound (≥ ``spectral.ELL_MIN``).
+    ``ell_min``: the heading length scale's lower bound (≥ ``spectral.ELL_MIN``);
+    ``nothing_left_ok``: a GP with nothing left that varies with heading (``bound_warnings``)
+    is the expected outcome, listed in ``flat_axes``, not warned.
     """
     use_f = design.n_groups > 1
     kfull = design.max_harmonics if more_harmonics is None else spectral.harmonics_needed(spectral.ELL_MIN)
@@ -239,15 +243,24 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
             break
     result = FitResult(noise.terms, np.exp(log_noise), posts, float(sum(p.lml for p in posts)),
                        evaluations=counter[0], restarts=n_restarts)
-    result.warnings = bound_warnings(result, stats, nb, use_f, design.f_points, ell_min)
+    result.warnings = bound_warnings(result, stats, nb, use_f, design.f_points, ell_min,
+                                     result.flat_axes if nothing_left_ok else None)
     return result
 
 
 def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool, f_points=None,
-                   ell_min: float = spectral.ELL_MIN) -> list:
-    """One sentence per fitted parameter that ended on a bound, with what it means."""
+                   ell_min: float = spectral.ELL_MIN, flat_axes: list | None = None) -> list:
+    """One sentence per fitted parameter that ended on a bound, with what it means.
+
+    ``flat_axes`` (a list to fill, or None): where the mean holds the physics (``stepout``),
+    an axis with nothing left that varies with heading is not warned but appended there:
+    its heading length scale on the upper bound or its amplitude on the lower, or an
+    amplitude ≤ ``FLAT_AMPLITUDE``, which leaves the length scale unidentified (whatever
+    bound it sits on says nothing)."""
     out = []
     for axis, post in enumerate(result.posts):
+        axis_start = len(out)
+        lenient = flat_axes is not None
         bounds, _ = _axis_bounds(stats, axis, use_f, f_points, ell_min)
         lo = [abs(t - b[0]) < BOUND_TOL for t, b in zip(post.theta, bounds)]
         hi = [abs(t - b[1]) < BOUND_TOL for t, b in zip(post.theta, bounds)]
@@ -257,10 +270,10 @@ def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool, f_points
                        f"(~{math.degrees(max(ell_min, spectral.ELL_MIN)):.0f}° of heading): "
                        "the data ask for finer structure than a rolling bot's mismatch has: noise the noise model "
                        "does not explain (outliers, a lag that is not modelled) is being fitted")
-        if hi[1]:
+        if hi[1] and not lenient:
             out.append(f"{name}-axis heading length scale is on its upper bound {spectral.ELL_MAX:g}: "
                        "the error does not vary with heading (a constant offset fits it)")
-        if lo[0]:
+        if lo[0] and not lenient:
             out.append(f"{name}-axis amplitude is on its lower bound: no heading-dependent error is detectable")
         if hi[0]:
             out.append(f"{name}-axis amplitude is on its upper bound: the error is far larger than the data's scale")
@@ -274,6 +287,12 @@ def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool, f_points
                           "learn at more frequencies in between, or below the step-out"))
         if use_f and hi[2]:
             out.append(f"{name}-axis frequency length scale is on its upper bound: the error does not change with f")
+        if lenient and post.amplitude <= FLAT_AMPLITUDE:
+            del out[axis_start:]
+            if lo[1] or hi[1] or (use_f and (lo[2] or hi[2])):
+                flat_axes.append(name)
+        elif lenient and hi[1]:
+            flat_axes.append(name)
     for term, th, (blo, bhi) in zip(result.noise_terms, np.log(result.noise_theta), noise_bounds):
         if abs(th - blo) < BOUND_TOL:
             out.append(f"{term} noise is on its lower bound: the data hold no detectable {term} noise")

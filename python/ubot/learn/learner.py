@@ -45,8 +45,6 @@ STEPOUT_PENALTY_PER_PARAM = 0.5  # × log N nats per grey-box parameter: BIC's
 # than ~11° of heading would be fitting noise (the plain fit, whose floor is ELL_MIN, stays
 # the alternative the likelihood chooses from)
 STEPOUT_ELL_MIN = 0.2
-FLAT_AMPLITUDE = 1e-4  # (µm/s)²: a GP of σ ≤ 0.01 µm/s adds nothing a controller would notice
-NOTHING_LEFT = ("heading length scale is on its upper bound", "amplitude is on its lower bound")
 
 
 class FitWarning(UserWarning):
@@ -163,20 +161,15 @@ def _stepout_prior(log, tr, res, more_harmonics, restarts):
         return None
     mean, coef, shift = got
     f_hz = float(tr.f_values_hz[0])
-    res_gb = fitmod.fit(tr.design, tr.noise, tr.y - shift, res.noise_theta, restarts=restarts,
-                        more_harmonics=more_harmonics, ell_min=STEPOUT_ELL_MIN)
-    gain = res_gb.lml - res.lml
-    penalty = STEPOUT_PENALTY_PER_PARAM * stepout.N_PARAMS * math.log(tr.design.n)
     # with the physics in the mean, a GP with nothing left that varies with heading is the
     # expected outcome, not a fit gone wrong: said in the info, not warned
-    # (an amplitude below FLAT_AMPLITUDE leaves the length scale unidentified: its bound says nothing)
-    quiet = {fitmod.AXES[i] for i, p in enumerate(res_gb.posts) if p.amplitude <= FLAT_AMPLITUDE}
-    flat = [w for w in res_gb.warnings if any(k in w for k in NOTHING_LEFT)
-            or (w.split("-axis")[0] in quiet and "-axis" in w)]
-    res_gb.warnings = [w for w in res_gb.warnings if w not in flat]
+    res_gb = fitmod.fit(tr.design, tr.noise, tr.y - shift, res.noise_theta, restarts=restarts,
+                        more_harmonics=more_harmonics, ell_min=STEPOUT_ELL_MIN, nothing_left_ok=True)
+    gain = res_gb.lml - res.lml
+    penalty = STEPOUT_PENALTY_PER_PARAM * stepout.N_PARAMS * math.log(tr.design.n)
     info = {**mean.to_json(), "harmonics": (coef.shape[1] - 1) // 2, "log_likelihood_gain": float(gain),
             "penalty": float(penalty), "kept": bool(gain > penalty),
-            "flat_axes": [w.split("-axis")[0] for w in flat if "length scale" in w]}
+            "flat_axes": res_gb.flat_axes}
     if not gain > penalty:
         return None, None, info
     return res_gb, (coef, stepout.error_harmonics_cov_factor(mean, f_hz, (coef.shape[1] - 1) // 2)), info
