@@ -178,3 +178,29 @@ TEST(FreeFrequencySolver, KappaMinimisesTheFullCostAndTradesErrorForCertainty) {
   }
   EXPECT_GT(less_uncertain, 0);  // kappa moved some solutions
 }
+
+TEST(FourierSeries, GridByFftEqualsPointByPoint) {
+  std::mt19937 rng(4);
+  std::normal_distribution<double> n01;
+  ubot::FourierSeries s;
+  s.c0 = 1.5;
+  s.a.resize(128);
+  s.b.resize(128);
+  for (int k = 0; k < 128; ++k) {
+    s.a(k) = n01(rng) / (1.0 + k);
+    s.b(k) = n01(rng) / (1.0 + k);
+  }
+  Eigen::ArrayXd v, v1, v2;
+  const int g = 1024;
+  s.eval_grid(g, v, v1, v2);
+  ASSERT_EQ(v.size(), g);
+  for (int i = 0; i < g; ++i) {
+    double w, w1, w2;
+    s.eval(-M_PI + 2.0 * M_PI * i / g, w, w1, w2);
+    EXPECT_NEAR(v(i), w, 1e-12);
+    EXPECT_NEAR(v1(i), w1, 1e-10);
+    EXPECT_NEAR(v2(i), w2, 1e-8);
+  }
+  EXPECT_THROW(s.eval_grid(256, v, v1, v2), std::invalid_argument);  // 256 <= 2K: aliased
+  EXPECT_THROW(s.eval_grid(1000, v, v1, v2), std::invalid_argument);
+}

@@ -13,6 +13,9 @@ struct FourierSeries {
   void eval(double alpha, double& g, double& g1, double& g2) const;
   void eval(double cos_alpha, double sin_alpha, double& g, double& g1, double& g2) const;
   double value(double alpha) const;
+  // Value and derivatives at the g equispaced headings -pi + 2*pi*i/g (g a power of two,
+  // g > 2K): three FFTs, O(g log g), where g calls of eval cost O(g K).
+  void eval_grid(int g, Eigen::ArrayXd& v, Eigen::ArrayXd& v1, Eigen::ArrayXd& v2) const;
 };
 
 // Fit a truncated Fourier series to a periodic function on [-pi, pi) by sampling, doubling
