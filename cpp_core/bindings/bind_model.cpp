@@ -26,6 +26,15 @@ void bind_model(py::module_& m) {
       .def("set_mean_weights", &ubot::MismatchModel::set_mean_weights, py::arg("axis"), py::arg("weights"),
            "Version 2: replace an axis' posterior mean weights (online learning), O(M). Solvers built "
            "before keep their tables: build them again.")
+      .def(
+          "set_drift",
+          [](ubot::MismatchModel& s, const Eigen::Vector2d& drift_um_s) {
+            if (!drift_um_s.allFinite()) throw std::invalid_argument("set_drift: drift_um_s must be finite");
+            s.drift_hat_um_s = drift_um_s;
+          },
+          py::arg("drift_um_s"),
+          "Replace the drift D_hat (um/s; online learning of a drift that changes). Solvers built before "
+          "keep their tables: build them again.")
       .def("prepare_std", &ubot::MismatchModel::prepare_std, py::call_guard<py::gil_scoped_release>(),
            "Factorise the GP covariances (O(N^3)) so std is available.")
       .def_property_readonly("has_std", &ubot::MismatchModel::has_std)

@@ -16,7 +16,7 @@ import pytest
 
 from ubot.io import runlog
 
-SMALL = ["--twin", "--idle-steps", "30", "--learn-steps", "240", "--sweeps", "1", "--run-steps", "45", "--quiet"]
+SMALL = ["--twin", "--idle-steps", "30", "--learn-steps", "240", "--sweeps", "2", "--run-steps", "45", "--quiet"]
 
 
 def _ubot(*args, timeout=900, **kw):

@@ -4,11 +4,14 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
+
+from ubot.io import runlog
 
 DRIFT_CHANGE = ["--twin-drift-change-at-s", "10", "--twin-drift-step-um-s", "2,-1.5", "--twin-drift-ramp-um-s2",
                 "0.1,0.05"]
-RUN = ["--twin", "--idle-steps", "30", "--learn-steps", "240", "--sweeps", "1", "--run-steps", "90", "--trials", "1",
+RUN = ["--twin", "--idle-steps", "30", "--learn-steps", "240", "--sweeps", "2", "--run-steps", "90", "--trials", "1",
        "--quiet", *DRIFT_CHANGE]
 
 
@@ -35,8 +38,20 @@ def test_online_model_follows_the_changing_drift_in_the_twin(fw_build, tmp_path)
     assert info["updates"] > 150 and info["tau_s"] == 5.0
     assert (tmp_path / "online" / "model_online.json").is_file() and not (tmp_path / "offline" / "model_online.json").exists()
     assert online["rig"]["drift_step_um_s"] == [2.0, -1.5]
-    final = {k: r["table"]["final_position_error_um"]["corrected"] for k, r in (("off", offline), ("on", online))}
-    # the same rig, seeds and frames: the offline model's drift is 2.5 um/s off by the trials
-    assert final["on"] < 0.8 * final["off"], final
+    table = {k: {row: r["table"][row]["corrected"] for row in ("final_position_error_um", "median_vx_error_um_s")}
+             for k, r in (("off", offline), ("on", online))}
+    # the same rig, seeds and frames: the offline model's drift is ~3 um/s off by the trial
+    # (measured: 9.36 -> 6.03 um and 3.46 -> 2.04 um/s; |vy| 1.87 -> 2.13, the fixed f's trade)
+    for row in table["off"]:
+        assert table["on"][row] < 0.8 * table["off"][row], table
+    # its drift state followed the twin's drift: the change since training, each axis
+    from ubot.sim.physics import RigParams, drift_at
+
+    rig = RigParams(**{k: tuple(v) if isinstance(v, list) else v for k, v in online["rig"].items()})
+    t_end = runlog.read(tmp_path / "online" / "run_log.csv").t[-1]
+    true_change = drift_at(rig, t_end) - drift_at(rig, 0.0)
+    trained = np.array(json.loads((tmp_path / "online" / "model.json").read_text())["drift_hat_um_s"])
+    learned = np.array(json.loads((tmp_path / "online" / "model_online.json").read_text())["drift_hat_um_s"])
+    assert np.all(np.abs(learned - trained - true_change) < 0.5 * np.abs(true_change)), (learned - trained, true_change)
     lat = online["latency"]
     assert lat["p99_ms"] < lat["frame_budget_ms"]

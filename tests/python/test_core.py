@@ -19,6 +19,33 @@ def test_core_gp_mean_equals_python_reference(trained):
     np.testing.assert_allclose(m_cpp, model.predict_error(alpha, f), atol=1e-9, rtol=0)
 
 
+def test_core_takes_a_new_drift_for_every_heading_and_refuses_a_bad_one(trained):
+    import json
+
+    from ubot import _core
+    from ubot.control.steering import Steering
+    from ubot.learn.model import MismatchModel
+
+    model = MismatchModel.from_json(json.loads(json.dumps(trained[2].to_json())), "<model>")  # a copy of its own
+    core = _core.Model.parse(json.dumps(model.to_json()))
+    alpha = np.linspace(-np.pi, np.pi, 7)
+    f = np.full_like(alpha, model.f_fixed_hz)
+    before = core.velocity(alpha, f)
+    core.set_drift(np.asarray(model.drift_hat_um_s) + [2.0, -1.5])
+    np.testing.assert_allclose(core.velocity(alpha, f) - before, np.tile([2.0, -1.5], (7, 1)), atol=1e-12)
+    np.testing.assert_allclose(core.velocity(np.zeros(1), np.zeros(1))[0], np.asarray(model.drift_hat_um_s) + [2.0, -1.5])
+    with pytest.raises(ValueError, match="set_drift: drift_um_s must be finite"):
+        core.set_drift(np.array([np.nan, 0.0]))
+    # the steering's solver follows the model's drift when refreshed (online learning)
+    steer = Steering(model, model.f_fixed_hz, "corrected")
+    v = np.array([20.0, 5.0])
+    a0, _ = steer(v)
+    model.drift_hat_um_s = np.asarray(model.drift_hat_um_s) + [4.0, 0.0]
+    steer.refresh()
+    a1, _ = steer(v + [4.0, 0.0])  # the same heading, now that the drift adds 4 um/s in x
+    assert a1 == pytest.approx(a0, abs=2e-3)
+
+
 def test_core_version_is_the_package_version():
     import tomllib
     from pathlib import Path

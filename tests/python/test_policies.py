@@ -51,20 +51,23 @@ class SkewedRoller(gym.Env):
         return self._obs(), 0.0, False, False, {"position_um": self.p.copy()}
 
 
-@pytest.fixture(scope="module")
-def model_path(tmp_path_factory):
-    env = SkewedRoller()
-    obs, _ = env.reset(seed=1)
+def learning_log(env, seed, source):
+    """Idle, then three sweeps the same way round at 10 Hz, as a run log of ``env``."""
+    obs, _ = env.reset(seed=seed)
     rows = {k: [] for k in ("t", "x", "y", "alpha", "f", "gamma", "phase")}
     sched = [(0.0, 0.0, "idle")] * 60 + [(-math.pi + 2 * math.pi * ((k / 300) % 1), 10.0, "learn") for k in range(900)]
     for k, (a, f, ph) in enumerate(sched + [(0.0, 0.0, "learn")]):
         for key, v in zip(rows, (k * DT_S, obs[0], obs[1], a, f, math.pi / 2, ph)):
             rows[key].append(v)
         obs, *_ = env.step([a, math.pi / 2, f])
-    log = runlog.from_columns(source="<skewed roller>", **{k: np.array(v, dtype=object if k == "phase" else float)
-                                                          for k, v in rows.items()})
+    return runlog.from_columns(source=source, **{k: np.array(v, dtype=object if k == "phase" else float)
+                                                for k, v in rows.items()})
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory):
     path = tmp_path_factory.mktemp("policies") / "model.json"
-    fit_from_log(log).save(path)
+    fit_from_log(learning_log(SkewedRoller(), 1, "<skewed roller>"), warn=False).save(path)
     return path
 
 
@@ -246,3 +249,59 @@ def test_mpc_observer_gain_comes_from_the_model_unless_set(model_path):
     assert Mpc.from_model(model_path, observer_position_gain=0.8).position_gain == 0.8
     with pytest.raises(PolicyError, match="observer_position_gain"):
         Mpc.from_model(model_path, observer_position_gain=1.5)
+
+
+class LaggedRoller(SkewedRoller):
+    """A roller whose commands roll ``LAG_FRAMES`` frames after they are sent; its speed does
+    not depend on the heading (so that a fixed f can follow a path exactly), its direction does."""
+
+    LAG_FRAMES = 3
+
+    @staticmethod
+    def velocity(alpha, f):
+        d = alpha + 0.2 + 0.1 * math.sin(alpha)
+        return 3.4 * f * np.array([math.cos(d), math.sin(d)]) + np.array([0.8, -0.5])
+
+    def reset(self, *, seed=None, options=None):
+        self._queue = [np.zeros(3)] * self.LAG_FRAMES
+        return super().reset(seed=seed, options=options)
+
+    def step(self, action):
+        self._queue.append(np.asarray(action, float))
+        return super().step(self._queue.pop(0))
+
+
+def test_corrected_aims_at_the_reference_when_its_command_rolls(tmp_path):
+    import copy
+
+    # one way round: the lag shows where the field switches on (this plant has no spin-up)
+    model = fit_from_log(learning_log(LaggedRoller(), 2, "<lagged roller>"), warn=False)
+    assert model.lag_frames == pytest.approx(LaggedRoller.LAG_FRAMES, abs=0.5)
+    blind = copy.deepcopy(model)
+    blind.lag_s = 0.0
+
+    def heading_error_um(m, window=10):
+        """rms over the run of the displacement in ``window`` frames against the reference's
+        over the same frames: the velocity at each moment, as Table I judges it (the start's
+        lag, which no open-loop command makes up, is an offset that drops out)."""
+        env = LaggedRoller()
+        obs, info = env.reset(seed=5)
+        policy = Corrected(m, path_size_um=60.0).reset("circle")
+        p, k = [info["position_um"]], 0
+        while True:
+            a, g, f = policy.act(k * DT_S, obs)
+            if policy.done:
+                break
+            obs, _r, _te, _tr, info = env.step([a, g, f])
+            p.append(info["position_um"])
+            k += 1
+        p = np.array(p)
+        ref = np.array([policy.reference_at(k * DT_S) for k in range(len(p))])
+        ok = slice(LaggedRoller.LAG_FRAMES, None)  # from when the first command rolls
+        d = (p[window:] - p[:-window])[ok] - (ref[window:] - ref[:-window])[ok]
+        return float(np.sqrt(np.mean(np.sum(d ** 2, 1))))
+
+    aimed, late = heading_error_um(model), heading_error_um(blind)
+    # unaimed, three frames late on the circle is a heading ~0.1 rad behind all the way round:
+    # ~1.1 um over 10 frames of 11 um; aimed, only the noise is left
+    assert aimed < 0.5 * late, (aimed, late)

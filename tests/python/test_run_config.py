@@ -33,6 +33,8 @@ def test_defaults_then_file_then_flags(tmp_path):
     ('twin = true\ntwin_drift_step_um_s = "2,x"\n', r"'twin_drift_step_um_s' must be two finite numbers vx,vy"),
     ('twin = true\ntwin_drift_ramp_um_s2 = "1"\n', r"'twin_drift_ramp_um_s2' must be two finite numbers"),
     ('twin = true\ntwin_drift_change_at_s = -2.0\n', r"'twin_drift_change_at_s' must be a finite rig time"),
+    ('twin = true\nmode = "follow"\ntwin_ceiling = true\n', r"'twin_ceiling' .* needs --twin and mode experiment"),
+    ('port = "/dev/ubot-none"\ncamera = "opencv:0"\ntwin_ceiling = true\n', r"'twin_ceiling' .* needs --twin"),
 ])
 def test_bad_settings_name_the_key_and_the_file(tmp_path, text, match):
     f = tmp_path / "lab.toml"

@@ -128,3 +128,51 @@ def test_held_out_conditioning_fits_the_mean_on_the_training_blocks_only(dip_rig
     m2 = condition(shifted, grey, ~held)
     a = accuracy.ALPHA_GRID
     np.testing.assert_allclose(m2.predict_velocity(a, 10.0), m1.predict_velocity(a, 10.0), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("stepped", [True, False])
+def test_online_drift_state_follows_a_step_and_holds_still_without_one(dip_rig_models, stepped):
+    """The filter's own drift state (``drift_sd_um_s``) carries a drift that changes, into
+    D̂: the GP's constant harmonic has the GP's amplitude as its prior sd, which after a
+    step-out mean is often ~0 (the twin's fits: 1e-4 µm/s), so it could not.  On a second
+    sweep of the same rig the model's velocity in every heading follows the drift, and
+    without a change it stays where it was (what τ = 5 s of noisy frames allows)."""
+    import dataclasses
+
+    from ubot.learn.online import OnlineMismatch
+    from ubot.sim import drift_at
+
+    rig, _, grey, _ = dip_rig_models
+    if stepped:
+        rig = dataclasses.replace(rig, drift_change_at_s=20.0, drift_step_um_s=(2.0, -1.5), drift_ramp_um_s2=(0.0, 0.0))
+    log = simulate_learning(RollingUbotEnv(model_mismatch=True, rig=rig), 100, 1800, 10.0, 3, None, 2)
+    model = copy.deepcopy(grey)
+    om = OnlineMismatch(model, 5.0)
+    a = accuracy.ALPHA_GRID[::16]
+    v0 = grey.predict_velocity(a, 10.0)
+    miss = []
+    for i in range(len(log)):
+        om.observe(log.t[i], (log.x[i], log.y[i]), log.alpha[i], log.f[i])
+        if log.t[i] > 30.0:  # 10 s after the step: the velocity's change in every heading, against the drift's
+            change = drift_at(rig, log.t[i]) - drift_at(rig, 0.0)
+            miss.append(np.mean(model.predict_velocity(a, 10.0) - v0, 0) - change)
+    assert np.sqrt(np.mean(np.sum(np.square(miss), 1))) < 0.5
+    np.testing.assert_allclose(model.drift_hat_um_s - grey.drift_hat_um_s, drift_at(rig, log.t[-1]) - drift_at(rig, 0.0),
+                               atol=0.6)
+    frozen = copy.deepcopy(grey)
+    OnlineMismatch(frozen, 5.0, drift_sd_um_s=0.0).observe(log.t[0], (log.x[0], log.y[0]), log.alpha[0], log.f[0])
+    assert np.array_equal(frozen.drift_hat_um_s, grey.drift_hat_um_s)  # 0: no drift state, D̂ as trained
+
+
+def test_the_fit_in_the_learner_finds_the_global_basin_on_a_diagonal_tilt():
+    """Scale 2, rig 16, seed 0 of the accuracy grid: a coil frame tilted 0.48 rad on a
+    diagonal.  Its grid has four basins of near-equal cost; their order changes only once
+    all seven parameters move, so each is fitted briefly before the best go on (the two
+    best by the grid's cost alone end 0.22 µm/s from the truth)."""
+    rng = np.random.default_rng([11, 200])
+    for _ in range(17):
+        rig = RigParams.sample(rng, 2.0)
+    log = simulate_learning(RollingUbotEnv(model_mismatch=True, rig=rig), 100, 1800, 10.0, 3, None, 0)
+    model = fit_from_log(log, warn=False)
+    assert model.training["stepout_mean"]["kept"]
+    assert accuracy.rms_error(model, rig, 10.0) < 0.1

@@ -38,8 +38,8 @@ class Steering:
         self._build()
 
     def refresh(self) -> None:
-        """Rebuild the solver after the model's weights changed (online learning): the new
-        weights go to the C++ core's copy (O(M)) and the solver's tables are rebuilt."""
+        """Rebuild the solver after the model's weights or drift changed (online learning): they
+        go to the C++ core's copy (O(M)) and the solver's tables are rebuilt."""
         if self.model.version == 2 and self.method == "corrected":
             from .headings import core_model
 
@@ -47,6 +47,7 @@ class Steering:
             if core is not None:
                 for i, ax in enumerate(self.model.axes):
                     core.set_mean_weights(i, ax.mean_weights)
+                core.set_drift(np.asarray(self.model.drift_hat_um_s, float))  # online: a drift that changes
         self._build()
 
     def _build(self) -> None:

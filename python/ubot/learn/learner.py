@@ -175,6 +175,17 @@ def _stepout_prior(log, tr, res, more_harmonics, restarts):
     return res_gb, (coef, stepout.error_harmonics_cov_factor(mean, f_hz, (coef.shape[1] - 1) // 2)), info
 
 
+def _turns_one_way(log: runlog.RunLog) -> bool:
+    """True if the heading only ever turns one way over the learn rows with the field on."""
+    on = np.flatnonzero(log.phase_mask("learn") & (log.f > 0))
+    if len(on) < 3:
+        return False
+    run = np.diff(on) == 1  # consecutive rows only: a gap is no turn
+    d = np.angle(np.exp(1j * np.diff(log.alpha[on])))[run]
+    d = d[np.abs(d) > 1e-9]
+    return len(d) > 0 and (bool(np.all(d > 0)) or bool(np.all(d < 0)))
+
+
 def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar, stepout_mean=True):
     from .model import MismatchModel
 
@@ -209,6 +220,11 @@ def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar, stepou
             if res_gb is not None:
                 res, prior = res_gb, list(zip(*parts))
     bar.update()
+    if lag == "auto" and _turns_one_way(log):
+        res.warnings.append(
+            f"the learning sweep turns one way only: a lag then looks like a heading offset, and the estimate "
+            f"({lag_frames:.2f} frames) rests on the field switching on, which the bot's spin-up delays too; "
+            f"sweep back and forth (ubot run --sweeps 2 or more) to identify it")
     if warn:
         for w in res.warnings:
             warnings.warn(f"{log.source}: {w}", FitWarning, stacklevel=3)

@@ -7,14 +7,19 @@ e the tracking noise on positions, w the process noise, variance q/Δ): a Kalman
 of the state ``[u, e_k]`` augmented by the new ``e_{k+1}`` — exact for the MA(1) noise of
 differenced positions, so that feeding the training rows one by one from the prior gives
 the batch posterior.  With a forgetting time constant τ (s) the covariance relaxes toward
-the prior's between rows, ``P ← ρ²P + (1−ρ²)I``, ``ρ = exp(−Δ/τ)``, while the mean keeps its
-estimate: evidence older than ~τ weighs less than new rows (a drift that changes), and
+the prior's between rows, ``P ← ρ²P + (1−ρ²)P₀``, ``ρ = exp(−Δ/τ)``, while the mean keeps
+its estimate: evidence older than ~τ weighs less than new rows (a drift that changes), and
 what was learned about headings not visited lately is kept, not pulled back to the prior.
-By default (``forget="drift"``) only the heading-independent weights forget (the constant
-harmonic: an offset of the velocity in every heading, which is what a changing drift or
-flow is); the heading-dependent mismatch is the rig's coils and the bot, which do not
-change within a session, so their evidence is kept whole.  ``forget="all"`` relaxes every
-weight.
+
+A drift that changes is its own state: each axis' weights are augmented by ``d``, the
+drift's change since training (µm/s), which adds to the velocity of every row, field on or
+off, with the prior sd ``drift_sd_um_s``; the model's ``drift_hat_um_s`` is the trained D̂
+plus ``d``.  It is not left to the GP's constant harmonic, whose prior sd is the GP's
+amplitude: after a step-out mean that is often ~0 (nothing left that varies with heading),
+and a drift of a few µm/s would sit tens of prior sd out, where no filter goes.  By
+default (``forget="drift"``) only ``d`` forgets; the heading-dependent mismatch is the
+rig's coils and the bot, which do not change within a session, so their evidence is kept
+whole.  ``forget="all"`` relaxes every weight.
 """
 from __future__ import annotations
 
@@ -23,13 +28,19 @@ import math
 import numpy as np
 
 
+DRIFT_SD_UM_S = 1.0  # prior sd of the drift state (µm/s); with τ, a random walk of 2·sd²/τ (µm/s)² per s
+
+
 class AxisFilter:
     """The Kalman state of one axis: weights mean ``m`` (M,) and covariance ``p`` (M, M),
     and the tracking noise of the newest position: mean, variance, covariance with u."""
 
-    def __init__(self, mean, cov, tracking_var: float, process_var_rate: float, white_var: float = 0.0):
+    def __init__(self, mean, cov, tracking_var: float, process_var_rate: float, white_var: float = 0.0,
+                 prior_var=None):
+        """``prior_var`` (M,): the prior variances forgetting relaxes toward (1: whitened weights)."""
         self.m = np.array(mean, float)
         self.p = np.array(cov, float)
+        self.prior_var = np.ones(self.m.size) if prior_var is None else np.array(prior_var, float)
         self.sp2 = float(tracking_var)
         self.q = float(process_var_rate)
         self.white = float(white_var)
@@ -43,15 +54,15 @@ class AxisFilter:
 
     def forget(self, rho: float, idx=None) -> None:
         """The weights keep their estimate; the covariance of those in ``idx`` (all: None)
-        relaxes toward the prior's (identity) at ``ρ² = exp(−2Δ/τ)``, so newer rows weigh
-        more: the covariance of a transition that scales those weights' deviations by ρ."""
+        relaxes toward the prior's at ``ρ² = exp(−2Δ/τ)``, so newer rows weigh more: the
+        covariance of a transition that scales those weights' deviations by ρ."""
         if rho >= 1.0:
             return
         if idx is None:
             idx = np.arange(self.m.size)
         self.p[idx, :] *= rho
         self.p[:, idx] *= rho
-        self.p[idx, idx] += 1.0 - rho * rho
+        self.p[idx, idx] += (1.0 - rho * rho) * self.prior_var[idx]
         self.c[idx] *= rho
 
     def update(self, h: np.ndarray, y: float, dt: float) -> None:
@@ -79,10 +90,12 @@ class OnlineMismatch:
     ``axes[i].mean_weights`` (and ``posterior_cov``) are updated; ``changed`` counts the
     updates so a controller knows to refresh its solver.  ``tau_s``: forgetting time
     constant (s); ``None`` or ``inf``: none; ``forget``: which weights forget (``"drift"``:
-    the heading-independent ones; ``"all"``).
+    the drift state; ``"all"``).  ``drift_sd_um_s``: prior sd of the drift's change since
+    training (0: no drift state; the constant harmonic then forgets, as before it existed).
     """
 
-    def __init__(self, model, tau_s: float | None = None, forget: str = "drift"):
+    def __init__(self, model, tau_s: float | None = None, forget: str = "drift",
+                 drift_sd_um_s: float = DRIFT_SD_UM_S):
         if model.version != 2:
             raise ValueError("online updates need a structured model (file version 2): train with the "
                              "structured learner")
@@ -95,13 +108,26 @@ class OnlineMismatch:
         white = model.noise.get("white_um2_s2") or 0.0
         if forget not in ("drift", "all"):
             raise ValueError(f"online: forget must be 'drift' or 'all', got {forget!r}")
-        # the heading-independent weights: harmonic 0 (times each f-feature), first in a ⊗ b
-        self._forget_idx = [None if forget == "all" else np.arange(ax.n_terms // ax.sqrt_weights.size)
-                            for ax in model.axes]
-        self.filters = [AxisFilter(ax.mean_weights, ax.posterior_cov, sp2, q, white) for ax in model.axes]
+        if not (math.isfinite(drift_sd_um_s) and drift_sd_um_s >= 0):
+            raise ValueError(f"online: drift_sd_um_s must be a finite number >= 0, got {drift_sd_um_s!r}")
+        self.drift_sd_um_s = float(drift_sd_um_s)
+        self.drift0_um_s = np.array(model.drift_hat_um_s, float)
+        self._d = 1 if drift_sd_um_s > 0 else 0  # the drift state, last in each axis' state
+        self.filters, self._forget_idx = [], []
+        for ax in model.axes:
+            m_u = ax.n_terms
+            mean = np.concatenate([ax.mean_weights, np.zeros(self._d)])
+            cov = np.zeros((m_u + self._d, m_u + self._d))
+            cov[:m_u, :m_u] = ax.posterior_cov
+            prior = np.concatenate([np.ones(m_u), np.full(self._d, self.drift_sd_um_s ** 2)])
+            cov[m_u:, m_u:] = np.diag(prior[m_u:])
+            self.filters.append(AxisFilter(mean, cov, sp2, q, white, prior_var=prior))
+            # without a drift state: harmonic 0 (times each f-feature), first in a ⊗ b
+            drift_idx = np.array([m_u]) if self._d else np.arange(m_u // ax.sqrt_weights.size)
+            self._forget_idx.append(None if forget == "all" else drift_idx)
         lag = model.lag_frames
         self._n = int(math.floor(lag + 1e-12))
-        self._d = lag - self._n
+        self._frac = lag - self._n
         self._cmds = []  # (alpha, f) of the latest commands, newest last
         self._last = None  # (t, position) of the latest frame
         self.changed = 0
@@ -123,7 +149,7 @@ class OnlineMismatch:
             i = len(self._cmds) - 1 - j
             return self._cmds[i] if i >= 0 else (0.0, 0.0)
 
-        parts = [(1.0 - self._d, cmd(self._n))] + ([(self._d, cmd(self._n + 1))] if self._d > 0 else [])
+        parts = [(1.0 - self._frac, cmd(self._n))] + ([(self._frac, cmd(self._n + 1))] if self._frac > 0 else [])
         feats = [np.zeros(ax.n_terms) for ax in m.axes]
         par = np.zeros(2)
         on = 0.0
@@ -154,12 +180,18 @@ class OnlineMismatch:
                 v = (p - p0) / dt
                 feats, par, on = self._mix()
                 rho = math.exp(-dt / self.tau_s) if math.isfinite(self.tau_s) else 1.0
+                drift = np.array(self.model.drift_hat_um_s, float)
                 for i, (flt, ax) in enumerate(zip(self.filters, self.model.axes)):
                     flt.forget(rho, self._forget_idx[i])
-                    y = v[i] - self.model.drift_hat_um_s[i] - par[i] - on * ax.y_mean
-                    flt.update(feats[i], y, dt)
-                    ax.mean_weights = flt.m
-                    ax.posterior_cov = flt.p
+                    y = v[i] - self.drift0_um_s[i] - par[i] - on * ax.y_mean
+                    # the drift moves every row, field on or off
+                    flt.update(np.concatenate([feats[i], np.ones(self._d)]), y, dt)
+                    m_u = ax.n_terms
+                    ax.mean_weights = flt.m[:m_u].copy()
+                    ax.posterior_cov = flt.p[:m_u, :m_u].copy()
+                    if self._d:
+                        drift[i] = self.drift0_um_s[i] + flt.m[m_u]
+                self.model.drift_hat_um_s = drift
                 self.changed += 1
                 changed = True
         self._last = (float(t_s), p)
@@ -180,3 +212,4 @@ class OnlineMismatch:
         """Copy the current weights into the C++ core's model (``ubot._core.Model``), O(M)."""
         for i, ax in enumerate(self.model.axes):
             core_model.set_mean_weights(i, ax.mean_weights)
+        core_model.set_drift(np.asarray(self.model.drift_hat_um_s, float))

@@ -38,7 +38,8 @@ TILT_STARTS = ((0.0, 0.0), (0.3, 0.0), (-0.3, 0.0), (0.0, 0.3), (0.0, -0.3),
                (0.35, 0.35), (0.35, -0.35), (-0.35, 0.35), (-0.35, -0.35))  # rad
 DIRECTIONS_KEPT = 3
 GRID_F, GRID_GZ = 48, 25  # stage 2's grid over the circular-field step-out and log g_z/g_x
-SPEED_STARTS = 2  # per direction, into stage 3
+SPEED_STARTS = 8  # per direction: the grid's best local minima, ranked on the whole velocity
+SCREENED, SCREEN_NFEV = 8, 12  # of all directions' minima, the best, fitted briefly in all seven
 REFINED = 2  # of those, refined in all seven on the coarse bins
 _MIRROR = np.array([[0.0, 1.0], [1.0, 0.0]])
 
@@ -107,9 +108,12 @@ def fit(alpha_rad: np.ndarray, v_um_s: np.ndarray, f_hz: float, gamma_rad: float
        times the model's direction, from ``TILT_STARTS``;
     2. speed: for each of the ``DIRECTIONS_KEPT`` best directions, every (f_so, g_z) of a
        ``GRID_F`` × ``GRID_GZ`` grid with its best a in closed form (the speed is linear in
-       a; the ellipse does not depend on the tilt): a global search, no start to miss;
-    3. all seven from the ``REFINED`` best, on the coarse bins, the best of them on ``BINS``
-       bins.  Bounds keep the parameters physical (``bounds``).
+       a; the ellipse does not depend on the tilt): a global search, no start to miss; its
+       ``SPEED_STARTS`` best local minima (distinct basins, not neighbouring cells) go on;
+    3. all seven: the ``SCREENED`` best basins fitted briefly (``SCREEN_NFEV``), since their
+       order can change once the direction moves too; the ``REFINED`` best of those on the
+       coarse bins, and the best of them on ``BINS`` bins.  Bounds keep the parameters
+       physical (``bounds``).
     """
     from scipy.optimize import least_squares
 
@@ -166,17 +170,26 @@ def fit(alpha_rad: np.ndarray, v_um_s: np.ndarray, f_hz: float, gamma_rad: float
             a_best = np.clip((shape * (n * speed)).sum(-1) / np.maximum((shape**2 * n).sum(-1), 1e-30),
                              math.exp(lo[0]), math.exp(hi[0]))
             cost = (n * (speed - a_best[..., None] * shape) ** 2).sum(-1)
-            for flat in np.argsort(cost, axis=None)[:SPEED_STARTS]:
-                i_f, i_g = np.unravel_index(flat, cost.shape)
+            for i_f, i_g in _grid_minima(cost)[:SPEED_STARTS]:
                 p = b0.copy()
-                p[0], p[1], p[3] = math.log(a_best[i_f, i_g]), math.log(fso_circ[i_f]), gzs[i_g]
-                cands.append((float(cost[i_f, i_g]), p))
+                p[1], p[3] = math.log(fso_circ[i_f]), gzs[i_g]
+                # ranked by the whole velocity's cost, a in closed form again: the speed
+                # alone ranks the basins of one direction wrongly when the direction is off
+                u = velocity(np.concatenate([[0.0], p[1:]]), a, gamma_rad, f_hz)  # a = 1
+                a_v = float(np.clip((n[:, None] * u * v).sum() / max((n[:, None] * u * u).sum(), 1e-30),
+                                    math.exp(lo[0]), math.exp(hi[0])))
+                p[0] = math.log(a_v)
+                cands.append((float((n[:, None] * (a_v * u - v) ** 2).sum()), p))
         i_all = np.arange(N_PARAMS)
 
         def all_resid(p):
             return ((velocity(p, a, gamma_rad, f_hz) - v) * w).ravel()
 
-        fits = [lsq(all_resid, p0, i_all, 60) for _, p0 in sorted(cands, key=lambda t: t[0])[:REFINED]]
+        # the basins' order changes once all seven move (the direction was fitted synchronous):
+        # a short fit of each screens them, and the best go on
+        screened = sorted((lsq(all_resid, p0, i_all, SCREEN_NFEV) for _, p0 in sorted(cands, key=lambda t: t[0])[:SCREENED]),
+                          key=lambda r: r.cost)
+        fits = [lsq(all_resid, r.x, i_all, 60) for r in screened[:REFINED]]
         base = min(fits, key=lambda r: r.cost).x
         # 3. all seven, on the fine bins (all_resid reads the rebound a, v, w)
         a, v, n = binned(alpha_rad, v_um_s, BINS)
@@ -191,6 +204,20 @@ def fit(alpha_rad: np.ndarray, v_um_s: np.ndarray, f_hz: float, gamma_rad: float
     s2 = 2.0 * r.cost / max(r.fun.size - N_PARAMS, 1)
     cov = s2 * np.linalg.pinv(r.jac.T @ r.jac, rcond=1e-10)
     return StepoutMean(r.x, float(gamma_rad), math.sqrt(2.0 * r.cost / n.sum()), 0.5 * (cov + cov.T))
+
+
+def _grid_minima(cost: np.ndarray) -> list:
+    """(i, j) of the grid's local minima (no lower cell among the eight around), best first:
+    the best cells of one basin are neighbours, and refining two of them finds one minimum."""
+    c = np.pad(cost, 1, constant_values=np.inf)
+    core = c[1:-1, 1:-1]
+    lowest = np.ones(cost.shape, bool)
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            if di or dj:
+                lowest &= core <= c[1 + di:c.shape[0] - 1 + di, 1 + dj:c.shape[1] - 1 + dj]
+    idx = np.flatnonzero(lowest.ravel())
+    return [np.unravel_index(k, cost.shape) for k in idx[np.argsort(cost.ravel()[idx])]]
 
 
 def bounds(f_hz: float, a0_um: float, phi0_rad: float):

@@ -96,6 +96,7 @@ class RunConfig(ExperimentSettings):
     twin_drift_change_at_s: float = -1.0  # >= 0: the twin's drift steps then (rig time) and ramps after
     twin_drift_step_um_s: str = "0,0"  # ... by this (vx,vy)
     twin_drift_ramp_um_s2: str = "0,0"  # ... and then changes at this rate (vx,vy per s)
+    twin_ceiling: bool = False  # experiment: each trial also plays the twin's true best command (oracle rows)
     # -- goals mode: several bots, one field, each to its own goal (docs/multibot.md)
     bots: int = 1  # bots the tracker follows (goals: >= 2)
     goals: str = ""  # goals: CSV with robot, dx_um, dy_um (or x_um, y_um) [, case]
@@ -158,6 +159,8 @@ HELP = {
     "twin_drift_change_at_s": "twin: the drift steps at this rig time, s, and ramps after (-1: constant drift)",
     "twin_drift_step_um_s": "twin: the drift's step, vx,vy µm/s",
     "twin_drift_ramp_um_s2": "twin: the drift's ramp after the step, vx,vy µm/s²",
+    "twin_ceiling": "twin, experiment: each trial also has a run with the true plant's best command (the twin knows "
+                    "its rig and drift): Table I's ceiling",
     "rig": "twin: mismatched or nominal rig",
     "rig_seed": "twin: a random off-model rig from this seed (-1: --rig)",
     "twin_unplug_at_s": "twin: cut the serial line at this frame time, s (fault injection)",
@@ -348,6 +351,8 @@ def validate(cfg: RunConfig, where: str = "config") -> None:
             load_obstacles(value)
         except ValueError as e:
             raise ConfigError(f"{where}: '{key}' {e}") from None
+    if cfg.twin_ceiling and not (cfg.twin and cfg.mode == "experiment"):
+        bad("twin_ceiling", "plays the twin's true best command in the experiment: needs --twin and mode experiment")
     if cfg.twin_cells and not cfg.twin:
         bad("twin_cells", "draws cells in the twin's microscope: needs --twin")
 

@@ -19,7 +19,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from ..control.references import reference_headings
-from ..control.steering import Steering, nominal_model
+from ..control.steering import Steering, lag_target, nominal_model
 from ..io import runlog
 from ..learn.model import MismatchModel
 from ..learn.train import fit_from_log
@@ -52,8 +52,13 @@ def return_to(s: Session, home_um, model: MismatchModel, cfg: RunConfig, phase: 
         s.act(phase, float(math.atan2(v_roll[1], v_roll[0])), f)
 
 
-def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print) -> dict:
-    """The paper's protocol on the loop; returns ``{"model": path, "trials": [...]}``."""
+def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print, ceiling=None) -> dict:
+    """The paper's protocol on the loop; returns ``{"model": path, "trials": [...]}``.
+
+    The corrected runs aim at the velocity wanted when their command takes effect (the
+    learned lag), as ``ubot demo`` does; the baseline (eq. 7) has no lag.  ``ceiling``
+    (the twin, which knows its rig): a callable ``(t_s, v_des) -> (alpha, f)`` giving the
+    true plant's best command; each trial then also has an ``oracle`` run with it."""
     for _ in range(cfg.idle_steps):
         s.act("idle", 0.0, 0.0)
     sched = cfg.learn_part(cfg.gamma_rad)
@@ -79,13 +84,19 @@ def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print) -> 
     if live is not None:
         live.steering = steer["corrected"]
         s = live  # every frame from here on also teaches the corrected runs' model
+    # a command rolls lag_frames after it is sent: the corrected runs (and the ceiling) aim at
+    # the reference then; the online model keeps the trained model's lag
+    aim = {"baseline": v_des, "corrected": lag_target(v_des, model.lag_frames)}
+    if ceiling is not None:
+        steer["oracle"] = lambda v: ceiling(s.frame.t_s + model.lag_s, v)
+        aim["oracle"] = aim["corrected"]
     home = s.position_um.copy()
     returns = []
     for trial in range(cfg.trials):
-        for method in ("baseline", "corrected"):
+        for method in steer:
             returns.append(return_to(s, home, model, cfg))
             for k in range(cfg.run_steps):
-                a, f = steer[method](v_des[k])
+                a, f = steer[method](aim[method][k])
                 s.act(method, a, f, trial=trial, vx_des=v_des[k, 0], vy_des=v_des[k, 1])
     s.act("corrected", 0.0, 0.0, trial=cfg.trials - 1)
     out = {"model": str(model_path), "returned_home": returns, "v_des_um_s": v_des}
@@ -124,14 +135,17 @@ class OnlineSession:
 
     def act(self, phase: str, alpha_rad: float, f_hz: float, **extra) -> None:
         s = self._s
-        if s.frame is not None and np.all(np.isfinite(s.position_um)):
+        if phase == "oracle":  # the twin's ceiling runs teach nothing: they are a yardstick
+            self._first = True
+        elif s.frame is not None and np.all(np.isfinite(s.position_um)):
             # frames without the bot had the coils off: the interval over them is no row
             new_chain = self._first or s.lost_frames != self._lost
             if self.learner.position(s.frame.t_s, s.position_um, new_chain=new_chain) and self.steering is not None:
                 self.steering.refresh()
             self._first, self._lost = False, s.lost_frames
         s.act(phase, alpha_rad, f_hz, **extra)
-        self.learner.command(alpha_rad, f_hz)
+        if phase != "oracle":
+            self.learner.command(alpha_rad, f_hz)
 
 
 def follow_policy(cfg: RunConfig, model: MismatchModel | None = None) -> Policy:

@@ -141,7 +141,8 @@ class _Rig:
 
 def _total_frames(cfg: RunConfig):
     """Frames a run will take at least (experiment; the returns to the start come on top)."""
-    return (cfg.idle_steps + cfg.learn_steps + 2 * cfg.trials * cfg.run_steps) if cfg.mode == "experiment" else None
+    runs = 3 if cfg.twin_ceiling else 2
+    return (cfg.idle_steps + cfg.learn_steps + runs * cfg.trials * cfg.run_steps) if cfg.mode == "experiment" else None
 
 
 def _progress_bar(cfg: RunConfig):
@@ -193,7 +194,12 @@ def _drive(cfg: RunConfig, rig: _Rig, view, dash, out: Path, log_path: Path, rep
         session.grab()
         try:
             if cfg.mode == "experiment":
-                report["experiment"] = programs.run_experiment(session, cfg, out, log_path, say=say)
+                ceiling = None
+                if cfg.twin_ceiling:  # the twin knows its rig: the true plant's best command, frame by frame
+                    from ..sim.oracle import BestCommand
+
+                    ceiling = BestCommand(rig.world.rig, cfg.gamma_rad, cfg.f_hz)
+                report["experiment"] = programs.run_experiment(session, cfg, out, log_path, say=say, ceiling=ceiling)
                 report["experiment"].pop("v_des_um_s", None)
             elif cfg.mode == "goals":
                 report["goals"] = goals.run_goals(session, cfg, out, log_path, say=say)
@@ -221,7 +227,9 @@ def _results(cfg: RunConfig, log_path: Path, session, link, report: dict) -> Non
         return
     report["rows"] = len(log)
     if cfg.mode == "experiment":
-        res = metrics.trial_metrics(log)
+        res = metrics.trial_metrics(log, (*metrics.METHODS, "oracle"))
+        if not res["oracle"]:  # no ceiling runs (a rig, or the twin without --twin-ceiling)
+            del res["oracle"]
         if res["baseline"] and res["corrected"]:
             report["table"] = metrics.summary_table(res)
         report["trials"] = {m: [{k: v for k, v in r.items() if not isinstance(v, np.ndarray)} for r in rs]

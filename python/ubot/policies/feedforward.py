@@ -1,13 +1,15 @@
 """The feed-forward controllers and the closed loop on them.
 
 * ``Baseline``: eq. 7 on the reference's velocity, f fixed (open loop);
-* ``Corrected``: eq. 14's global heading on the learned model, f fixed (open loop);
+* ``Corrected``: eq. 14's global heading on the learned model, f fixed (open loop),
+  aimed at the reference when the command rolls (the model's lag);
 * ``Feedback``: ``v = v_ref + K (p_ref − p)`` through eq. 14 with f setting the speed too
   (``Steering(vary_f=True)``), the closed loop of ``ubot run follow``.
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from ..control.steering import Steering
 from .base import Policy, PolicyError, PolicySettings
@@ -43,11 +45,17 @@ class CorrectedSettings(PolicySettings):
 
 class Corrected(Baseline):
     """Eq. 14, open loop: the heading whose learned velocity is closest to ``v_ref`` (plus
-    κ times the model's variance there)."""
+    κ times the model's variance there), ``v_ref`` taken when the command rolls: the
+    model's lag (``lag_s``) after it is sent."""
 
     Settings = CorrectedSettings
     name = "corrected"
     method = "corrected"
+
+    def _command(self, t_s, p_um):
+        # past the reference's end its last velocity holds (as lag_target does): not a stop
+        t = min(t_s + self.model.lag_s, max(t_s, math.nextafter(self.reference.duration_s, 0.0)))
+        return self._steer(self.reference.velocity(t))
 
 
 @dataclasses.dataclass

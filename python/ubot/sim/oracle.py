@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .physics import RigParams, true_velocity
+from .physics import RigParams, drift_at, true_velocity
 
 HEADINGS = 4096  # 1.5 mrad apart: at 35 µm/s the grid costs < 0.03 µm/s
 FREQUENCIES = 64
@@ -31,6 +31,23 @@ def best_commands(v_des_um_s, rig: RigParams, gamma_rad: float, f_hz: float | No
         best[i0:i0 + 256] = np.argmin(d, axis=1)
         miss[i0:i0 + 256] = np.sqrt(d[np.arange(len(d)), best[i0:i0 + 256]])
     return a.ravel()[best], f.ravel()[best], miss
+
+
+class BestCommand:
+    """``best_commands`` one frame at a time, for a loop (the twin's ceiling): the rig's rolling
+    velocities over the heading grid at ``f_hz`` are tabled once; a call adds the drift at
+    rig time ``t_s`` (the moment the command rolls) and returns the closest heading."""
+
+    def __init__(self, rig: RigParams, gamma_rad: float, f_hz: float):
+        self.rig, self.f_hz = rig, float(f_hz)
+        self.alpha = -np.pi + 2 * np.pi * np.arange(HEADINGS) / HEADINGS
+        self._roll = true_velocity(self.alpha, gamma_rad, np.full(HEADINGS, self.f_hz), rig) - drift_at(rig, 0.0)
+
+    def __call__(self, t_s: float, v_des_um_s) -> tuple:
+        """(alpha rad, f Hz): the true plant's closest command to ``v_des_um_s`` (2,) µm/s at ``t_s``."""
+        v = self._roll + drift_at(self.rig, t_s)
+        k = int(np.argmin(((v - np.asarray(v_des_um_s, float)) ** 2).sum(1)))
+        return float(self.alpha[k]), self.f_hz
 
 
 def reach_um_s(rig: RigParams, gamma_rad: float, f_range_hz: tuple, directions: int = 180) -> float:
