@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+_TINY = 1e-300  # a divisor's floor where the numerator is 0 too
+
 
 def field_basis(alpha_rad, gamma_rad):
     """Eq. 1 as ``B(t) = cos(2πft)·u + sin(2πft)·w`` (unit amplitude, coil frame): (u, w),
@@ -35,11 +37,17 @@ def stepout_ratio(u, w) -> np.ndarray:
     """``b_min² / b_max`` of the field ellipse spanned by (u, w): the step-out frequency
     over a circular unit field's (0 for a degenerate ellipse)."""
     uu, ww, uw = (u * u).sum(-1), (w * w).sum(-1), (u * w).sum(-1)
-    half_tr, det = 0.5 * (uu + ww), uu * ww - uw**2
-    disc = np.sqrt(np.maximum(half_tr**2 - det, 0.0))
-    b_max = np.sqrt(np.maximum(half_tr + disc, 0.0))
-    b_min = np.sqrt(np.maximum(half_tr - disc, 0.0))
-    return np.where(b_max > 0, b_min**2 / np.where(b_max > 0, b_max, 1.0), 0.0)
+    return _ellipse_ratio(uu, ww, uw)
+
+
+def _ellipse_ratio(uu, ww, uw) -> np.ndarray:
+    """``stepout_ratio`` from |u|², |w|² and u·w."""
+    half_tr = 0.5 * (uu + ww)
+    # The eigenvalues' half gap, written so that a circular field gives exactly 0 rather
+    # than the rounding of half_tr² − det, which the Adler root amplifies near f = f_so.
+    disc = np.hypot(0.5 * (uu - ww), uw)
+    b_min_sq = np.maximum(half_tr - disc, 0.0)
+    return b_min_sq / np.maximum(np.sqrt(half_tr + disc), _TINY)  # 0 for a degenerate ellipse
 
 
 def rolling_velocity(alpha_rad, gamma_rad, f_hz, a_um: float, f_stepout_hz: float, coil_gain, slide_from_coil,
@@ -50,21 +58,36 @@ def rolling_velocity(alpha_rad, gamma_rad, f_hz, a_um: float, f_stepout_hz: floa
     ``f_stepout_hz``: the step-out frequency in a circular unit field; ``coil_gain`` (3,):
     field per commanded unit of each pair; ``slide_from_coil`` (3, 3): the coil frame's
     rotation into the slide's; ``camera_from_slide`` (2, 2): slide-plane vectors to the
-    camera frame.  Averaged over a field period.
+    camera frame.  Averaged over a field period.  The rig's numbers may carry leading
+    dimensions of their own (a batch of rigs: ``a_um`` (P, 1), ``coil_gain`` (P, 1, 3), ...)
+    that broadcast against the headings'.
     """
-    alpha, gamma, f = np.broadcast_arrays(
-        np.asarray(alpha_rad, float), np.asarray(gamma_rad, float), np.asarray(f_hz, float)
-    )
-    u, w = field_plane(alpha, gamma, coil_gain, slide_from_coil, amplitude)
-    normal = np.cross(u, w)
-    nnorm = np.linalg.norm(normal, axis=-1)
-    safe = np.where(nnorm > 0, nnorm, 1.0)
-    n_hat = normal / safe[..., None]
-    f_so = f_stepout_hz * stepout_ratio(u, w)
+    # Component by component rather than by (..., 3) stacks, and without np.where: the
+    # learner's step-out fit calls this ~1000 times per sweep on ~180 headings, where
+    # numpy's per-call overhead dominated.
+    alpha, gamma, f = np.asarray(alpha_rad, float), np.asarray(gamma_rad, float), np.asarray(f_hz, float)
+    gain = np.asarray(coil_gain, float)[..., None, :]
+    m = amplitude * np.asarray(slide_from_coil, float) * gain  # (u·gain) @ tiltᵀ = u @ mᵀ
+    m = [[m[..., i, j] for j in range(3)] for i in range(3)]
+    ca, sa, cg, sg = np.cos(alpha), np.sin(alpha), np.cos(gamma), np.sin(gamma)
+    ucos, usin = cg * ca, cg * sa
+    u = [r[0] * ucos - r[1] * usin + r[2] * sg for r in m]
+    w = [r[0] * sa + r[1] * ca for r in m]
+    nx, ny = u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2]
+    nz = u[0] * w[1] - u[1] * w[0]
+    nnorm = np.sqrt(nx * nx + ny * ny + nz * nz)
+    uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    ww = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+    uw = u[0] * w[0] + u[1] * w[1] + u[2] * w[2]
+    f_so = f_stepout_hz * _ellipse_ratio(uu, ww, uw)
     f_abs = np.abs(f)
-    f_rot = np.where(f_abs <= f_so, f_abs, f_abs - np.sqrt(np.maximum(f_abs**2 - f_so**2, 0.0)))
-    f_rot = np.sign(f) * f_rot
-    # No-slip rolling about axis n on the floor: v = r·Ω (n × z).
-    v_slide = np.stack([n_hat[..., 1], -n_hat[..., 0]], axis=-1)
-    v = (a_um * f_rot * (nnorm > 0))[..., None] * v_slide
-    return v @ np.asarray(camera_from_slide, float).T
+    # Adler: synchronous below f_so (the root is 0 there), f − sqrt(f² − f_so²) above
+    f_rot = f_abs - np.sqrt(np.maximum(f_abs * f_abs - f_so * f_so, 0.0))
+    # No-slip rolling about axis n on the floor: v = r·Ω (n × z); a degenerate field
+    # (n = 0) does not roll the bot.
+    inv = 1.0 / np.maximum(nnorm, _TINY)
+    speed = (a_um * np.sign(f)) * f_rot
+    vs_x, vs_y = speed * (ny * inv), -speed * (nx * inv)
+    cam = np.asarray(camera_from_slide, float)
+    c00, c01, c10, c11 = cam[..., 0, 0], cam[..., 0, 1], cam[..., 1, 0], cam[..., 1, 1]
+    return np.stack([c00 * vs_x + c01 * vs_y, c10 * vs_x + c11 * vs_y], axis=-1)

@@ -24,6 +24,30 @@ def test_series_value_is_the_feature_product():
     assert np.allclose(spectral.series_value(c[:1], a), c[0])
 
 
+def test_batched_velocities_and_jacobian_match_one_point_at_a_time():
+    from scipy.optimize._numdiff import approx_derivative
+
+    from ubot.learn import stepout
+
+    rng = np.random.default_rng(3)
+    a = rng.uniform(-4, 4, 90)
+    params = rng.normal(size=(6, 7)) * [0.3, 0.5, 0.3, 0.3, 0.3, 0.3, 1.0] + [1.0, 2.3, 0, 0, 0, 0, 0]
+    params[0, 4:6] = 0.0  # no tilt: the axis is undefined there
+    batch = stepout._velocities(params, a, 0.4, 12.0)
+    for p, v in zip(params, batch):
+        np.testing.assert_allclose(v, stepout.velocity(p, a, 0.4, 12.0), rtol=0, atol=1e-12)
+    lo, hi = stepout.bounds(12.0, 2.0, 0.0)
+    x = np.clip(params[1], lo, hi)
+    x[3] = hi[3]  # at a bound: the step turns inward
+
+    def resid(q):
+        return stepout._velocities(q, a, 0.4, 12.0).reshape(len(q), -1)
+
+    jac = stepout._forward_jacobian(resid, lo, hi)(x)
+    ref = approx_derivative(lambda q: resid(q[None])[0], x, method="2-point", bounds=(lo, hi))
+    np.testing.assert_allclose(jac, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+
+
 @pytest.fixture(scope="module")
 def dip_rig_models():
     rig = RigParams.sample(np.random.default_rng([11, 100]), 1.0)  # x gain 0.55: dips near ±90°

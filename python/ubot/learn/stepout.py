@@ -33,6 +33,7 @@ BINS = 360  # heading bins of the least-squares fit (1°): its cost does not gro
 MEAN_HARMONICS_MAX = 128
 MEAN_TAIL_TOL_UM_S = 0.01  # rms of the dropped harmonics of the mean (µm/s)
 FFT_POINTS = 4096
+_SQRT_EPS = math.sqrt(np.finfo(float).eps)
 COARSE_BINS = 180  # (2°) where the starts run
 TILT_STARTS = ((0.0, 0.0), (0.3, 0.0), (-0.3, 0.0), (0.0, 0.3), (0.0, -0.3),
                (0.35, 0.35), (0.35, -0.35), (-0.35, 0.35), (-0.35, -0.35))  # rad
@@ -41,17 +42,16 @@ GRID_F, GRID_GZ = 48, 25  # stage 2's grid over the circular-field step-out and 
 SPEED_STARTS = 8  # per direction: the grid's best local minima, ranked on the whole velocity
 SCREENED, SCREEN_NFEV = 8, 12  # of all directions' minima, the best, fitted briefly in all seven
 REFINED = 2  # of those, refined in all seven on the coarse bins
-_MIRROR = np.array([[0.0, 1.0], [1.0, 0.0]])
 
 
-def _rotation(tx: float, ty: float) -> np.ndarray:
-    """Rotation by the vector (t_x, t_y, 0) (Rodrigues; the identity at 0)."""
+def _rotation(tx: float, ty: float) -> list:
+    """Rotation by the vector (t_x, t_y, 0) (Rodrigues; the identity at 0), as rows."""
     ang = math.hypot(tx, ty)
     if ang < 1e-12:
-        return np.eye(3)
-    a = np.array([tx / ang, ty / ang, 0.0])
-    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    return np.eye(3) + math.sin(ang) * k + (1 - math.cos(ang)) * (k @ k)
+        return [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    x, y = tx / ang, ty / ang
+    s, c1 = math.sin(ang), 1.0 - math.cos(ang)
+    return [[1.0 - c1 * y * y, c1 * x * y, s * y], [c1 * x * y, 1.0 - c1 * x * x, -s * x], [-s * y, s * x, 1.0 - c1]]
 
 
 @dataclass
@@ -81,9 +81,39 @@ def velocity(params, alpha_rad, gamma_rad, f_hz) -> np.ndarray:
     """The grey-box rolling velocity (µm/s), shape (..., 2)."""
     p = np.asarray(params, float)
     c, s = math.cos(p[6]), math.sin(p[6])
-    camera = np.array([[c, -s], [s, c]]) @ _MIRROR
+    camera = [[-s, c], [c, s]]  # the rotation by p[6] after the image's mirror [[0, 1], [1, 0]]
     return rolling.rolling_velocity(alpha_rad, gamma_rad, f_hz, math.exp(p[0]), math.exp(p[1]),
                                     (1.0, math.exp(p[2]), math.exp(p[3])), _rotation(p[4], p[5]), camera)
+
+
+def _velocities(params, alpha_rad, gamma_rad, f_hz) -> np.ndarray:
+    """``velocity`` of a batch of parameter vectors (P, 7) at headings (B,): (P, B, 2), in
+    one call of ``rolling`` (a least-squares Jacobian's P + 1 points at once)."""
+    p = np.asarray(params, float)
+    col = [p[:, k, None] for k in range(N_PARAMS)]  # each (P, 1): broadcast against the headings
+    one = np.ones_like(col[0])
+    gain = np.stack([one, np.exp(col[2]), np.exp(col[3])], axis=-1)
+    ang = np.hypot(col[4], col[5])
+    x, y = col[4] / np.maximum(ang, 1e-300), col[5] / np.maximum(ang, 1e-300)  # the axis (0 at ang = 0)
+    s, c1 = np.sin(ang), 1.0 - np.cos(ang)
+    tilt = np.stack([np.stack([1.0 - c1 * y * y, c1 * x * y, s * y], -1),
+                     np.stack([c1 * x * y, 1.0 - c1 * x * x, -s * x], -1),
+                     np.stack([-s * y, s * x, 1.0 - c1], -1)], -2)  # _rotation's rows
+    c, s = np.cos(col[6]), np.sin(col[6])
+    camera = np.stack([np.stack([-s, c], -1), np.stack([c, s], -1)], -2)
+    return rolling.rolling_velocity(alpha_rad, gamma_rad, f_hz, np.exp(col[0]), np.exp(col[1]), gain, tilt, camera)
+
+
+def _forward_jacobian(resid_batch, lo, hi):
+    """A least-squares Jacobian by forward differences, scipy's '2-point' steps (√ε·max(1,
+    |x|), flipped at a bound), with every point of it in one ``resid_batch`` call."""
+    def jac(x):
+        h = _SQRT_EPS * np.where(x >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(x))
+        h = np.where((x + h > hi) | (x + h < lo), -h, h)
+        dx = (x + h) - x
+        r = resid_batch(np.vstack([x, x + np.diag(dx)]))
+        return ((r[1:] - r[0]) / dx[:, None]).T
+    return jac
 
 
 def binned(alpha_rad: np.ndarray, v_um_s: np.ndarray, bins: int = BINS):
@@ -129,13 +159,15 @@ def fit(alpha_rad: np.ndarray, v_um_s: np.ndarray, f_hz: float, gamma_rad: float
     scale = np.array([0.1, 0.3, 0.3, 0.3, 0.1, 0.1, 0.05])
 
     def full(part, idx, base):
-        p = base.copy()
-        p[idx] = part
+        p = np.broadcast_to(base, part.shape[:-1] + base.shape).copy()
+        p[..., idx] = part
         return p
 
-    def lsq(fun, p0, idx, nfev):
-        return least_squares(fun, np.clip(p0, lo[idx], hi[idx]), bounds=(lo[idx], hi[idx]), x_scale=scale[idx],
-                             max_nfev=nfev)
+    def lsq(resid_batch, p0, idx, nfev):
+        # the residuals are written for a batch of points: one for the value, P + 1 for the Jacobian
+        return least_squares(lambda q: resid_batch(q[None])[0], np.clip(p0, lo[idx], hi[idx]),
+                             jac=_forward_jacobian(resid_batch, lo[idx], hi[idx]), bounds=(lo[idx], hi[idx]),
+                             x_scale=scale[idx], max_nfev=nfev)
 
     try:
         # 1. direction, synchronous everywhere (f_so at its upper bound)
@@ -143,9 +175,9 @@ def fit(alpha_rad: np.ndarray, v_um_s: np.ndarray, f_hz: float, gamma_rad: float
         i_dir = np.array([2, 4, 5, 6])
 
         def dir_resid(q):
-            u = velocity(full(q, i_dir, base), a, gamma_rad, f_hz)
-            u = u / np.maximum(np.hypot(u[:, 0], u[:, 1]), 1e-12)[:, None]
-            return ((speed[:, None] * u - v) * w).ravel()
+            u = _velocities(full(q, i_dir, base), a, gamma_rad, f_hz)
+            u = u / np.maximum(np.hypot(u[..., 0], u[..., 1]), 1e-12)[..., None]
+            return ((speed[:, None] * u - v) * w).reshape(len(q), -1)
 
         fits = sorted((lsq(dir_resid, np.array([0.0, tx, ty, phi0]), i_dir, 40) for tx, ty in TILT_STARTS),
                       key=lambda r: r.cost)
@@ -183,7 +215,7 @@ def fit(alpha_rad: np.ndarray, v_um_s: np.ndarray, f_hz: float, gamma_rad: float
         i_all = np.arange(N_PARAMS)
 
         def all_resid(p):
-            return ((velocity(p, a, gamma_rad, f_hz) - v) * w).ravel()
+            return ((_velocities(p, a, gamma_rad, f_hz) - v) * w).reshape(len(p), -1)
 
         # the basins' order changes once all seven move (the direction was fitted synchronous):
         # a short fit of each screens them, and the best go on
