@@ -71,7 +71,8 @@ HeadingSolver::HeadingSolver(const MismatchModel& model, double f_hz, double kap
   grid_py_.resize(g);
   grid_pen_ = Eigen::ArrayXd::Zero(g);
   double d1 = 0, d2 = 0, pen2 = 0;
-  if (model.version == 2 && kappa_ == 0) {
+  const bool by_fft = model.version == 2 && kappa_ == 0;
+  if (by_fft) {
     // px_, py_ are the model itself (exact = fast): the grid by FFT. A step-out mean's
     // ~128 harmonics made the point-by-point loop ~15 ms, which an online loop pays per frame.
     Eigen::ArrayXd x1, x2, y1, y2;
@@ -81,7 +82,7 @@ HeadingSolver::HeadingSolver(const MismatchModel& model, double f_hz, double kap
     d1 = (x1.square() + y1.square()).sqrt().maxCoeff();
     d2 = (x2.square() + y2.square()).sqrt().maxCoeff();
   }
-  for (int i = 0; i < g && !(model.version == 2 && kappa_ == 0); ++i) {
+  for (int i = 0; i < g && !by_fft; ++i) {  // otherwise point by point
     const double a = -kPi + step_ * i;
     grid_alpha_(i) = a;
     double v, v1x, v2x, v1y, v2y;

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..learn.features import FeatureMap
 from ..learn.model import MismatchModel
-from .headings import FreeFrequencySolver, HeadingSolver, baseline_frequency, baseline_heading
+from .headings import FreeFrequencySolver, HeadingSolver, baseline_frequency, baseline_heading, core_model
 
 VARY_F_RANGE = (0.25, 1.5)  # f within these multiples of f_hz when the loop sets the speed too
 SPEED_GRID = 4096
@@ -41,13 +41,9 @@ class Steering:
         """Rebuild the solver after the model's weights or drift changed (online learning): they
         go to the C++ core's copy (O(M)) and the solver's tables are rebuilt."""
         if self.model.version == 2 and self.method == "corrected":
-            from .headings import core_model
-
             core = core_model(self.model)
             if core is not None:
-                for i, ax in enumerate(self.model.axes):
-                    core.set_mean_weights(i, ax.mean_weights)
-                core.set_drift(np.asarray(self.model.drift_hat_um_s, float))  # online: a drift that changes
+                self.model.push_to_core(core)
         self._build()
 
     def _build(self) -> None:

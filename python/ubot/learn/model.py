@@ -104,6 +104,14 @@ class MismatchModel:
             return par + mu, sd
         return par + self.predict_error(alpha_rad, f_hz)
 
+    def push_to_core(self, core_model) -> None:
+        """Copy what online learning changes (each axis' mean weights, the drift) into the C++
+        core's copy of this model (``ubot._core.Model``), O(M); solvers built before keep
+        their tables."""
+        for i, ax in enumerate(self.axes):
+            core_model.set_mean_weights(i, ax.mean_weights)
+        core_model.set_drift(np.asarray(self.drift_hat_um_s, float))
+
     def to_sklearn(self) -> list:
         """[x, y] fitted scikit-learn regressors on ``self.features(α, f)`` rows that predict
         the velocity error (µm/s) and, with ``return_std=True``, a measured error's std:

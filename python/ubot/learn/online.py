@@ -209,7 +209,5 @@ class OnlineMismatch:
         return changed
 
     def push_to_core(self, core_model) -> None:
-        """Copy the current weights into the C++ core's model (``ubot._core.Model``), O(M)."""
-        for i, ax in enumerate(self.model.axes):
-            core_model.set_mean_weights(i, ax.mean_weights)
-        core_model.set_drift(np.asarray(self.model.drift_hat_um_s, float))
+        """Copy the current weights and drift into the C++ core's model (``ubot._core.Model``), O(M)."""
+        self.model.push_to_core(core_model)

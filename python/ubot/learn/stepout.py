@@ -44,16 +44,6 @@ SCREENED, SCREEN_NFEV = 8, 12  # of all directions' minima, the best, fitted bri
 REFINED = 2  # of those, refined in all seven on the coarse bins
 
 
-def _rotation(tx: float, ty: float) -> list:
-    """Rotation by the vector (t_x, t_y, 0) (Rodrigues; the identity at 0), as rows."""
-    ang = math.hypot(tx, ty)
-    if ang < 1e-12:
-        return [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
-    x, y = tx / ang, ty / ang
-    s, c1 = math.sin(ang), 1.0 - math.cos(ang)
-    return [[1.0 - c1 * y * y, c1 * x * y, s * y], [c1 * x * y, 1.0 - c1 * x * x, -s * x], [-s * y, s * x, 1.0 - c1]]
-
-
 @dataclass
 class StepoutMean:
     """A fitted grey-box rolling velocity (µm/s, camera frame) at attitude ``gamma_rad``."""
@@ -78,12 +68,10 @@ class StepoutMean:
 
 
 def velocity(params, alpha_rad, gamma_rad, f_hz) -> np.ndarray:
-    """The grey-box rolling velocity (µm/s), shape (..., 2)."""
-    p = np.asarray(params, float)
-    c, s = math.cos(p[6]), math.sin(p[6])
-    camera = [[-s, c], [c, s]]  # the rotation by p[6] after the image's mirror [[0, 1], [1, 0]]
-    return rolling.rolling_velocity(alpha_rad, gamma_rad, f_hz, math.exp(p[0]), math.exp(p[1]),
-                                    (1.0, math.exp(p[2]), math.exp(p[3])), _rotation(p[4], p[5]), camera)
+    """The grey-box rolling velocity (µm/s), shape (..., 2): ``_velocities`` of one point."""
+    a, g, f = np.broadcast_arrays(np.asarray(alpha_rad, float), np.asarray(gamma_rad, float), np.asarray(f_hz, float))
+    v = _velocities(np.asarray(params, float)[None], a.ravel(), g.ravel(), f.ravel())[0]
+    return v.reshape(a.shape + (2,))
 
 
 def _velocities(params, alpha_rad, gamma_rad, f_hz) -> np.ndarray:
@@ -98,9 +86,9 @@ def _velocities(params, alpha_rad, gamma_rad, f_hz) -> np.ndarray:
     s, c1 = np.sin(ang), 1.0 - np.cos(ang)
     tilt = np.stack([np.stack([1.0 - c1 * y * y, c1 * x * y, s * y], -1),
                      np.stack([c1 * x * y, 1.0 - c1 * x * x, -s * x], -1),
-                     np.stack([-s * y, s * x, 1.0 - c1], -1)], -2)  # _rotation's rows
+                     np.stack([-s * y, s * x, 1.0 - c1], -1)], -2)  # Rodrigues: the rotation by (t_x, t_y, 0)
     c, s = np.cos(col[6]), np.sin(col[6])
-    camera = np.stack([np.stack([-s, c], -1), np.stack([c, s], -1)], -2)
+    camera = np.stack([np.stack([-s, c], -1), np.stack([c, s], -1)], -2)  # rotation by φ after the mirror
     return rolling.rolling_velocity(alpha_rad, gamma_rad, f_hz, np.exp(col[0]), np.exp(col[1]), gain, tilt, camera)
 
 
