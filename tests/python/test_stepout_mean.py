@@ -48,6 +48,23 @@ def test_batched_velocities_and_jacobian_match_one_point_at_a_time():
     np.testing.assert_allclose(jac, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
 
 
+def test_the_grey_box_at_a_rigs_own_numbers_is_the_simulators_velocity():
+    from ubot.learn import stepout
+    from ubot.sim.physics import rolling_velocity
+
+    rng = np.random.default_rng(5)
+    a = np.linspace(-3.0, 3.0, 50)
+    for _ in range(5):  # the fourth steps out at 11 Hz over part of the circle
+        rig = RigParams.sample(rng, 2.0)
+        g = rig.coil_gain
+        tilt = rig.coil_tilt_rad * np.asarray(rig.coil_tilt_axis[:2])
+        # the grey box's x gain is 1: the field, and with it the step-out, scale by g_x
+        p = [math.log(2 * math.pi * rig.radius_um * rig.slip), math.log(rig.f_stepout_hz * g[0]),
+             math.log(g[1] / g[0]), math.log(g[2] / g[0]), tilt[0], tilt[1], rig.camera_rotation_rad]
+        np.testing.assert_allclose(stepout.velocity(p, a, 1.2, 11.0), rolling_velocity(a, 1.2, 11.0, rig),
+                                   rtol=0, atol=1e-10)
+
+
 @pytest.fixture(scope="module")
 def dip_rig_models():
     rig = RigParams.sample(np.random.default_rng([11, 100]), 1.0)  # x gain 0.55: dips near ±90°
