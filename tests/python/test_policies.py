@@ -305,3 +305,32 @@ def test_corrected_aims_at_the_reference_when_its_command_rolls(tmp_path):
     # unaimed, three frames late on the circle is a heading ~0.1 rad behind all the way round:
     # ~1.1 um over 10 frames of 11 um; aimed, only the noise is left
     assert aimed < 0.5 * late, (aimed, late)
+
+
+def test_feedback_closes_its_loop_when_the_command_rolls():
+    """On a rig with a lag, feedback predicts where the commands already sent take the bot
+    and aims at the reference when its own command rolls (a Smith predictor on the model).
+    Blind to the lag, K = 15/s over 3 frames is K·L = 1.5 of the loop's π/2 rad of phase:
+    it rings round the circle."""
+    model = fit_from_log(learning_log(LaggedRoller(), 2, "<lagged roller>"), warn=False)
+
+    def steady_rms_um(policy, skip=60):
+        env = LaggedRoller()
+        obs, info = env.reset(seed=5)
+        policy.reset("circle")
+        err, k = [], 0
+        while True:
+            a, g, f = policy.act(k * DT_S, obs)
+            if policy.done:
+                break
+            obs, _r, _te, _tr, info = env.step([a, g, f])
+            k += 1
+            err.append(info["position_um"] - policy.reference_at(k * DT_S))
+        return float(np.sqrt(np.mean(np.sum(np.array(err[skip:]) ** 2, 1))))
+
+    predicted = steady_rms_um(Feedback(model, gain_per_s=15.0, path_size_um=60.0))
+    blind = steady_rms_um(Feedback(model, gain_per_s=15.0, path_size_um=60.0, lag_s=0.0))
+    # measured: 0.10 against 1.85 um (noise 0.05 um tracked, 0.03 um a frame rolled)
+    assert predicted < 0.2 and predicted < 0.2 * blind, (predicted, blind)
+    with pytest.raises(PolicyError, match="lag_s"):
+        Feedback(model, lag_s=-0.1)

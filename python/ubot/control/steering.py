@@ -87,6 +87,20 @@ class Steering:
             return float(self._alpha[i]), float(s[i] * self.f_hz)
         return float(self._solver.solve(v)[0]), self.f_hz
 
+    def velocity(self, alpha_rad: float, f_hz: float) -> np.ndarray:
+        """The velocity (2,) µm/s this steering's model predicts for the command (α, f), as
+        ``__call__`` inverts it (eq. 7's line, eq. 2's scaling of a fixed-f model, or the model
+        with f as input); f = 0 is the field off: the drift alone."""
+        m = self.model
+        if not f_hz > 0:
+            return np.asarray(m.drift_hat_um_s, float).copy()
+        if self.method == "baseline":
+            return m.predict_parametric(alpha_rad, f_hz)[0]
+        if self.free_f:
+            return m.predict_velocity(alpha_rad, f_hz)[0]
+        drift = np.asarray(m.drift_hat_um_s, float)
+        return drift + (f_hz / self.f_hz) * (m.predict_velocity(alpha_rad, self.f_hz)[0] - drift)
+
 
 def lag_target(v_des_um_s, lag_frames: float) -> np.ndarray:
     """The desired velocity at the moment each frame's command takes effect (``lag_frames``

@@ -84,7 +84,8 @@ class TrackingSettings:
 
 
 class OracleFeedback(Feedback):
-    """Feedback whose inverse is the true plant's (``best_commands`` on a grid cached per rig)."""
+    """Feedback whose inverse (and predictor over the lag) is the true plant's (``best_commands``
+    on a grid cached per rig)."""
 
     name = "oracle_fb"
 
@@ -94,10 +95,13 @@ class OracleFeedback(Feedback):
         a, f = np.meshgrid(-np.pi + 2 * np.pi * np.arange(2048) / 2048, np.linspace(lo, hi, 48))
         self._grid = np.column_stack([a.ravel(), f.ravel()])
         self._v = true_velocity(a.ravel(), self.settings.gamma_rad, f.ravel(), rig)
+        self._rig = rig
 
-    def _command(self, t_s, p_um):
-        v = self.reference.velocity(t_s) + self.settings.gain_per_s * (self.reference_at(t_s) - p_um)
-        return self._grid[int(np.argmin(((self._v - v) ** 2).sum(1)))]
+    def _inverse(self, v_um_s):
+        return self._grid[int(np.argmin(((self._v - v_um_s) ** 2).sum(1)))]
+
+    def _velocity(self, alpha_rad, f_hz):
+        return true_velocity(np.atleast_1d(alpha_rad), self.settings.gamma_rad, np.atleast_1d(f_hz), self._rig)[0]
 
 
 def _rig(seed: int, scale: float, bot: str) -> RigParams:
@@ -196,7 +200,8 @@ def _task(task: dict) -> list:
             if ctl == "oracle_fb":
                 if "feedback" not in s["controllers"]:
                     continue
-                policy = OracleFeedback(model, rig, **settings, gain_per_s=s["feedback_gain_per_s"])
+                policy = OracleFeedback(model, rig, **settings, gain_per_s=s["feedback_gain_per_s"],
+                                            lag_s=rig.command_lag_s)  # the true plant's, as its inverse is
             elif ctl == "oracle":
                 if ref == "course" or "corrected" not in s["controllers"]:
                     continue
