@@ -110,14 +110,18 @@ double MpcPlanner::choose_route(const Eigen::Vector2d& p0, const Eigen::MatrixX2
     if (turn[0] == turn[1]) turn[1] = -turn[0];  // both barely turn: keep them apart
     const int better = pursuit[0] <= pursuit[1] ? 0 : 1;
     const int current = turn[0] == route_turn_ ? 0 : 1;
+    const int turn_before = route_obstacle_ == nearest ? route_turn_ : 0;
     if (route_obstacle_ != nearest || pursuit[better] < kSwitchRatio * pursuit[current]) route_turn_ = turn[better];
     route_obstacle_ = nearest;
+    // a route just chosen holds the plan to it, ambiguous or not: left alone, the solve
+    // settles on whichever side it drifts to, against the choice
+    const bool chosen_now = route_turn_ != turn_before;
     route_side_ = turn[0] == route_turn_ ? 0 : 1;
     // the side the plan runs on: the detour its predicted path keeps closer to
     const Eigen::MatrixX2d path = predict(p0, bias, u_).bottomRows(H);
     const double d0 = (path - guide[0]).rowwise().squaredNorm().sum(), d1 = (path - guide[1]).rowwise().squaredNorm().sum();
     const double d_route = route_side_ == 0 ? d0 : d1, d_other = route_side_ == 0 ? d1 : d0;
-    if (d_route > 2.0 * d_other) {  // clearly on the other side (an ambiguous plan is left alone)
+    if (d_route > (chosen_now ? 1.0 : 2.0) * d_other) {  // on the other side (clearly, unless the route is new)
       cold_start(p0, guide[route_side_], bias, u_);
       int d = 0;
       // a cold plan takes 4× a warm one's iterations, except right after another restart,

@@ -242,12 +242,23 @@ def test_demo_twin_reports_both_side_by_side(fw_build, tmp_path):
     assert "Digital twin: the same experiment" in (out / "report.html").read_text()
 
 
-def test_follow_with_the_mpc_around_a_cell(experiment, tmp_path):
+@pytest.fixture(scope="module")
+def experiment_seed1(fw_build, tmp_path_factory):
+    out = tmp_path_factory.mktemp("twin1") / "exp"
+    r = _ubot("run", "experiment", *SMALL, "--seed", "1", "--out", out)
+    assert r.returncode == 0, r.stderr
+    return out, r
+
+
+# seed 1's model once set off round the cell's outside (19-21 um, 5x the bound): its route
+# was chosen but the plan, ambiguous then, was not restarted onto it
+@pytest.mark.parametrize("trained", ["experiment", "experiment_seed1"])
+def test_follow_with_the_mpc_around_a_cell(trained, request, tmp_path):
     # The figure-8 through the whole chain with the MPC, a cell on the path, drawn on the
     # twin's slide and found in the frame (--obstacles detect): the run keeps clear of it
     # and close to the best any collision-free path can do (latency is reported by ubot
     # run, not asserted here).
-    model = experiment[0] / "model.json"
+    model = request.getfixturevalue(trained)[0] / "model.json"
     cells = tmp_path / "cells.csv"
     cells.write_text("x_um,y_um,radius_um\n")  # filled in below, once the start is known
     rms = {}
