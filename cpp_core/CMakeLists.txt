@@ -19,6 +19,7 @@ add_library(ubot_core STATIC
   src/gp_model.cpp
   src/heading_solver.cpp
   src/mismatch_model.cpp
+  src/rolling_mean.cpp
   src/spectral_axis.cpp
   src/mpc.cpp src/mpc_route.cpp src/mpc_global.cpp
   src/multibot.cpp
@@ -78,7 +79,7 @@ endif()
 if(BUILD_TESTING)
   ubot_require(GTest libgtest-dev)
   add_executable(ubot_core_tests tests/test_bidiagonal.cpp tests/test_circle_gp.cpp tests/test_gp_model.cpp tests/test_model_loading.cpp tests/test_mpc.cpp tests/test_multibot.cpp
-                 tests/test_solver.cpp tests/test_spectral_prior.cpp)
+                 tests/test_solver.cpp tests/test_spectral_prior.cpp tests/test_rolling_mean.cpp)
   target_link_libraries(ubot_core_tests PRIVATE ubot_core GTest::gtest_main nlohmann_json::nlohmann_json)
   include(GoogleTest)
   gtest_discover_tests(ubot_core_tests DISCOVERY_TIMEOUT 60)

@@ -21,6 +21,21 @@ const char* solve_status_name(SolveStatus s) {
   return "unknown";
 }
 
+namespace {
+// s += t, coefficient by coefficient.
+void add_to(FourierSeries& s, const FourierSeries& t) {
+  const Eigen::Index k = std::max(s.a.size(), t.a.size());
+  Eigen::VectorXd a = Eigen::VectorXd::Zero(k), b = Eigen::VectorXd::Zero(k);
+  a.head(s.a.size()) += s.a;
+  b.head(s.b.size()) += s.b;
+  a.head(t.a.size()) += t.a;
+  b.head(t.b.size()) += t.b;
+  s.c0 += t.c0;
+  s.a = a;
+  s.b = b;
+}
+}  // namespace
+
 int default_grid_size(const MismatchModel& model) {
   const double ls = model.alpha_length_scale();
   // On the unit circle a feature distance l is a heading distance of about l rad.
@@ -40,8 +55,16 @@ HeadingSolver::HeadingSolver(const MismatchModel& model, double f_hz, double kap
   if (model.version == 2) {
     // The structured GP at a fixed f is a Fourier series: both paths are exact.
     const double fs = model.f_is_input() ? (f_hz - model.features.f_offset_hz) / model.features.f_scale_hz : 0.0;
+    double rolling_err = 0.0;
     for (int k = 0; k < 2; ++k) {
       FourierSeries ser = model.spectral[k].series_at(fs);
+      if (model.rolling_mean.on) {
+        // the rolling mean at this f, as a series too (its step-out corner converges
+        // slowly: the error at the samples' midpoints is reported as the fast path's)
+        double err = 0.0;
+        add_to(ser, fit_fourier([&](double a) { return model.rolling_error(a, f_hz)(k); }, 1e-9 * scale, err));
+        rolling_err = std::max(rolling_err, err);
+      }
       axes_.emplace_back(ser);
       if (ser.a.size() == 0) {
         ser.a = Eigen::VectorXd::Zero(1);
@@ -51,7 +74,7 @@ HeadingSolver::HeadingSolver(const MismatchModel& model, double f_hz, double kap
       if (k == 0) ser.a(0) += af; else ser.b(0) += af;
       (k == 0 ? px_ : py_) = ser;
     }
-    fast_mean_error_ = 0.0;
+    fast_mean_error_ = rolling_err;
   } else {
     axes_.emplace_back(model.axes[0], model.features, f_hz);
     axes_.emplace_back(model.axes[1], model.features, f_hz);

@@ -10,6 +10,10 @@ namespace ubot {
 
 using nlohmann::json;
 
+namespace {
+constexpr double kRollingMeanScaleRad = 0.05;  // the heading scale solver grids resolve with a rolling mean
+}
+
 Eigen::VectorXd FeatureMap::operator()(double alpha_rad, double f_hz) const {
   Eigen::VectorXd phi(dims());
   phi(0) = std::cos(alpha_rad);
@@ -152,6 +156,25 @@ MismatchModel parse_model(const std::string& text, const std::string& where) {
 }
 
 namespace {
+RollingMean parse_rolling_mean(const json& d, const std::string& where, bool use_f) {
+  if (!use_f) fail(where, "only a model with f as an input has one");
+  RollingMean r;
+  r.on = true;
+  r.a_um = number(d, "a_um", where);
+  r.f_stepout_hz = number(d, "f_stepout_hz", where);
+  if (!(r.a_um > 0 && r.f_stepout_hz > 0)) fail(where, "a_um and f_stepout_hz must be positive");
+  r.gamma_rad = number(d, "gamma_rad", where);
+  const Eigen::VectorXd g = vector(d, "coil_gain", where);
+  if (g.size() != 3) fail(where + ".coil_gain", "expected 3 numbers");
+  r.coil_gain = g;
+  const Eigen::MatrixXd tilt = matrix(d, "slide_from_coil", where, 3), cam = matrix(d, "camera_from_slide", where, 2);
+  if (tilt.rows() != 3) fail(where + ".slide_from_coil", "expected 3 rows");
+  if (cam.rows() != 2) fail(where + ".camera_from_slide", "expected 2 rows");
+  r.slide_from_coil = tilt;
+  r.camera_from_slide = cam;
+  return r;
+}
+
 MismatchModel parse_model_impl(const json& d, const std::string& where) {
   if (!d.is_object()) fail(where, "not a ubot model file (top level is not an object)");
   auto schema = d.find("schema");
@@ -198,6 +221,8 @@ MismatchModel parse_model_impl(const json& d, const std::string& where) {
     m.lag_s = number(d, "lag_s", where);
     m.dt_s = number(d, "dt_s", where);
     if (m.lag_s < 0 || !(m.dt_s > 0)) fail(where, "lag_s must be >= 0 and dt_s > 0");
+    auto rm = d.find("rolling_mean");
+    if (rm != d.end() && !rm->is_null()) m.rolling_mean = parse_rolling_mean(*rm, where + ".rolling_mean", m.features.use_f);
   }
   return m;
 }
@@ -226,7 +251,8 @@ double MismatchModel::alpha_length_scale() const {
     for (const auto& ax : spectral) {
       if (ax.prior_harmonics() > 0) ls = std::min(ls, 1.0 / ax.prior_harmonics());
     }
-    return ls;
+    // a rolling mean's step-out dips are 0.3-0.7 rad wide, their edges sharper
+    return rolling_mean.on ? std::min(ls, kRollingMeanScaleRad) : ls;
   }
   double ls = std::numeric_limits<double>::infinity();
   for (const auto& ax : axes) ls = std::min({ls, ax.length_scale(0), ax.length_scale(1)});
@@ -254,11 +280,17 @@ namespace {
 double scaled_f(const FeatureMap& fm, double f) { return fm.use_f ? (f - fm.f_offset_hz) / fm.f_scale_hz : 0.0; }
 }  // namespace
 
+Eigen::Vector2d MismatchModel::rolling_error(double alpha, double f) const {
+  if (!rolling_mean.on || !(f > 0)) return Eigen::Vector2d::Zero();
+  return rolling_mean.velocity(alpha, f) - a0_hat_um * f * Eigen::Vector2d(std::cos(alpha), std::sin(alpha));
+}
+
 Eigen::Vector2d MismatchModel::gp_mean(double alpha, double f) const {
   if (!(f > 0)) return Eigen::Vector2d::Zero();  // field off: the bot only drifts (D_hat)
   if (version == 2) {
     const double fs = scaled_f(features, f);
-    return {spectral[0].mean(alpha, fs), spectral[1].mean(alpha, fs)};
+    const Eigen::Vector2d gp(spectral[0].mean(alpha, fs), spectral[1].mean(alpha, fs));
+    return rolling_mean.on ? Eigen::Vector2d(gp + rolling_error(alpha, f)) : gp;
   }
   const Eigen::VectorXd phi = features(alpha, f);
   return {axes[0].mean(phi), axes[1].mean(phi)};
@@ -281,6 +313,25 @@ VelocityDerivs MismatchModel::velocity_derivs(double alpha, double f) const {
     const Eigen::VectorXd phi = features(alpha, f);
     mx = axes[0].mean_derivs(alpha, phi, features.f_scale_hz);
     my = axes[1].mean_derivs(alpha, phi, features.f_scale_hz);
+  }
+  if (on && rolling_mean.on) {
+    // the physics' derivatives by central differences (its Adler root has a corner at the
+    // step-out, where no closed form is smoother): steps far below its ~0.1 rad, ~0.1 Hz features
+    const double ha = 1e-4, hf = 1e-4 * std::max(1.0, f);
+    auto e = [&](double da, double df) { return rolling_error(alpha + da, f + df); };
+    const Eigen::Vector2d e0 = e(0, 0), eap = e(ha, 0), eam = e(-ha, 0), efp = e(0, hf), efm = e(0, -hf);
+    const Eigen::Vector2d mixed = (e(ha, hf) - e(ha, -hf) - e(-ha, hf) + e(-ha, -hf)) / (4 * ha * hf);
+    const Eigen::Vector2d da = (eap - eam) / (2 * ha), d2a = (eap - 2 * e0 + eam) / (ha * ha);
+    const Eigen::Vector2d df = (efp - efm) / (2 * hf), d2f = (efp - 2 * e0 + efm) / (hf * hf);
+    MeanDerivs* ms[2] = {&mx, &my};
+    for (int k = 0; k < 2; ++k) {
+      ms[k]->value += e0(k);
+      ms[k]->d_alpha += da(k);
+      ms[k]->d2_alpha += d2a(k);
+      ms[k]->d_f += df(k);
+      ms[k]->d2_f += d2f(k);
+      ms[k]->d_alpha_f += mixed(k);
+    }
   }
   const double af = a0_hat_um * f;
   out.v = Eigen::Vector2d(af * c + drift_hat_um_s(0) + mx.value, af * s + drift_hat_um_s(1) + my.value);

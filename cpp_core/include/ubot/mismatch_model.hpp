@@ -8,6 +8,7 @@
 #include <string>
 
 #include "ubot/gp_model.hpp"
+#include "ubot/rolling_mean.hpp"
 #include "ubot/spectral_axis.hpp"
 
 namespace ubot {
@@ -46,6 +47,9 @@ class MismatchModel {
   std::array<SpectralAxis, 2> spectral;  // version 2: the structured GP in feature space
   double lag_s = 0.0;  // command-to-motion delay (s) the controllers compensate (version 2)
   double dt_s = 0.0;   // frame interval of the training log (version 2)
+  // version 2 with f as an input: the grey-box physics the axes are learned around; its
+  // share of mu is rolling_mean.velocity(a, f) - a0_hat_um f [cos a, sin a]
+  RollingMean rolling_mean;
 
   bool f_is_input() const { return features.use_f; }
   // The smallest heading length scale of the two axes (rad on the unit circle) and the
@@ -65,7 +69,9 @@ class MismatchModel {
   void prepare_std();
   bool has_std() const;
 
-  Eigen::Vector2d gp_mean(double alpha_rad, double f_hz) const;
+  Eigen::Vector2d gp_mean(double alpha_rad, double f_hz) const;  // mu, the rolling mean's share included
+  // The rolling mean's share of mu (0 without one, or with the field off).
+  Eigen::Vector2d rolling_error(double alpha_rad, double f_hz) const;
   Eigen::Vector2d velocity(double alpha_rad, double f_hz) const;
   VelocityDerivs velocity_derivs(double alpha_rad, double f_hz) const;
   // Per-axis posterior std, µm/s: latent (the mean's uncertainty) or with the white

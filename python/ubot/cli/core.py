@@ -146,6 +146,12 @@ def _train_one(args, log, output) -> None:
                 f"{math.exp(so['params']['log_f_stepout_hz']):.3g} Hz)"
                 + (f"; nothing left that varies with heading on the {' and '.join(so['flat_axes'])} axis"
                    if so["kept"] and so["flat_axes"] else ""))
+        rm = model.training.get("rolling_mean")
+        if rm:
+            say(f"rolling mean (f as input): {'kept' if rm['kept'] else 'not kept'} (log likelihood "
+                f"{rm['log_likelihood_gain']:+.1f} against a penalty of {rm['penalty']:.1f}; circular-field step-out "
+                f"{rm['f_stepout_hz']:.3g} Hz, coil gains {', '.join(f'{g:.2f}' for g in rm['coil_gain'])}, "
+                f"fit {rm['fit_rms_um_s']:.3g} µm/s rms per heading bin)")
         from ..learn.heldout import train_heldout
 
         h = train_heldout(log, model)
@@ -354,8 +360,8 @@ def add_commands(sub) -> None:
     t.add_argument("--no-restarts", action="store_true", help="structured: one optimiser start only")
     t.add_argument("--threads", type=int, default=None, help="BLAS threads (threadpoolctl; default 1, fastest here)")
     t.add_argument("--no-stepout-mean", action="store_true",
-                   help="structured, fixed f: no grey-box step-out prior mean (by default it is tried and kept when "
-                        "it pays: docs/learning.md)")
+                   help="structured: no grey-box step-out mean (fixed f) or rolling mean (f as input); by default "
+                        "it is tried and kept when it pays: docs/learning.md")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.add_argument("--span", type=int, default=1, help="paper: velocity difference span, odd (default: %(default)s)")
     t.add_argument("--restarts", type=int, default=0, help="paper: GP optimiser restarts (default: %(default)s)")

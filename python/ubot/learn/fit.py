@@ -252,8 +252,9 @@ def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool, f_points
                    ell_min: float = spectral.ELL_MIN, flat_axes: list | None = None) -> list:
     """One sentence per fitted parameter that ended on a bound, with what it means.
 
-    ``flat_axes`` (a list to fill, or None): where the mean holds the physics (``stepout``),
-    an axis with nothing left that varies with heading is not warned but appended there:
+    ``flat_axes`` (a list to fill, or None): where the mean holds the physics (``stepout``,
+    ``rolling_mean``), an axis with nothing left that varies with heading (or with f) is not
+    warned but appended there:
     its heading length scale on the upper bound or its amplitude on the lower, or an
     amplitude ≤ ``FLAT_AMPLITUDE``, which leaves the length scale unidentified (whatever
     bound it sits on says nothing)."""
@@ -285,7 +286,7 @@ def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool, f_points
                           if capped else "the error at one learning frequency says nothing of the error at the next: "
                           "a step-out between them (the bot slips at the higher f in some headings) does this; "
                           "learn at more frequencies in between, or below the step-out"))
-        if use_f and hi[2]:
+        if use_f and hi[2] and not lenient:  # with the physics in the mean, a residual flat in f is expected
             out.append(f"{name}-axis frequency length scale is on its upper bound: the error does not change with f")
         if lenient and post.amplitude <= FLAT_AMPLITUDE:
             del out[axis_start:]

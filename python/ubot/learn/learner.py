@@ -29,7 +29,7 @@ from scipy.optimize import minimize_scalar
 
 from ..io import runlog
 from . import fit as fitmod
-from . import lagged, spectral, stepout
+from . import lagged, rolling_mean, spectral, stepout
 from .errors import TrainingError
 from .noise import initial_noise
 from .posterior import SpectralAxis
@@ -129,7 +129,7 @@ def fit_structured(log: runlog.RunLog, lag="auto", terms=("tracking", "process")
 
     ``threads``: BLAS threads (None: 1, fastest for these matrix sizes); ``bar``: a progress
     bar advanced by ``PROGRESS_STEPS`` in all (tqdm's interface); ``stepout_mean``: try the
-    grey-box step-out mean (fixed-f sweeps only)."""
+    grey-box step-out mean (fixed-f sweeps) or rolling mean (sweeps at several f)."""
     with blas_threads(threads):
         return _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, _NoBar() if bar is None else bar,
                                stepout_mean)
@@ -175,6 +175,41 @@ def _stepout_prior(log, tr, res, more_harmonics, restarts):
     return res_gb, (coef, stepout.error_harmonics_cov_factor(mean, f_hz, (coef.shape[1] - 1) // 2)), info
 
 
+def _rolling_mean(log, tr):
+    """The grey-box rolling mean fitted to ``tr``'s steady rows at every learned f, and its
+    share of each row's targets (N, 2); None if it does not fit."""
+    ia, ib, wa, wb = lagged.lag_sources(len(log), tr.lag_frames)
+    ia, ib = ia[tr.rows], ib[tr.rows]
+    steady = (log.f[ia] > 0) & (log.f[ia] == log.f[ib]) & (tr.on > 1 - 1e-12)
+    alpha = np.angle(wa * np.exp(1j * log.alpha[ia[steady]]) + wb * np.exp(1j * log.alpha[ib[steady]]))
+    learn = log.phase_mask("learn")
+    gamma = float(np.median(log.gamma[learn])) if learn.any() else math.pi / 2
+    mean = rolling_mean.fit(alpha, tr.v[steady] - tr.drift_hat_um_s, log.f[ia[steady]], gamma, tr.a0_hat_um)
+    if mean is None:
+        return None
+    return mean, lagged.mix(log, tr.lag_frames, tr.rows, mean.error(log.alpha, log.f, tr.a0_hat_um))
+
+
+def _rolling_prior(log, tr, res, more_harmonics, restarts):
+    """Step 4 with f as an input: (fit result, the mean, info) with the rolling mean; (None,
+    None, info) when it does not pay its parameters; None if it does not fit.  The GP then
+    learns the residual about the mean itself (zero y_mean: ``tr.y`` was centred)."""
+    got = _rolling_mean(log, tr)
+    if got is None:
+        return None
+    mean, share = got
+    y = tr.y + tr.on[:, None] * tr.y_mean - share  # the residual about the mean, not centred
+    res_gb = fitmod.fit(tr.design, tr.noise, y, res.noise_theta, restarts=restarts,
+                        more_harmonics=more_harmonics, ell_min=STEPOUT_ELL_MIN, nothing_left_ok=True)
+    gain = res_gb.lml - res.lml
+    penalty = STEPOUT_PENALTY_PER_PARAM * stepout.N_PARAMS * math.log(tr.design.n)
+    info = {**mean.to_json(), "log_likelihood_gain": float(gain), "penalty": float(penalty),
+            "kept": bool(gain > penalty), "flat_axes": res_gb.flat_axes}
+    if not gain > penalty:
+        return None, None, info
+    return res_gb, mean, info
+
+
 def _turns_one_way(log: runlog.RunLog) -> bool:
     """True if the heading only ever turns one way over the learn rows with the field on."""
     on = np.flatnonzero(log.phase_mask("learn") & (log.f > 0))
@@ -213,12 +248,19 @@ def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar, stepou
         n0 = (float(np.var(tr.y)),)
     res = fitmod.fit(tr.design, tr.noise, tr.y, n0, restarts=restarts, more_harmonics=lambda k: at_lag(k).design)
     prior = [(None, None), (None, None)]
+    rolling, y_mean = None, tr.y_mean
     if stepout_mean and not tr.fmap.use_f:
         got = _stepout_prior(log, tr, res, lambda k: at_lag(k).design, restarts)
         if got is not None:
             res_gb, parts, info["stepout_mean"] = got
             if res_gb is not None:
                 res, prior = res_gb, list(zip(*parts))
+    elif stepout_mean:
+        got = _rolling_prior(log, tr, res, lambda k: at_lag(k).design, restarts)
+        if got is not None:
+            res_gb, mean, info["rolling_mean"] = got
+            if res_gb is not None:
+                res, rolling, y_mean = res_gb, mean, np.zeros(2)
     bar.update()
     if lag == "auto" and _turns_one_way(log):
         res.warnings.append(
@@ -230,7 +272,7 @@ def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar, stepou
             warnings.warn(f"{log.source}: {w}", FitWarning, stacklevel=3)
     noise = dict(zip(res.noise_terms, (float(v) for v in res.noise_theta)))
     obs_var = noise.get("white", 0.0) + 2.0 * noise.get("tracking", 0.0) / dt**2 + noise.get("process", 0.0) / dt
-    axes = [SpectralAxis.from_posterior(p, obs_var, tr.y_mean[i], *prior[i]) for i, p in enumerate(res.posts)]
+    axes = [SpectralAxis.from_posterior(p, obs_var, y_mean[i], *prior[i]) for i, p in enumerate(res.posts)]
     f_lo, f_hi = float(tr.f_values_hz.min()), float(tr.f_values_hz.max())
     learn = log.phase_mask("learn")
     model = MismatchModel(
@@ -255,6 +297,7 @@ def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar, stepou
         },
         lag_s=lag_frames * dt,
         dt_s=dt,
+        rolling_mean=rolling,
         noise={"terms": list(res.noise_terms),
                "tracking_um": math.sqrt(noise["tracking"]) if "tracking" in noise else None,
                "process_um2_s": noise.get("process"),
@@ -283,12 +326,17 @@ def condition(log: runlog.RunLog, model, rows_mask=None):
                      "tracking": (model.noise.get("tracking_um") or 0.0) ** 2,
                      "process": model.noise.get("process_um2_s")}[t] for t in terms]
         y, prior = tr.y, [(None, None), (None, None)]
+        rolling, y_mean = None, tr.y_mean
         got = _stepout_mean(sub, tr) if model.axes[0].prior_mean is not None else None
         if got is not None:
             mean, coef, shift = got
             y = y - shift
             factor = stepout.error_harmonics_cov_factor(mean, float(tr.f_values_hz[0]), (coef.shape[1] - 1) // 2)
             prior = list(zip(coef, factor))
+        got = _rolling_mean(sub, tr) if model.rolling_mean is not None else None
+        if got is not None:
+            rolling, share = got
+            y, y_mean = tr.y + tr.on[:, None] * tr.y_mean - share, np.zeros(2)
         st = noise_stats(tr.design, tr.noise, th_noise, y)
         axes = []
         for i, ax in enumerate(model.axes):
@@ -296,6 +344,6 @@ def condition(log: runlog.RunLog, model, rows_mask=None):
             if ax.length_scale_f:
                 th.append(math.log(ax.length_scale_f))
             post = axis_lml(st, i, np.array(th), tr.design.f_points, grad=False)
-            axes.append(SpectralAxis.from_posterior(post, ax.observation_var, tr.y_mean[i], *prior[i]))
+            axes.append(SpectralAxis.from_posterior(post, ax.observation_var, y_mean[i], *prior[i]))
     return MismatchModel(tr.a0_hat_um, tr.drift_hat_um_s, model.gamma_rad, model.f_train_hz, model.features, axes,
-                         training={}, lag_s=model.lag_s, dt_s=model.dt_s, noise=model.noise)
+                         training={}, lag_s=model.lag_s, dt_s=model.dt_s, noise=model.noise, rolling_mean=rolling)

@@ -17,6 +17,7 @@ from .errors import ModelFileError
 from .features import FeatureMap
 from .gp import GpAxisParams, _array, _get, _number
 from .posterior import SpectralAxis
+from .rolling_mean import RollingMean
 
 SCHEMA = "ubot.mismatch-model"
 SCHEMA_VERSION = 2  # what the structured learner writes; the paper's learner writes version 1
@@ -33,6 +34,8 @@ class MismatchModel:
     (version 2, the structured learner); ``lag_s`` is the command-to-motion delay (s) the
     controllers compensate, ``dt_s`` the log's frame interval, ``noise`` the learned noise
     (``tracking_um`` σ_p, ``process_um2_s`` q = 2D, ``white_um2_s2``; version 2 only).
+    ``rolling_mean`` (version 2 with f as input, or None): the grey-box physics whose share
+    of μ the GP's axes are learned around (``rolling_mean.RollingMean.error``).
     """
 
     a0_hat_um: float
@@ -45,6 +48,7 @@ class MismatchModel:
     lag_s: float = 0.0
     dt_s: float = 0.0
     noise: dict = field(default_factory=dict)
+    rolling_mean: RollingMean | None = None
     _core_model: object = field(default=None, repr=False, compare=False)
 
     @property
@@ -79,9 +83,10 @@ class MismatchModel:
         feats = self.features(alpha_rad, f)
         on = (f > 0)[:, None]
         outs = [ax.predict(feats, return_std=return_std, include_noise=include_noise) for ax in self.axes]
+        fixed = 0.0 if self.rolling_mean is None else self.rolling_mean.error(alpha_rad, f, self.a0_hat_um)
         if not return_std:
-            return np.where(on, np.column_stack(outs), 0.0)
-        mean = np.where(on, np.column_stack([o[0] for o in outs]), 0.0)
+            return np.where(on, np.column_stack(outs) + fixed, 0.0)
+        mean = np.where(on, np.column_stack([o[0] for o in outs]) + fixed, 0.0)
         sd = np.column_stack([o[1] for o in outs])
         if include_noise:
             noise = np.array([ax.noise_std() for ax in self.axes])
@@ -143,6 +148,8 @@ class MismatchModel:
             d["lag_s"] = self.lag_s
             d["dt_s"] = self.dt_s
             d["noise"] = self.noise
+            if self.rolling_mean is not None:
+                d["rolling_mean"] = self.rolling_mean.to_json()
         return d
 
     def save(self, path, overwrite: bool = True) -> None:
@@ -193,6 +200,10 @@ class MismatchModel:
                 raise ModelFileError(f"{where}: lag_s must be >= 0 and dt_s > 0")
             noise = d.get("noise", {})
             extra = {"lag_s": lag, "dt_s": dt, "noise": noise if isinstance(noise, dict) else {}}
+            if d.get("rolling_mean") is not None:
+                if not fmap.use_f:
+                    raise ModelFileError(f"{where}.rolling_mean: only a model with f as an input has one")
+                extra["rolling_mean"] = RollingMean.from_json(d["rolling_mean"], f"{where}.rolling_mean")
         return cls(
             a0_hat_um=a0,
             drift_hat_um_s=drift,

@@ -158,8 +158,10 @@ class OnlineMismatch:
                 feats[i] += w * ft
             if f > 0:
                 par += w * m.a0_hat_um * f * np.array([math.cos(a), math.sin(a)])
-                # a step-out prior mean is fixed: the weights learn what remains of it
+                # a step-out prior mean (or a rolling mean) is fixed: the weights learn what remains of it
                 par += w * np.array([float(ax.prior_value(a)[0]) for ax in m.axes])
+                if m.rolling_mean is not None:
+                    par += w * m.rolling_mean.error(a, f, m.a0_hat_um)[0]
                 on += w
         return feats, par, on
 

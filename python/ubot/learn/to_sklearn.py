@@ -17,7 +17,8 @@ observation noise), as scikit-learn's GP does.  The predictions equal the model'
   posterior mean ``[m, 0]``, ``sigma_ = diag(P, 1)`` and ``alpha_`` the observation
   precision; a model with a step-out prior mean (``stepout``) has more columns: the prior
   mean's value (coefficient 1, no variance) and its uncertainty's ``φ(α)ᵀ E_j``
-  (coefficient 0, variance 1).  The file keeps no training rows, and its correlated (tracking + process)
+  (coefficient 0, variance 1); so has a model with a rolling mean (``rolling_mean``):
+  its share of the axis' error (coefficient 1, no variance).  The file keeps no training rows, and its correlated (tracking + process)
   noise is no ``GaussianProcessRegressor``'s, so a GP object cannot be rebuilt from it.
 """
 from __future__ import annotations
@@ -29,14 +30,29 @@ import numpy as np
 from .spectral import series_value as spectral_series
 
 
-def spectral_design(X, axis):
+class RollingColumn:
+    """A model's rolling mean's share of one axis' error at GP feature rows (the f column
+    scaled back to Hz)."""
+
+    def __init__(self, model, axis_index: int):
+        self.mean, self.a0_um, self.fmap, self.i = model.rolling_mean, model.a0_hat_um, model.features, axis_index
+
+    def __call__(self, X) -> np.ndarray:
+        alpha = np.arctan2(X[:, 1], X[:, 0])
+        f_hz = X[:, 2] * self.fmap.f_scale_hz + self.fmap.f_offset_hz
+        return self.mean.error(alpha, f_hz, self.a0_um)[:, self.i]
+
+
+def spectral_design(X, axis, rolling=None):
     """(N, M + 1) rows ``[t(α, f), √(σ² − tᵀt)]`` of a ``SpectralAxis`` at GP feature rows
-    (and the prior mean's value, if it has one)."""
+    (and the prior mean's value, or a ``RollingColumn``'s, if it has one)."""
     X = np.asarray(X, dtype=float)
     alpha = np.arctan2(X[:, 1], X[:, 0])
     t = axis.query_features(alpha, X[:, 2] if axis.length_scale_f is not None else None)
     rest = np.sqrt(np.maximum(axis.amplitude - np.einsum("ij,ij->i", t, t), 0.0))
     cols = [t, rest] + ([axis.prior_value(alpha)] if axis.prior_mean is not None else [])
+    if rolling is not None:
+        cols.append(rolling(X))
     if axis.prior_cov_factor is not None:
         cols += [spectral_series(axis.prior_cov_factor[:, j], alpha) for j in range(axis.prior_cov_factor.shape[1])]
     return np.column_stack(cols)
@@ -53,15 +69,16 @@ def _gpr_v1(ax):
     return GaussianProcessRegressor(kernel, alpha=ax.jitter, normalize_y=True, optimizer=None).fit(ax.inputs, y)
 
 
-def _ridge_v2(ax, n_inputs: int):
+def _ridge_v2(ax, n_inputs: int, rolling=None):
     from sklearn.linear_model import BayesianRidge
     from sklearn.pipeline import Pipeline
     from sklearn.preprocessing import FunctionTransformer
 
     m = ax.n_terms
     n_unc = 0 if ax.prior_cov_factor is None else ax.prior_cov_factor.shape[1]
-    extra = (1 if ax.prior_mean is None else 2) + n_unc
-    design = FunctionTransformer(spectral_design, kw_args={"axis": ax}, validate=False)
+    # a prior mean's column (fixed f) or a rolling mean's (f as input): never both
+    extra = (1 if ax.prior_mean is None and rolling is None else 2) + n_unc
+    design = FunctionTransformer(spectral_design, kw_args={"axis": ax, "rolling": rolling}, validate=False)
     x0 = np.zeros((1, n_inputs))
     x0[0, 0] = 1.0  # α = 0
     design.fit(x0)
@@ -87,4 +104,5 @@ def rebuild(model) -> list:
     """[x, y] fitted scikit-learn regressors of ``model`` (see the module docstring)."""
     if model.version == 1:
         return [_gpr_v1(ax) for ax in model.axes]
-    return [_ridge_v2(ax, len(model.features.names)) for ax in model.axes]
+    return [_ridge_v2(ax, len(model.features.names), None if model.rolling_mean is None else RollingColumn(model, i))
+            for i, ax in enumerate(model.axes)]

@@ -78,8 +78,8 @@ def fit_from_log(log: runlog.RunLog, learner: str = "structured", span: int = 1,
 
     ``learner="structured"`` (``learner.fit_structured``): the exact structured GP on every
     row, tracking + process noise, the lag (``lag="auto"`` or frames), restarts; file
-    version 2; ``stepout_mean``: try the grey-box step-out prior mean (fixed f; kept only if
-    the marginal likelihood pays for it: docs/learning.md).  ``learner="paper"``: the paper's method as published — one scikit-learn GP
+    version 2; ``stepout_mean``: try the grey-box step-out prior mean (fixed f) or rolling
+    mean (f as input), kept only if the marginal likelihood pays for it: docs/learning.md.  ``learner="paper"``: the paper's method as published — one scikit-learn GP
     per axis, ``C·RBF + White`` on thinned points (``span``, ``length_scale``, …); file
     version 1.
     """
