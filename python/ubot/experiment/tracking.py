@@ -75,8 +75,11 @@ class TrackingSettings:
     feedback_gain_per_s: float = 15.0  # the best of 4, 8, 15, 25, 30 on a scale-1 rig (docs/planner.md)
     learn_steps: int = 1800
     # the learning phase sweeps α at these f (the model takes f as input): with one f, a fixed-f
-    # model scaled by eq. 2 sends feedback and MPC past the step-out of rigs that have it near f
-    learn_f_hz: tuple = (5.0, 7.5, 10.0, 12.5)
+    # model scaled by eq. 2 sends feedback and MPC past the step-out of rigs that have it near f.
+    # Down to 2.5 Hz: a rig with a weak direction runs its references slower than its strong
+    # directions go at 5 Hz (rig 202: 9.9 against ~16 um/s), and a controller held above the
+    # learned range can only zigzag there (rig 202's circle: MPC 0.138 um against 0.106 um)
+    learn_f_hz: tuple = (2.5, 5.0, 7.5, 10.0, 12.5)
     jobs: int = 2
     # command-to-motion lag of every rig, frames (the shared workbooks' rigs show 2.8–2.9)
     lag_frames: float = 0.0
