@@ -117,8 +117,10 @@ class Mpc(Policy):
         lag = model.lag_s if s.lag_s is None else s.lag_s
         if not (math.isfinite(lag) and 0 <= lag <= 2.0):
             raise PolicyError(f"Mpc: lag_s must be in [0, 2] s, got {lag!r}")
-        # the commands sent but not yet rolling: the plan starts where they will have taken the bot
-        self.lag_frames = int(round(lag / s.dt_s))
+        # the commands sent but not yet rolling: the plan starts where they will have taken the
+        # bot, lag_frames on (a fraction too: rounded to whole frames, the plan aimed up to half
+        # a frame off, ~0.2 um along the path at 2.8 frames and 30 um/s)
+        self.lag_frames = lag / s.dt_s
         c.delay_frames = float(self.lag_frames)
         self.core_settings = c
         self.planner = _core.MpcPlanner(core_model(model, need_std=s.kappa > 0), c)
@@ -138,7 +140,7 @@ class Mpc(Policy):
         self._p_hat = None
         self._bias_tab = np.zeros((self.settings.bias_bins, 2))
         self._last = None  # (t, command) of the previous frame
-        self._sent = []    # (alpha, f) of the last lag_frames + 1 commands, oldest first
+        self._sent = []    # (alpha, f) of the last ⌈lag_frames⌉ + 1 commands, oldest first
         self.last_cost = math.nan
 
     def _bins(self, alpha_rad):
@@ -154,36 +156,50 @@ class Mpc(Policy):
         j0, j1, w = self._bins(np.atleast_1d(alpha_rad))
         return (1 - w)[:, None] * self._bias_tab[j0] + w[:, None] * self._bias_tab[j1]
 
+    def _rolling(self, start: float, end: float) -> list:
+        """(share of a frame, alpha, f) of each sent command over [start, end] frames from now
+        (a command sent j frames ago rolls over [lag − j, lag − j + 1]); the field before the
+        first one: off."""
+        out, n = [], len(self._sent)
+        for j in range(1, int(math.ceil(self.lag_frames)) + 3):
+            span = min(end, self.lag_frames - j + 1) - max(start, self.lag_frames - j)
+            if span > 1e-12:
+                out.append((span,) + (self._sent[n - j] if j <= n else (0.0, 0.0)))
+        return out
+
+    def _velocity(self, a: float, f: float) -> np.ndarray:
+        """The model's velocity for a command, with the estimated bias (µm/s)."""
+        return (self.planner.eval(a, f)[0] + self.bias_um_s(a)[0]) if f > 0 else self._drift
+
     def _observe(self, t_s: float, p_um: np.ndarray) -> np.ndarray:
         if self._p_hat is None or self._last is None:
             self._p_hat = p_um.copy()
             return self._p_hat
-        t_prev = self._last[0]
-        a, f = self._sent[0] if len(self._sent) > self.lag_frames else (0.0, 0.0)  # the command rolling last frame
-        dt = max(t_s - t_prev, 0.0)
-        v = self.planner.eval(a, f)[0] if f > 0 else self._drift
-        pred = self._p_hat + dt * (v + self.bias_um_s(a)[0])
+        dt = max(t_s - self._last[0], 0.0)
+        parts = self._rolling(-1.0, 0.0)  # the commands that rolled over the last frame
+        pred = self._p_hat + dt * sum(w * self._velocity(a, f) for w, a, f in parts)
         innov = p_um - pred
         s = self.settings
         self._p_hat = pred + self.position_gain * innov
         if dt > 0:
-            j0, j1, w = self._bins(a)
-            self._bias_tab[j0] += s.observer_bias_gain * (1 - w) * innov / dt
-            self._bias_tab[j1] += s.observer_bias_gain * w * innov / dt
+            for w_cmd, a, f in parts:
+                j0, j1, w = self._bins(a)
+                self._bias_tab[j0] += s.observer_bias_gain * w_cmd * (1 - w) * innov / dt
+                self._bias_tab[j1] += s.observer_bias_gain * w_cmd * w * innov / dt
         return self._p_hat
 
     def _pending(self, p: np.ndarray) -> np.ndarray:
         """Where the commands already sent but not yet rolling (the lag) take the bot from p."""
         dt = self.settings.dt_s
-        for a, f in self._sent[-self.lag_frames:] if self.lag_frames else ():
-            p = p + dt * ((self.planner.eval(a, f)[0] + self.bias_um_s(a)[0]) if f > 0 else self._drift)
+        for w, a, f in self._rolling(0.0, self.lag_frames):
+            p = p + w * dt * self._velocity(a, f)
         return p
 
     def _command(self, t_s, p_um):
         p = self._pending(self._observe(t_s, p_um))
         r = self.reference
         # the plan's first command rolls lag_frames from now: its reference is that much later
-        t = t_s + np.arange(1 + self.lag_frames, self.horizon + 1 + self.lag_frames) * self.settings.dt_s
+        t = t_s + (np.arange(1, self.horizon + 1) + self.lag_frames) * self.settings.dt_s
         tc = np.clip(t, 0.0, r.duration_s)
         ref = self._start + np.column_stack([np.interp(tc + r.t_s[0], r.t_s, r.points_um[:, 0]),
                                              np.interp(tc + r.t_s[0], r.t_s, r.points_um[:, 1])])
@@ -197,5 +213,5 @@ class Mpc(Policy):
         a, f, cost, _it = self.planner.step(p, ref, bias)
         self.last_cost = cost
         self._last = (t_s, a, f)
-        self._sent = (self._sent + [(a, f)])[-(self.lag_frames + 1):]
+        self._sent = (self._sent + [(a, f)])[-(int(math.ceil(self.lag_frames)) + 2):]
         return math.remainder(a, 2 * math.pi), f
