@@ -135,17 +135,27 @@ def fit_structured(log: runlog.RunLog, lag="auto", terms=("tracking", "process")
                                stepout_mean)
 
 
+def _steady_rows(log, tr, same_f: bool = False):
+    """What a grey-box mean is fitted to: ``tr``'s rows whose lag mixes two field-on commands
+    (at one f, if ``same_f``), as (heading in force (lag-mixed), drift-free velocity (N, 2),
+    the commands' f, the learning attitude γ)."""
+    ia, ib, wa, wb = lagged.lag_sources(len(log), tr.lag_frames)
+    ia, ib = ia[tr.rows], ib[tr.rows]
+    steady = (log.f[ia] > 0) & (log.f[ib] > 0) & (tr.on > 1 - 1e-12)
+    if same_f:
+        steady &= log.f[ia] == log.f[ib]
+    alpha = np.angle(wa * np.exp(1j * log.alpha[ia[steady]]) + wb * np.exp(1j * log.alpha[ib[steady]]))
+    learn = log.phase_mask("learn")
+    gamma = float(np.median(log.gamma[learn])) if learn.any() else math.pi / 2
+    return alpha, tr.v[steady] - tr.drift_hat_um_s, log.f[ia[steady]], gamma
+
+
 def _stepout_mean(log, tr):
     """The grey-box mean fitted to ``tr``'s steady rows, its (2, 2K + 1) coefficients and
     its share of each row's targets (N, 2); None if it does not fit."""
     f_hz = float(tr.f_values_hz[0])
-    ia, ib, wa, wb = lagged.lag_sources(len(log), tr.lag_frames)
-    ia, ib = ia[tr.rows], ib[tr.rows]
-    steady = (log.f[ia] > 0) & (log.f[ib] > 0) & (tr.on > 1 - 1e-12)
-    alpha = np.angle(wa * np.exp(1j * log.alpha[ia[steady]]) + wb * np.exp(1j * log.alpha[ib[steady]]))
-    learn = log.phase_mask("learn")
-    gamma = float(np.median(log.gamma[learn])) if learn.any() else math.pi / 2
-    mean = stepout.fit(alpha, tr.v[steady] - tr.drift_hat_um_s, f_hz, gamma, tr.a0_hat_um)
+    alpha, v, _f, gamma = _steady_rows(log, tr)
+    mean = stepout.fit(alpha, v, f_hz, gamma, tr.a0_hat_um)
     if mean is None:
         return None
     coef = stepout.error_harmonics(mean, f_hz, tr.a0_hat_um, tr.y_mean)
@@ -161,51 +171,47 @@ def _stepout_prior(log, tr, res, more_harmonics, restarts):
         return None
     mean, coef, shift = got
     f_hz = float(tr.f_values_hz[0])
-    # with the physics in the mean, a GP with nothing left that varies with heading is the
-    # expected outcome, not a fit gone wrong: said in the info, not warned
-    res_gb = fitmod.fit(tr.design, tr.noise, tr.y - shift, res.noise_theta, restarts=restarts,
-                        more_harmonics=more_harmonics, ell_min=STEPOUT_ELL_MIN, nothing_left_ok=True)
-    gain = res_gb.lml - res.lml
-    penalty = STEPOUT_PENALTY_PER_PARAM * stepout.N_PARAMS * math.log(tr.design.n)
-    info = {**mean.to_json(), "harmonics": (coef.shape[1] - 1) // 2, "log_likelihood_gain": float(gain),
-            "penalty": float(penalty), "kept": bool(gain > penalty),
-            "flat_axes": res_gb.flat_axes}
-    if not gain > penalty:
+    res_gb, info = _fit_about_mean(tr, res, tr.y - shift, more_harmonics, restarts,
+                                   {**mean.to_json(), "harmonics": (coef.shape[1] - 1) // 2})
+    if not info["kept"]:
         return None, None, info
     return res_gb, (coef, stepout.error_harmonics_cov_factor(mean, f_hz, (coef.shape[1] - 1) // 2)), info
 
 
-def _rolling_mean(log, tr):
-    """The grey-box rolling mean fitted to ``tr``'s steady rows at every learned f, and its
-    share of each row's targets (N, 2); None if it does not fit."""
-    ia, ib, wa, wb = lagged.lag_sources(len(log), tr.lag_frames)
-    ia, ib = ia[tr.rows], ib[tr.rows]
-    steady = (log.f[ia] > 0) & (log.f[ia] == log.f[ib]) & (tr.on > 1 - 1e-12)
-    alpha = np.angle(wa * np.exp(1j * log.alpha[ia[steady]]) + wb * np.exp(1j * log.alpha[ib[steady]]))
-    learn = log.phase_mask("learn")
-    gamma = float(np.median(log.gamma[learn])) if learn.any() else math.pi / 2
-    mean = rolling_mean.fit(alpha, tr.v[steady] - tr.drift_hat_um_s, log.f[ia[steady]], gamma, tr.a0_hat_um)
-    if mean is None:
-        return None
-    return mean, lagged.mix(log, tr.lag_frames, tr.rows, mean.error(log.alpha, log.f, tr.a0_hat_um))
-
-
-def _rolling_prior(log, tr, res, more_harmonics, restarts):
-    """Step 4 with f as an input: (fit result, the mean, info) with the rolling mean; (None,
-    None, info) when it does not pay its parameters; None if it does not fit.  The GP then
-    learns the residual about the mean itself (zero y_mean: ``tr.y`` was centred)."""
-    got = _rolling_mean(log, tr)
-    if got is None:
-        return None
-    mean, share = got
-    y = tr.y + tr.on[:, None] * tr.y_mean - share  # the residual about the mean, not centred
+def _fit_about_mean(tr, res, y, more_harmonics, restarts, info):
+    """The GP fitted to targets ``y`` about a grey-box mean, and ``info`` with whether the
+    mean pays its ``stepout.N_PARAMS`` parameters (a BIC penalty on the likelihood gain over
+    ``res``, the fit without it)."""
+    # with the physics in the mean, a GP with nothing left that varies with heading is the
+    # expected outcome, not a fit gone wrong: said in the info, not warned
     res_gb = fitmod.fit(tr.design, tr.noise, y, res.noise_theta, restarts=restarts,
                         more_harmonics=more_harmonics, ell_min=STEPOUT_ELL_MIN, nothing_left_ok=True)
     gain = res_gb.lml - res.lml
     penalty = STEPOUT_PENALTY_PER_PARAM * stepout.N_PARAMS * math.log(tr.design.n)
-    info = {**mean.to_json(), "log_likelihood_gain": float(gain), "penalty": float(penalty),
-            "kept": bool(gain > penalty), "flat_axes": res_gb.flat_axes}
-    if not gain > penalty:
+    return res_gb, {**info, "log_likelihood_gain": float(gain), "penalty": float(penalty),
+                    "kept": bool(gain > penalty), "flat_axes": res_gb.flat_axes}
+
+
+def _rolling_mean(log, tr):
+    """The grey-box rolling mean fitted to ``tr``'s steady rows at every learned f, and the
+    GP's targets about it (N, 2): the residual itself, not centred (the axes' y_mean is 0);
+    None if it does not fit."""
+    mean = rolling_mean.fit(*_steady_rows(log, tr, same_f=True), tr.a0_hat_um)
+    if mean is None:
+        return None
+    share = lagged.mix(log, tr.lag_frames, tr.rows, mean.error(log.alpha, log.f, tr.a0_hat_um))
+    return mean, tr.y + tr.on[:, None] * tr.y_mean - share  # tr.y was centred
+
+
+def _rolling_prior(log, tr, res, more_harmonics, restarts):
+    """Step 4 with f as an input: (fit result, the mean, info) with the rolling mean; (None,
+    None, info) when it does not pay its parameters; None if it does not fit."""
+    got = _rolling_mean(log, tr)
+    if got is None:
+        return None
+    mean, y = got
+    res_gb, info = _fit_about_mean(tr, res, y, more_harmonics, restarts, mean.to_json())
+    if not info["kept"]:
         return None, None, info
     return res_gb, mean, info
 
@@ -335,8 +341,7 @@ def condition(log: runlog.RunLog, model, rows_mask=None):
             prior = list(zip(coef, factor))
         got = _rolling_mean(sub, tr) if model.rolling_mean is not None else None
         if got is not None:
-            rolling, share = got
-            y, y_mean = tr.y + tr.on[:, None] * tr.y_mean - share, np.zeros(2)
+            (rolling, y), y_mean = got, np.zeros(2)
         st = noise_stats(tr.design, tr.noise, th_noise, y)
         axes = []
         for i, ax in enumerate(model.axes):
