@@ -3,11 +3,13 @@
 
 #include <cmath>
 
+#include "ubot/numbers.hpp"
+
 namespace ubot {
 namespace detail {
 
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kTwoPi = 2.0 * kPi;
+using ubot::kPi;
+using ubot::kTwoPi;
 constexpr double kStepTolRad = 1e-7;  // Newton converges quadratically: the accepted step's error is ~1e-14
 
 inline double wrap(double a) {

@@ -16,6 +16,13 @@ ubot::MismatchModel model(bool use_f) {
 
 ubot::MpcSettings settings(bool use_f, int horizon) {
   ubot::MpcSettings s;
+  // the settings these tests were written for: tight rate limits, a 2-sigma margin on
+  // tracking and Brownian noise only, 3 iterations
+  s.df_max_hz = 1.0;
+  s.dalpha_max_rad = 0.6;
+  s.n_sigma = 2.0;
+  s.velocity_sigma_um_s = 0.0;
+  s.iterations = 3;
   s.horizon = horizon;
   s.f_model_hz = use_f ? 0.0 : 10.0;
   s.f_min_hz = 4.0;

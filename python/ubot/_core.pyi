@@ -115,6 +115,8 @@ class MpcSettings:
     iterations: int
     detours: bool
     global_candidate: bool
+    barrier_rate: float
+    barrier_n_sigma: float
     table: bool
     table_alpha: int
     table_f: int

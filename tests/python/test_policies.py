@@ -146,6 +146,37 @@ def test_settings_and_inputs_are_checked_by_name(model_path, tmp_path):
         Feedback.from_model(model_path, kappa=1.0, method="baseline")
 
 
+# the core's settings Python does not copy from a field of its own: derived from the
+# model and the lag (f_model_hz, delay_frames, horizon from horizon_s, f limits resolved
+# from 0), or not exposed (w_pos is the unit of every other weight, the table's size)
+CORE_ONLY = {"horizon", "f_min_hz", "f_max_hz", "f_model_hz", "delay_frames", "w_pos", "table_alpha", "table_f"}
+
+
+@pytest.mark.skipif(not HAVE_CORE, reason="the planner is the C++ core's")
+def test_mpc_defaults_are_the_cores_and_every_core_setting_is_reached(model_path):
+    import dataclasses
+
+    from ubot import _core
+    from ubot.policies.mpc import CORE_FIELDS, MpcSettings
+
+    core = _core.MpcSettings()
+    py = MpcSettings()
+    names = {n for n in dir(core) if not n.startswith("_") and not callable(getattr(core, n))}
+    for name in names - CORE_ONLY:
+        assert hasattr(py, name), f"core setting {name} has no Python field"
+        assert getattr(py, name) == getattr(core, name), name
+    assert py.horizon_s == pytest.approx(core.horizon * core.dt_s)
+    assert set(CORE_FIELDS) == names - CORE_ONLY - {"dt_s"}
+    # what the policy hands the core is its own settings, field by field
+    changed = {f.name: (not getattr(py, f.name)) if isinstance(getattr(py, f.name), bool)
+               else getattr(py, f.name) * 0.5 + (1 if f.name == "iterations" else 0)
+               for f in dataclasses.fields(MpcSettings) if f.name in CORE_FIELDS}
+    changed["iterations"] = 4
+    pol = Mpc.from_model(model_path, **changed)
+    for name, value in changed.items():
+        assert getattr(pol.core_settings, name) == pytest.approx(value), name
+
+
 @pytest.mark.skipif(not HAVE_CORE, reason="the free-f solve needs the C++ core")
 def test_kappa_steers_where_the_model_is_sure(model_path):
     """κ on the model's variance: eq. 14 at the fixed f, and the loop's heading × speed grid."""

@@ -4,12 +4,12 @@
 #include <algorithm>
 #include <cmath>
 
+#include "ubot/numbers.hpp"
+
 namespace ubot {
 
 template <class F>
 FourierSeries fit_fourier(F&& g, double tol, double& max_err) {
-  constexpr double kPi = 3.14159265358979323846;
-  constexpr double kTwoPi = 2.0 * kPi;
   FourierSeries s;
   for (int m = 32;; m *= 2) {
     Eigen::ArrayXd x(m), y(m);

@@ -31,8 +31,10 @@ struct MpcSettings {
   int horizon = 30;              // frames
   double dt_s = 1.0 / 30.0;      // frame interval
   double f_min_hz = 1.0, f_max_hz = 20.0;
-  double df_max_hz = 1.0;        // per frame
-  double dalpha_max_rad = 0.6;   // per frame
+  // Rate limits per frame: loose, because on a rig where several (α, f) give one velocity
+  // the best command jumps between them (the bot follows a new field within a few ms).
+  double df_max_hz = 5.0;        // per frame
+  double dalpha_max_rad = 3.2;   // per frame (> π: any heading)
   // per frame while a cell is on the reference: successive plans must keep to one side of it,
   // which commands free to swing far each frame do not
   double dalpha_max_near_cell_rad = 0.6;
@@ -45,12 +47,14 @@ struct MpcSettings {
   double kappa = 0.0;            // eq. 14's κ: weight of σ² (µm²/s²) against velocity error²
   double w_obs = 3e3;            // per µm² of margin violated
   double bot_radius_um = 12.0;
-  double n_sigma = 2.0;          // margin: this many position std
+  // margin: this many position std beyond the radii (at 2, a 2 µm bot riding the margin
+  // crosses it by Brownian motion alone)
+  double n_sigma = 3.0;
   double position_sigma_um = 0.1;  // position uncertainty now (tracking)
-  double diffusion_um2_s = 0.0;    // Brownian growth of it along the horizon
-  double velocity_sigma_um_s = 0.0;  // the model's velocity error std: the position std grows by it × time
+  double diffusion_um2_s = 0.02;   // Brownian growth of it along the horizon (a 24 µm bot's D)
+  double velocity_sigma_um_s = 4.0;  // the model's velocity error std: the position std grows by it × time
   double delay_frames = 0.0;       // p0 is a prediction this far ahead of the measurement (commands in flight)
-  int iterations = 3;              // LM iterations per warm-started frame (×4 from cold)
+  int iterations = 6;              // LM iterations per warm-started frame (and per candidate; ×4 from cold)
   bool detours = true;             // choose the side of the nearest cell on the reference by a top-speed pursuit of each
   // Each frame also refine a plan seeded by the model's global inverse along the reference
   // (the nearest of a grid of (α, f) to each frame's needed velocity), keep the cheaper: on
@@ -171,6 +175,7 @@ class MpcPlanner {
   std::vector<Eigen::Matrix<double, 2, 4>> vtab_;
   int tab_na_ = 0, tab_nf_ = 0;
   void build_table();
+  void build_variance();  // var_tab_ (kappa > 0)
   MpcEval eval_model(double alpha_rad, double f_hz) const;  // v and dv only
   MpcEval eval_table(double alpha_rad, double f_hz) const;
   Eigen::Vector2d drift_;   // D̂ = v(·, f = 0)
@@ -186,7 +191,6 @@ class MpcPlanner {
   Eigen::MatrixX2d inv_u_;  // ... (α, f)
   int route_obstacle_ = -1, route_side_ = 0;  // the cell whose side is chosen (−1: none), and the detour (0: +1, 1: −1 of its chord)
   int route_turn_ = 1;  // the chosen route's turn about the cell: +1 counter-clockwise, −1 clockwise
-  long frame_ = 0;  // steps taken: which side a detour tries
   double prev_alpha_ = 0, prev_f_ = 0;
   // this step's barrier margin per cell, for the first planned position (empty: none)
   std::vector<double> barrier_margin_;

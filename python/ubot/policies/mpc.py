@@ -12,50 +12,64 @@ import math
 
 import numpy as np
 
-from .. import HAVE_CORE
+from .. import HAVE_CORE, _core
 from ..control.headings import core_model
 from ..control.steering import VARY_F_RANGE
 from .base import Policy, PolicyError, PolicySettings
 
 
+# The planner's own settings have one source, the C++ struct's defaults (cpp_core/include/
+# ubot/mpc.hpp), read through the binding; without the core they are None and Mpc refuses.
+_CORE_DEFAULTS = _core.MpcSettings() if HAVE_CORE else None
+
+
+def _core_default(name: str):
+    return None if _CORE_DEFAULTS is None else getattr(_CORE_DEFAULTS, name)
+
+
 @dataclasses.dataclass
 class MpcSettings(PolicySettings):
-    horizon_s: float = 1.0        # look-ahead (H = horizon_s / dt_s frames)
-    dt_s: float = 1.0 / 30.0      # frame interval the plan is made in
+    """The planner's settings (units in the names; their meaning: docs/planner.md and
+    mpc.hpp).  Defaults of the fields the core has are the core's (``CORE_FIELDS``)."""
+
+    dt_s: float = _core_default("dt_s")  # frame interval the plan is made in
+    horizon_s: float = (None if _CORE_DEFAULTS is None
+                        else _CORE_DEFAULTS.horizon * _CORE_DEFAULTS.dt_s)  # look-ahead: H = horizon_s / dt_s frames
     f_min_hz: float = 0.0         # 0: 0.25·f_hz (a fixed-f model) or the model's lowest learned f
     f_max_hz: float = 0.0         # 0: 1.5·f_hz or the model's highest learned f
-    # rate limits per frame: loose, because on a rig where several (α, f) give one velocity
-    # the best command jumps between them (the bot follows a new field within a few ms)
-    df_max_hz: float = 5.0        # rate limit on f, per frame
-    dalpha_max_rad: float = 3.2   # rate limit on α, per frame (> π: any heading)
-    # ... while a cell is on the reference: successive plans keep to one side of it
-    dalpha_max_near_cell_rad: float = 0.6
-    df_max_near_cell_hz: float = 0.5
-    kappa: float = 0.0            # weight of the model's variance (eq. 14's κ)
-    w_terminal: float = 10.0      # the horizon's last step weighs 1 + this: the error it leaves persists
-    w_df: float = 2e-3            # smoothness, µm² per Hz²
-    w_dalpha: float = 2e-2        # smoothness, µm² per rad²
-    w_obs: float = 3e3            # obstacle margin violated, per µm²
-    bot_radius_um: float = 12.0
-    n_sigma: float = 3.0          # obstacle margin: this many position std beyond the radii (at 2, a 2 µm
-                                  # bot riding the margin crosses it by Brownian motion alone)
-    position_sigma_um: float = 0.1   # tracking noise std
-    diffusion_um2_s: float = 0.02    # Brownian D (the margin grows with it along the horizon)
-    velocity_sigma_um_s: float = 4.0  # the model's velocity error std, over the frames before a re-plan acts
-    iterations: int = 6           # Levenberg–Marquardt iterations per frame (and per candidate)
-    detours: bool = True          # choose the side of the nearest cell on the reference by a top-speed pursuit
-    global_candidate: bool = True  # also refine a plan from the model's global inverse each frame, keep the cheaper
-    # the first command's hard edge to the margin cost: the model's next position may close on
-    # a cell's barrier margin by at most this share of its clearance per frame (0: off)
-    barrier_rate: float = 0.7
-    barrier_n_sigma: float = 2.0  # the barrier's margin: the radii and this many position std
+    df_max_hz: float = _core_default("df_max_hz")
+    dalpha_max_rad: float = _core_default("dalpha_max_rad")
+    dalpha_max_near_cell_rad: float = _core_default("dalpha_max_near_cell_rad")
+    df_max_near_cell_hz: float = _core_default("df_max_near_cell_hz")
+    kappa: float = _core_default("kappa")
+    w_terminal: float = _core_default("w_terminal")
+    w_df: float = _core_default("w_df")
+    w_dalpha: float = _core_default("w_dalpha")
+    w_obs: float = _core_default("w_obs")
+    bot_radius_um: float = _core_default("bot_radius_um")
+    n_sigma: float = _core_default("n_sigma")
+    position_sigma_um: float = _core_default("position_sigma_um")
+    diffusion_um2_s: float = _core_default("diffusion_um2_s")
+    velocity_sigma_um_s: float = _core_default("velocity_sigma_um_s")
+    iterations: int = _core_default("iterations")
+    detours: bool = _core_default("detours")
+    global_candidate: bool = _core_default("global_candidate")
+    barrier_rate: float = _core_default("barrier_rate")
+    barrier_n_sigma: float = _core_default("barrier_n_sigma")
+    table: bool = _core_default("table")
     # weight of the measured position against the prediction; None: the steady-state Kalman
     # gain of the model's learned tracking noise and process (Brownian) noise
     observer_position_gain: float | None = None
     observer_bias_gain: float = 0.03     # how fast the velocity bias follows the prediction error
     bias_bins: int = 24           # the bias is a periodic table over the heading (1: one constant bias)
-    table: bool = True            # model mean as an exact-derivative Hermite table (fast)
     lag_s: float | None = None    # command-to-motion delay (s); None: the model's (its lag_s)
+
+
+# copied to the core as they are (f_min_hz and f_max_hz: 0 is resolved first; horizon_s
+# becomes frames)
+CORE_FIELDS = tuple(f.name for f in dataclasses.fields(MpcSettings)
+                    if _CORE_DEFAULTS is not None and hasattr(_CORE_DEFAULTS, f.name)
+                    and f.name not in ("f_min_hz", "f_max_hz", "dt_s"))
 
 
 DEFAULT_POSITION_GAIN = 0.3  # a model without learned noise: the gain of a 24 µm bot at 0.1 µm tracking noise
@@ -87,8 +101,6 @@ class Mpc(Policy):
         super().__init__(model, **settings)
         if not HAVE_CORE:
             raise PolicyError("Mpc needs the C++ core (ubot._core), which is not built")
-        from .. import _core
-
         s = self.settings
         f_is_input = bool(getattr(model, "f_is_input", False))
         lo, hi = (tuple(float(v) for v in model.f_train_hz) if f_is_input
@@ -99,8 +111,7 @@ class Mpc(Policy):
         c.f_min_hz = s.f_min_hz or lo
         c.f_max_hz = s.f_max_hz or hi
         c.f_model_hz = 0.0 if f_is_input else float(model.f_fixed_hz)
-        for k in ("df_max_hz", "dalpha_max_rad", "dalpha_max_near_cell_rad", "df_max_near_cell_hz", "kappa", "w_terminal", "w_df", "w_dalpha", "w_obs", "bot_radius_um", "n_sigma",
-                  "position_sigma_um", "diffusion_um2_s", "velocity_sigma_um_s", "iterations", "detours", "global_candidate", "barrier_rate", "barrier_n_sigma", "table"):
+        for k in CORE_FIELDS:
             setattr(c, k, getattr(s, k))
         if not (isinstance(s.bias_bins, int) and 1 <= s.bias_bins <= 4096):
             raise PolicyError(f"Mpc: bias_bins must be an integer in [1, 4096], got {s.bias_bins!r}")
@@ -118,8 +129,7 @@ class Mpc(Policy):
         if not (math.isfinite(lag) and 0 <= lag <= 2.0):
             raise PolicyError(f"Mpc: lag_s must be in [0, 2] s, got {lag!r}")
         # the commands sent but not yet rolling: the plan starts where they will have taken the
-        # bot, lag_frames on (a fraction too: rounded to whole frames, the plan aimed up to half
-        # a frame off, ~0.2 um along the path at 2.8 frames and 30 um/s)
+        # bot, lag_frames on, a fraction of a frame too (the reference moves on within a frame)
         self.lag_frames = lag / s.dt_s
         c.delay_frames = float(self.lag_frames)
         self.core_settings = c

@@ -1,68 +1,26 @@
-// The planner's starts and its barrier (mpc.hpp): the cold start along the reference (eq. 7,
-// or the model's global inverse grid: the seed of the second candidate plan each frame,
-// global_candidate), and the barrier on the first command (barrier_rate), whose grid step
-// chooses from the same grid.
+// The planner's cell margins and the barrier on its first command (mpc.hpp, barrier_rate):
+// a discrete control-barrier condition on the model's next position, kept in the solve as a
+// stiff residual and, where the solve breaks it, by a step to a grid command that keeps it.
 #include <algorithm>
 #include <cmath>
 #include <vector>
 
+#include "mpc_internal.hpp"
 #include "ubot/mpc.hpp"
 
 namespace ubot {
 
-namespace {
-constexpr double kTwoPi = 6.283185307179586;
-}  // namespace
+using detail::kTwoPi;
 
-void MpcPlanner::build_inverse() {
-  // 2.8° of heading × 24 frequencies: a seed only (the refine polishes it), searched H
-  // times per frame
-  constexpr int kInvAlpha = 128, kInvF = 24;
-  const int nf = s_.f_max_hz > s_.f_min_hz ? kInvF : 1;
-  inv_v_.resize(kInvAlpha * nf, 2);
-  inv_u_.resize(kInvAlpha * nf, 2);
-  for (int j = 0; j < nf; ++j) {
-    const double f = nf == 1 ? s_.f_min_hz : s_.f_min_hz + (s_.f_max_hz - s_.f_min_hz) * j / (nf - 1);
-    for (int i = 0; i < kInvAlpha; ++i) {
-      const double a = kTwoPi * i / kInvAlpha - M_PI;
-      const int n = j * kInvAlpha + i;
-      inv_v_.row(n) = eval(a, f).v.transpose();
-      inv_u_(n, 0) = a;
-      inv_u_(n, 1) = f;
-    }
-  }
-}
+double MpcPlanner::margin_um(int k, const MpcObstacle& o) const { return margin_um(k, o, s_.n_sigma); }
 
-Eigen::Index MpcPlanner::inverse_node(const Eigen::Vector2d& v) const {
-  Eigen::Index best = 0;
-  (inv_v_.rowwise() - v.transpose()).rowwise().squaredNorm().minCoeff(&best);
-  return best;
-}
-
-void MpcPlanner::cold_start(const Eigen::Vector2d& p0, const Eigen::MatrixX2d& ref, const Eigen::MatrixX2d& bias,
-                            Eigen::VectorXd& u, bool grid) const {
-  u.resize(2 * s_.horizon);
-  Eigen::Vector2d prev = p0;
-  double a_prev = prev_alpha_;
-  for (int k = 0; k < s_.horizon; ++k) {
-    const Eigen::Vector2d need = (ref.row(k).transpose() - prev) / s_.dt_s;  // reaches r_k in one frame
-    prev = ref.row(k).transpose();
-    double a, f;
-    if (grid) {  // the model's velocity (with the drift) nearest to it
-      const Eigen::Index n = inverse_node(need - bias_at(bias, k));
-      a = inv_u_(n, 0);
-      f = inv_u_(n, 1);
-    } else {  // eq. 7: the heading and speed of the rolling velocity it needs
-      const Eigen::Vector2d w = need - drift_ - bias_at(bias, k);
-      a = w.norm() > 1e-9 ? std::atan2(w(1), w(0)) : prev_alpha_;
-      f = w.norm() / a0_est_;
-    }
-    a -= kTwoPi * std::round((a - a_prev) / kTwoPi);  // continuous with the last command (α is not wrapped)
-    a_prev = a;
-    u(2 * k) = a;
-    u(2 * k + 1) = f;
-  }
-  project(u);
+double MpcPlanner::margin_um(int k, const MpcObstacle& o, double n_sigma) const {
+  // p0 is already a prediction delay_frames ahead (the commands in flight): the spread grows
+  // from the last measurement.  The model's velocity error counts over the frames no re-plan
+  // can correct (those in flight and the next), not over the whole horizon: the loop is closed.
+  const double tk = (k + s_.delay_frames) * s_.dt_s, sv = s_.velocity_sigma_um_s * (1 + s_.delay_frames) * s_.dt_s;
+  const double sig = std::sqrt(s_.position_sigma_um * s_.position_sigma_um + 2.0 * s_.diffusion_um2_s * tk + sv * sv);
+  return o.radius_um + s_.bot_radius_um + n_sigma * sig;
 }
 
 void MpcPlanner::set_barrier(const Eigen::Vector2d& p0) {
