@@ -111,7 +111,8 @@ def cmd_train(args) -> int:
 def _train_one(args, log, output) -> None:
     import warnings
 
-    from ..learn.learner import PROGRESS_STEPS, FitWarning
+    from ..learn.errors import FitWarning
+    from ..learn.learner import PROGRESS_STEPS
     from ..learn.train import fit_from_log
 
     if args.learner == "paper":

@@ -70,7 +70,7 @@ def learn_models(env, seed: int = 0, idle_steps: int = 100, learn_steps: int = 2
     """(models, logs): one learning phase for every bot of ``env``, one model per bot."""
     import warnings
 
-    from ..learn.learner import FitWarning
+    from ..learn.errors import FitWarning
     from ..learn.train import fit_from_log
 
     logs = rollout_bots(env, learning_schedule(idle_steps, learn_steps, learn_f_hz), seed=seed,

@@ -7,3 +7,7 @@ class TrainingError(ValueError):
 
 class ModelFileError(ValueError):
     """A model file that is missing, corrupt or of another schema; the message names it."""
+
+
+class FitWarning(UserWarning):
+    """A fit that ended on a bound (the message says which and what it means)."""

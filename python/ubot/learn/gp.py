@@ -3,12 +3,12 @@ read it back.  Predictions are exact to scikit-learn's ``GaussianProcessRegresso
 was exported (kernel ``constant * RBF + white``, ``normalize_y``)."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .errors import ModelFileError
+from .jsonfields import array, number, required
 
 GPR_JITTER = 1e-10  # scikit-learn's GaussianProcessRegressor(alpha=...) default
 
@@ -103,19 +103,19 @@ class GpAxisParams:
 
     @classmethod
     def from_json(cls, d: dict, where: str, n_features: int) -> "GpAxisParams":
-        k = _get(d, "kernel", dict, where)
+        k = required(d, "kernel", dict, where)
         if k.get("type") != "constant*rbf+white":
             raise ModelFileError(f"{where}.kernel.type: unsupported kernel {k.get('type')!r}")
-        inputs = _array(d, "inputs", where, ndim=2)
-        dual = _array(d, "dual_weights", where, ndim=1)
-        ls = _array(k, "length_scale", where + ".kernel", ndim=1)
+        inputs = array(d, "inputs", where, ndim=2)
+        dual = array(d, "dual_weights", where, ndim=1)
+        ls = array(k, "length_scale", where + ".kernel", ndim=1)
         if inputs.shape[1] != n_features or ls.shape[0] != n_features:
             raise ModelFileError(f"{where}: inputs/length_scale have {inputs.shape[1]}/{ls.shape[0]} features, expected {n_features}")
         if inputs.shape[0] != dual.shape[0] or inputs.shape[0] == 0:
             raise ModelFileError(f"{where}: {inputs.shape[0]} inputs but {dual.shape[0]} dual weights")
         params = {}
         for key, src in (("constant", k), ("noise_level", k), ("y_mean", d), ("y_std", d), ("jitter", d)):
-            params[key] = _number(src, key, where)
+            params[key] = number(src, key, where)
         for key in ("constant", "y_std"):
             if params[key] <= 0:
                 raise ModelFileError(f"{where}: {key} must be positive, got {params[key]}")
@@ -123,32 +123,3 @@ class GpAxisParams:
             raise ModelFileError(f"{where}: hyperparameters must be positive")
         return cls(inputs=inputs, dual_weights=dual, length_scale=ls, **params)
 
-
-def _get(d, key, typ, where):
-    if not isinstance(d, dict) or key not in d:
-        raise ModelFileError(f"{where}: missing '{key}'")
-    v = d[key]
-    if not isinstance(v, typ):
-        raise ModelFileError(f"{where}.{key}: expected {typ.__name__}")
-    return v
-
-
-def _number(d, key, where) -> float:
-    if not isinstance(d, dict) or key not in d:
-        raise ModelFileError(f"{where}: missing '{key}'")
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ModelFileError(f"{where}.{key}: not a finite number ({v!r})")
-    return float(v)
-
-
-def _array(d, key, where, ndim) -> np.ndarray:
-    if not isinstance(d, dict) or key not in d:
-        raise ModelFileError(f"{where}: missing '{key}'")
-    try:
-        a = np.asarray(d[key], dtype=float)
-    except (TypeError, ValueError):
-        raise ModelFileError(f"{where}.{key}: not an array of numbers") from None
-    if a.ndim != ndim or not np.all(np.isfinite(a)):
-        raise ModelFileError(f"{where}.{key}: expected a {ndim}-D array of finite numbers")
-    return a

@@ -30,7 +30,7 @@ from scipy.optimize import minimize_scalar
 from ..io import runlog
 from . import fit as fitmod
 from . import lagged, rolling_mean, spectral, stepout
-from .errors import TrainingError
+from .errors import FitWarning, TrainingError
 from .noise import initial_noise
 from .posterior import SpectralAxis
 from .structured import axis_lml, noise_stats
@@ -45,10 +45,6 @@ STEPOUT_PENALTY_PER_PARAM = 0.5  # × log N nats per grey-box parameter: BIC's
 # than ~11° of heading would be fitting noise (the plain fit, whose floor is ELL_MIN, stays
 # the alternative the likelihood chooses from)
 STEPOUT_ELL_MIN = 0.2
-
-
-class FitWarning(UserWarning):
-    """A fit that ended on a bound (the message says which and what it means)."""
 
 
 def _dt(log: runlog.RunLog) -> float:

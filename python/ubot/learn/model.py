@@ -15,7 +15,8 @@ from .. import __version__
 from ..io.files import atomic_write_text, strip_bom
 from .errors import ModelFileError
 from .features import FeatureMap
-from .gp import GpAxisParams, _array, _get, _number
+from .gp import GpAxisParams
+from .jsonfields import array, number, required
 from .posterior import SpectralAxis
 from .rolling_mean import RollingMean
 
@@ -167,23 +168,23 @@ class MismatchModel:
         if isinstance(ver, bool) or ver not in SUPPORTED_VERSIONS:
             raise ModelFileError(f"{where}: model schema version {ver!r} is not supported "
                                  f"(this ubot reads {', '.join(map(str, SUPPORTED_VERSIONS))})")
-        a0 = _number(d, "a0_hat_um", where)
+        a0 = number(d, "a0_hat_um", where)
         if a0 <= 0:
             raise ModelFileError(f"{where}.a0_hat_um: must be positive, got {a0}")
-        drift = _array(d, "drift_hat_um_s", where, ndim=1)
+        drift = array(d, "drift_hat_um_s", where, ndim=1)
         if drift.shape != (2,):
             raise ModelFileError(f"{where}.drift_hat_um_s: expected 2 numbers")
-        ftr = _array(d, "f_train_hz", where, ndim=1)
+        ftr = array(d, "f_train_hz", where, ndim=1)
         if ftr.shape != (2,) or ftr[0] < 0 or ftr[1] < ftr[0]:
             raise ModelFileError(f"{where}.f_train_hz: expected [min, max] with 0 <= min <= max")
-        feats = _get(d, "features", dict, where)
+        feats = required(d, "features", dict, where)
         names = feats.get("names")
         if names not in (["cos_alpha", "sin_alpha"], ["cos_alpha", "sin_alpha", "f_scaled"]):
             raise ModelFileError(f"{where}.features.names: unsupported {names!r}")
         fmap = FeatureMap(
             use_f=len(names) == 3,
-            f_offset_hz=_number(feats, "f_offset_hz", where + ".features"),
-            f_scale_hz=_number(feats, "f_scale_hz", where + ".features"),
+            f_offset_hz=number(feats, "f_offset_hz", where + ".features"),
+            f_scale_hz=number(feats, "f_scale_hz", where + ".features"),
         )
         if fmap.f_scale_hz <= 0:
             raise ModelFileError(f"{where}.features.f_scale_hz: must be positive")
@@ -195,7 +196,7 @@ class MismatchModel:
             extra = {}
         else:
             gps = [SpectralAxis.from_json(a, f"{where}.axes[{i}]", fmap.use_f) for i, a in enumerate(axes)]
-            lag, dt = _number(d, "lag_s", where), _number(d, "dt_s", where)
+            lag, dt = number(d, "lag_s", where), number(d, "dt_s", where)
             if lag < 0 or dt <= 0:
                 raise ModelFileError(f"{where}: lag_s must be >= 0 and dt_s > 0")
             noise = d.get("noise", {})
@@ -207,7 +208,7 @@ class MismatchModel:
         return cls(
             a0_hat_um=a0,
             drift_hat_um_s=drift,
-            gamma_rad=_number(d, "gamma_rad", where),
+            gamma_rad=number(d, "gamma_rad", where),
             f_train_hz=(float(ftr[0]), float(ftr[1])),
             features=fmap,
             axes=gps,

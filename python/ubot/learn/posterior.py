@@ -141,23 +141,23 @@ class SpectralAxis:
 
     @classmethod
     def from_json(cls, d: dict, where: str, use_f: bool) -> "SpectralAxis":
-        from .gp import _array, _get, _number
+        from .jsonfields import array, number, required
 
-        k = _get(d, "kernel", dict, where)
+        k = required(d, "kernel", dict, where)
         if k.get("type") != KERNEL_TYPE:
             raise ModelFileError(f"{where}.kernel.type: unsupported kernel {k.get('type')!r} (expected {KERNEL_TYPE!r})")
-        amp = _number(k, "amplitude", where + ".kernel")
-        ell = _number(k, "length_scale_rad", where + ".kernel")
-        ellf = None if k.get("length_scale_f") is None else _number(k, "length_scale_f", where + ".kernel")
+        amp = number(k, "amplitude", where + ".kernel")
+        ell = number(k, "length_scale_rad", where + ".kernel")
+        ellf = None if k.get("length_scale_f") is None else number(k, "length_scale_f", where + ".kernel")
         if amp <= 0 or ell <= 0 or (ellf is not None and ellf <= 0):
             raise ModelFileError(f"{where}.kernel: amplitude and length scales must be positive")
         if use_f != (ellf is not None):
             raise ModelFileError(f"{where}.kernel.length_scale_f: must be given exactly when f is an input")
-        sw = _array(d, "sqrt_weights", where, ndim=1)
-        fp = _array(d, "f_points", where, ndim=1)
-        proj = _array(d, "f_projector", where, ndim=2)
-        mean = _array(d, "mean_weights", where, ndim=1)
-        cov = _array(d, "posterior_cov", where, ndim=2)
+        sw = array(d, "sqrt_weights", where, ndim=1)
+        fp = array(d, "f_points", where, ndim=1)
+        proj = array(d, "f_projector", where, ndim=2)
+        mean = array(d, "mean_weights", where, ndim=1)
+        cov = array(d, "posterior_cov", where, ndim=2)
         if sw.size % 2 != 1 or np.any(sw < 0):
             raise ModelFileError(f"{where}.sqrt_weights: expected 2K+1 non-negative numbers")
         if proj.shape[0] != fp.size:
@@ -166,19 +166,19 @@ class SpectralAxis:
         if mean.size != n or cov.shape != (n, n):
             raise ModelFileError(f"{where}: mean_weights/posterior_cov must have {n} / {n}x{n} entries "
                                  f"for {sw.size} harmonic features x {proj.shape[1]} frequency features")
-        obs = _number(d, "observation_var", where)
+        obs = number(d, "observation_var", where)
         if obs < 0:
             raise ModelFileError(f"{where}.observation_var: must be >= 0")
         prior = None
         if d.get("prior_mean") is not None:
-            prior = _array(d, "prior_mean", where, ndim=1)
+            prior = array(d, "prior_mean", where, ndim=1)
             if prior.size % 2 != 1:
                 raise ModelFileError(f"{where}.prior_mean: expected 2K+1 numbers")
             if use_f:
                 raise ModelFileError(f"{where}.prior_mean: only a fixed-f model has a step-out prior mean")
         factor = None
         if d.get("prior_mean_cov_factor") is not None:
-            factor = _array(d, "prior_mean_cov_factor", where, ndim=2)
+            factor = array(d, "prior_mean_cov_factor", where, ndim=2)
             if prior is None or factor.shape[0] != prior.size:
                 raise ModelFileError(f"{where}.prior_mean_cov_factor: needs one row per prior_mean coefficient")
-        return cls(amp, ell, ellf, sw, fp, proj, mean, cov, _number(d, "y_mean", where), obs, prior, factor)
+        return cls(amp, ell, ellf, sw, fp, proj, mean, cov, number(d, "y_mean", where), obs, prior, factor)

@@ -19,7 +19,7 @@ import numpy as np
 from .. import rolling
 from . import stepout
 from .errors import ModelFileError
-from .gp import _array, _number
+from .jsonfields import array, number
 
 LEVEL_TOL_HZ = 1e-6  # learn rows' f closer than this are one level
 
@@ -66,17 +66,17 @@ class RollingMean:
     def from_json(cls, d, where: str) -> "RollingMean":
         if not isinstance(d, dict):
             raise ModelFileError(f"{where}: expected an object")
-        a, f_so = _number(d, "a_um", where), _number(d, "f_stepout_hz", where)
+        a, f_so = number(d, "a_um", where), number(d, "f_stepout_hz", where)
         if not (a > 0 and f_so > 0):
             raise ModelFileError(f"{where}: a_um and f_stepout_hz must be positive")
         shapes = {"coil_gain": (3,), "slide_from_coil": (3, 3), "camera_from_slide": (2, 2)}
         parts = {}
         for key, shape in shapes.items():
-            v = _array(d, key, where, ndim=len(shape))
+            v = array(d, key, where, ndim=len(shape))
             if v.shape != shape:
                 raise ModelFileError(f"{where}.{key}: expected shape {shape}, got {v.shape}")
             parts[key] = v
-        return cls(a, f_so, gamma_rad=_number(d, "gamma_rad", where), rms_um_s=float(d.get("fit_rms_um_s", 0.0)), **parts)
+        return cls(a, f_so, gamma_rad=number(d, "gamma_rad", where), rms_um_s=float(d.get("fit_rms_um_s", 0.0)), **parts)
 
 
 def fit(alpha_rad, v_um_s, f_hz, gamma_rad: float, a0_um: float) -> RollingMean | None:

@@ -115,7 +115,7 @@ def learn(s, cfg, out_dir, log_path, say=print) -> list:
     import warnings
 
     from ..experiment.schedules import learn_schedule_multi_f
-    from ..learn.learner import FitWarning
+    from ..learn.errors import FitWarning
     from ..learn.train import fit_from_log
 
     for _ in range(cfg.idle_steps):
