@@ -38,7 +38,8 @@ from .experiment.metrics import format_table, format_twin, summary_table, trial_
 from .experiment.schedules import GAMMA_VERTICAL_RAD, ExperimentSettings, command_schedule, rollout
 from .io import runlog
 from .io.files import atomic_write_text
-from .learn.train import fit_from_log
+from .learn.options import PaperOptions, StructuredOptions
+from .learn.train import fit_with
 from .sim import RollingUbotEnv, make_rig, nominal_velocity
 from .sim.oracle import best_commands
 
@@ -63,7 +64,7 @@ class DemoConfig(ExperimentSettings):
 
 
 def _check(cfg: DemoConfig) -> None:
-    from .learn.train import LEARNERS
+    from .learn.options import LEARNERS
 
     cfg.learners = tuple(cfg.learners)
     if not cfg.learners or any(name not in LEARNERS for name in cfg.learners):
@@ -143,7 +144,8 @@ def run(**kwargs) -> dict:
     models = {}
     for name in cfg.learners:
         t0 = time.perf_counter()
-        models[name] = fit_from_log(learn_log, learner=name, random_state=cfg.seed, warn=False)
+        options = StructuredOptions(warn=False) if name == "structured" else PaperOptions(random_state=cfg.seed)
+        models[name] = fit_with(learn_log, options)
         timings[f"train_{name}_s"] = time.perf_counter() - t0
     model = models[cfg.learners[0]]
     timings["train_s"] = timings[f"train_{cfg.learners[0]}_s"]

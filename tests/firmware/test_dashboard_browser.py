@@ -2,7 +2,6 @@
 headless Chromium driven by Playwright): the page shows the frame and the path, the
 state is readable, Stop ends the run with the coils off."""
 import json
-import os
 import shutil
 import subprocess
 import sys

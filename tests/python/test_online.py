@@ -1,13 +1,12 @@
 """Online updates of a structured model: the filter is the batch posterior row by row, and
 a model that keeps learning follows a drift that changes."""
 import dataclasses
-import math
 
 import numpy as np
 import pytest
 
 from ubot.learn import fit as fitmod
-from ubot.learn import lagged, online, structured
+from ubot.learn import lagged, online
 from ubot.learn.noise import initial_noise
 
 

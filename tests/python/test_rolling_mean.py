@@ -24,8 +24,8 @@ def learned():
     rig = RigParams.sample(np.random.default_rng(202), 2.0)
     env = RollingUbotEnv(rig=rig, dt_s=1.0 / 30.0)
     log = simulate_learning(env, learn_steps=1800, f_hz=LEVELS_HZ[0], f_values_hz=LEVELS_HZ, seed=202)
-    return (rig, fit_from_log(log, random_state=0, warn=False),
-            fit_from_log(log, random_state=0, warn=False, stepout_mean=False))
+    return (rig, fit_from_log(log, warn=False),
+            fit_from_log(log, warn=False, stepout_mean=False))
 
 
 def _rms_by_f(model, rig):

@@ -12,7 +12,7 @@ from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 from ubot.learn import learner, spectral, structured
 from ubot.learn.noise import TridiagNoise
 from ubot.learn.posterior import SpectralAxis
-from ubot.sim import RigParams, RollingUbotEnv
+from ubot.sim import RigParams
 
 JITTER = 1e-10  # scikit-learn's alpha
 

@@ -4,6 +4,7 @@ import pytest
 
 from ubot import cli
 from ubot.io import runlog
+from ubot.learn.options import PaperOptions
 from ubot.learn import heldout
 from ubot.vision import recordings
 
@@ -11,7 +12,7 @@ from ubot.vision import recordings
 # hyperparameter search and conditioning (the structured learner's fit of the 4-bot sweep
 # takes minutes per robot here; its held-out checks are in tests/python/test_learn*.py).
 # The CLI uses ubot.learn's defaults.
-FAST = dict(learner="paper", hyperparameter_points=120, max_points=600)
+FAST = dict(options=PaperOptions(hyperparameter_points=120, max_points=600))
 
 
 def _synthetic_log(path, seed=0, n=1500, dt=0.04):

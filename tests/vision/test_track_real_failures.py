@@ -1,7 +1,6 @@
 """The failure modes of real footage, on rendered frames: debris that looks like the bot,
 a bot that leaves the frame and comes back, defocus, lobed bots whose centroid wobbles.
 A bot the tracker cannot find is reported lost, never swapped for another blob."""
-import math
 
 import numpy as np
 import pytest

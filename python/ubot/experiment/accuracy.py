@@ -10,7 +10,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..learn import fit_from_log
+from ..learn import PaperOptions, StructuredOptions, fit_with
 from ..sim import RigParams, RollingUbotEnv, true_velocity
 from .schedules import GAMMA_VERTICAL_RAD, simulate_learning
 
@@ -46,7 +46,7 @@ def one_sweep(rig: RigParams, seed: int, learners=("structured", "paper"), n_lea
     for name in learners:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            model = fit_from_log(log, learner=name, **({"lag": lag, "warn": False} if name == "structured" else {}))
+            model = fit_with(log, StructuredOptions(lag=lag, warn=False) if name == "structured" else PaperOptions())
         rms[name] = rms_error(model, rig, f_hz)
         if name == "structured":
             model_s = model

@@ -184,7 +184,7 @@ def _task(task: dict) -> list:
     f_values = tuple(s["learn_f_hz"]) if len(s["learn_f_hz"]) > 1 else None
     log = simulate_learning(env, learn_steps=s["learn_steps"], f_hz=float(s["learn_f_hz"][0]), f_values_hz=f_values,
                             seed=task["rig_seed"])
-    model = fit_from_log(log, random_state=0)
+    model = fit_from_log(log)
     rows = []
     settings = {"path_size_um": PATH_SIZE_UM, "f_hz": F_HZ if model.f_is_input else model.f_fixed_hz}
     reach = reach_um_s(rig, model.gamma_rad, _f_range(s))

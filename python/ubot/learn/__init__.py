@@ -11,7 +11,9 @@ from .errors import ModelFileError, TrainingError
 from .features import FeatureMap
 from .gp import GpAxisParams
 from .model import SCHEMA, SCHEMA_VERSION, MismatchModel
-from .train import TrainingData, estimate_velocity, fit_from_log, prepare_training
+from .options import PaperOptions, StructuredOptions
+from .train import TrainingData, estimate_velocity, fit_from_log, fit_with, prepare_training
 
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "FeatureMap", "GpAxisParams", "MismatchModel", "ModelFileError",
-           "TrainingData", "TrainingError", "estimate_velocity", "fit_from_log", "prepare_training"]
+           "PaperOptions", "StructuredOptions", "TrainingData", "TrainingError", "estimate_velocity", "fit_from_log",
+           "fit_with", "prepare_training"]

@@ -26,7 +26,7 @@ from scipy.optimize import minimize
 from . import spectral
 from .lapack import NotPositiveDefinite
 from .noise import TridiagNoise
-from .structured import AxisPosterior, Design, axis_lml, noise_gradient, noise_stats
+from .structured import Design, axis_lml, noise_gradient, noise_stats
 
 ELL_STARTS = (0.3, 0.7, 1.5, 4.0)
 # with f as an input each evaluation costs O((M_alpha r)^3): fewer starts
@@ -73,12 +73,13 @@ def _axis_bounds(stats, axis: int, use_f: bool, f_points=None, ell_floor: float 
     return b, s0
 
 
-def _fit_axis(stats, axis: int, f_points, starts, bounds, counter):
-    """Best of L-BFGS-B runs from ``starts``; also whether they ended in different optima."""
+def _fit_axis(stats, axis: int, f_points, starts, bounds, count):
+    """Best of L-BFGS-B runs from ``starts``; also whether they ended in different optima
+    (``count()`` is called once per evaluation)."""
     best, ends = None, []
     for th0 in starts:
         def fun(th):
-            counter[0] += 1
+            count()
             try:
                 p = axis_lml(stats, axis, th, f_points)
             except NotPositiveDefinite:  # round-off at an extreme trial point: step back from it
@@ -106,87 +107,111 @@ def _starts(s0: float, use_f: bool):
     return out
 
 
-def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bool = True,
-        fixed_noise: bool = False, coarse: bool = False, more_harmonics=None,
-        ell_min: float = spectral.ELL_MIN, nothing_left_ok: bool = False) -> FitResult:
-    """Fit the noise and each axis' kernel parameters by maximum marginal likelihood.
+@dataclass(frozen=True)
+class FitSettings:
+    """How a fit searches (``fit``).
 
-    ``noise0`` are starting variances (one per ``noise.terms``); ``fixed_noise`` keeps them;
-    ``coarse`` stops the noise search early (a first look, e.g. for the lag profile, whose
-    result starts the final fit).  ``more_harmonics(K)``, if given, returns the same rows'
-    design with at least K harmonics: ``design`` may then hold fewer than the shortest
-    length scale needs, and grows only if a fit reaches the length scale it represents (at
-    N ~ 1e5 the full ``spectral.ELL_MIN`` design is ~200 columns, most of them never used).
-    ``ell_min``: the heading length scale's lower bound (≥ ``spectral.ELL_MIN``);
-    ``nothing_left_ok``: a GP with nothing left that varies with heading (``bound_warnings``)
-    is the expected outcome, listed in ``flat_axes``, not warned.
+    ``restarts``: the kernel fit's restarts; ``fixed_noise``: keep the starting noise;
+    ``coarse``: stop the noise search early (a first look, e.g. for the lag profile, whose
+    result starts the final fit); ``ell_min``: the heading length scale's lower bound (≥
+    ``spectral.ELL_MIN``); ``nothing_left_ok``: a GP with nothing left that varies with
+    heading (``bound_warnings``) is the expected outcome, listed in ``flat_axes``, not warned.
     """
-    use_f = design.n_groups > 1
-    kfull = design.max_harmonics if more_harmonics is None else spectral.harmonics_needed(spectral.ELL_MIN)
-    holder = [design]
-    counter = [0]
-    nb = [tuple(math.log(v) for v in NOISE_BOUNDS[t]) for t in noise.terms]
-    log_n0 = np.clip(np.log(np.asarray(noise0, float)), [b[0] for b in nb], [b[1] for b in nb])
-    warm = {}
-    cache = {}
-    multimodal = [False]
-    kmax = kfull
-    # harmonics of the noise statistics: what the current length scales need (the
-    # smallest start's at first), grown when a length scale reaches what they represent
-    kcap = [min(kmax, spectral.harmonics_needed(min(ELL_STARTS_F if use_f else ELL_STARTS)))]
 
-    def design_for(k: int) -> Design:
-        if holder[0].max_harmonics < k:
-            holder[0] = more_harmonics(k)
-        return holder[0]
+    restarts: bool = True
+    fixed_noise: bool = False
+    coarse: bool = False
+    ell_min: float = spectral.ELL_MIN
+    nothing_left_ok: bool = False
 
-    def inner(log_noise, full: bool):
+
+class MarginalLikelihoodFit:
+    """One maximum-marginal-likelihood fit of the noise and each axis' kernel (the nested
+    search of the module's docstring).  It owns the rows' design (grown on demand by
+    ``more_harmonics``), the cache of inner optima per noise setting, the warm starts per
+    axis and the evaluation count.
+
+    ``more_harmonics(K)``, if given, returns the same rows' design with at least K
+    harmonics: ``design`` may then hold fewer than the shortest length scale needs, and
+    grows only if a fit reaches the length scale it represents (at N ~ 1e5 the full
+    ``spectral.ELL_MIN`` design is ~200 columns, most of them never used).
+    """
+
+    def __init__(self, design: Design, noise: TridiagNoise, y: np.ndarray, more_harmonics=None,
+                 settings: FitSettings = FitSettings()):
+        self.design, self.noise, self.y = design, noise, y
+        self.more_harmonics, self.settings = more_harmonics, settings
+        self.use_f = design.n_groups > 1
+        self.kmax = design.max_harmonics if more_harmonics is None else spectral.harmonics_needed(spectral.ELL_MIN)
+        self.noise_bounds = [tuple(math.log(v) for v in NOISE_BOUNDS[t]) for t in noise.terms]
+        self.evaluations = 0
+        self.multimodal = False
+        self.warm = {}   # axis -> kernel parameters (log) of the last inner optimum
+        self.cache = {}  # (log noise, full) -> (stats, posts) of the last inner optimum
+        # harmonics of the noise statistics: what the current length scales need (the
+        # smallest start's at first), grown when a length scale reaches what they represent
+        self.kcap = min(self.kmax, spectral.harmonics_needed(min(ELL_STARTS_F if self.use_f else ELL_STARTS)))
+
+    def _count(self):
+        self.evaluations += 1
+
+    def design_for(self, k: int) -> Design:
+        if self.design.max_harmonics < k:
+            self.design = self.more_harmonics(k)
+        return self.design
+
+    def inner(self, log_noise, full: bool):
+        """Each axis' kernel at this noise: from every start (``full``) or the warm one."""
+        y, warm, kmax, ell_min = self.y, self.warm, self.kmax, self.settings.ell_min
         key = (tuple(np.round(log_noise, 14)), full)
-        if key in cache:
-            return cache[key]
+        if key in self.cache:
+            return self.cache[key]
         if not full and len(warm) == y.shape[1]:
             # warm-started: the harmonics the current length scales need, with room to
             # shorten by WARM_ELL_ROOM before the floor (reaching it grows them again below)
-            kcap[0] = min(kmax, max(spectral.harmonics_needed(math.exp(th[1]) / WARM_ELL_ROOM) for th in warm.values()))
+            self.kcap = min(kmax, max(spectral.harmonics_needed(math.exp(th[1]) / WARM_ELL_ROOM) for th in warm.values()))
         while True:
-            stats = noise_stats(design_for(kcap[0]), noise, np.exp(log_noise), y, kcap[0])
-            floor = max(ell_min, spectral.length_scale_floor(kcap[0]) if kcap[0] < kmax else spectral.ELL_MIN)
+            stats = noise_stats(self.design_for(self.kcap), self.noise, np.exp(log_noise), y, self.kcap)
+            floor = max(ell_min, spectral.length_scale_floor(self.kcap) if self.kcap < kmax else spectral.ELL_MIN)
             posts = []
             for axis in range(y.shape[1]):
-                bounds, s0 = _axis_bounds(stats, axis, use_f, design.f_points, floor)
-                starts = _starts(s0, use_f) if (full or axis not in warm) else [warm[axis]]
+                bounds, s0 = _axis_bounds(stats, axis, self.use_f, self.design.f_points, floor)
+                starts = _starts(s0, self.use_f) if (full or axis not in warm) else [warm[axis]]
                 if full and axis in warm:
                     starts.append(warm[axis])
-                post, multi = _fit_axis(stats, axis, design.f_points, starts, bounds, counter)
-                multimodal[0] |= multi and full
+                post, multi = _fit_axis(stats, axis, self.design.f_points, starts, bounds, self._count)
+                self.multimodal |= multi and full
                 warm[axis] = post.theta
                 posts.append(post)
             at_floor = any(abs(p.theta[1] - math.log(max(spectral.ELL_MIN, floor))) < BOUND_TOL for p in posts)
-            if kcap[0] >= kmax or not at_floor or floor <= ell_min:
+            if self.kcap >= kmax or not at_floor or floor <= ell_min:
                 break
-            kcap[0] = min(kmax, int(math.ceil(kcap[0] * 1.6)) + 1)
-        cache.clear()
-        cache[key] = (stats, posts)
-        cache[(key[0], False)] = (stats, posts)
+            self.kcap = min(kmax, int(math.ceil(self.kcap * 1.6)) + 1)
+        self.cache.clear()
+        self.cache[key] = (stats, posts)
+        self.cache[(key[0], False)] = (stats, posts)
         return stats, posts
 
-    def outer(log_noise):
+    def outer(self, log_noise):
+        """The nested objective of the noise: minus the lml at each axis' inner optimum, and
+        its exact gradient there (envelope theorem)."""
         try:
-            stats, posts = inner(log_noise, full=False)
+            stats, posts = self.inner(log_noise, full=False)
         except NotPositiveDefinite:  # a trial noise so small that the statistics lose precision
             return FAILED, np.zeros_like(log_noise)
-        g = noise_gradient(holder[0], noise, stats, y, posts)
+        g = noise_gradient(self.design, self.noise, stats, self.y, posts)
         return -sum(p.lml for p in posts), -g
 
-    def joint(log_noise):
+    def joint(self, log_noise):
         """Noise and both axes' kernels in one L-BFGS-B from the warm start (f as an input,
         where one kernel evaluation costs O((m r)³): the nested search spends ~10 inner
         evaluations per noise step, the joint one evaluates each axis once per step)."""
+        y, warm, kmax = self.y, self.warm, self.kmax
         n_noise, n_th = len(log_noise), [warm[a].size for a in range(y.shape[1])]
-        stats0 = inner(log_noise, full=False)[0]
-        bounds = list(nb)
+        stats0 = self.inner(log_noise, full=False)[0]
+        bounds = list(self.noise_bounds)
         for axis in range(y.shape[1]):
-            bounds += _axis_bounds(stats0, axis, use_f, design.f_points)[0]
+            bounds += _axis_bounds(stats0, axis, self.use_f, self.design.f_points)[0]
 
         def split(x):
             out, i = [], n_noise
@@ -199,53 +224,63 @@ def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, restarts: bo
             ln, ths = split(x)
             k = min(kmax, max(spectral.harmonics_needed(math.exp(th[1])) for th in ths))
             try:
-                st = noise_stats(design_for(k), noise, np.exp(ln), y, k)
+                st = noise_stats(self.design_for(k), self.noise, np.exp(ln), y, k)
                 ps = []
                 for axis, th in enumerate(ths):
-                    counter[0] += 1
-                    ps.append(axis_lml(st, axis, th, design.f_points))
+                    self.evaluations += 1
+                    ps.append(axis_lml(st, axis, th, self.design.f_points))
             except NotPositiveDefinite:
                 return FAILED, np.zeros_like(x)
-            g = noise_gradient(holder[0], noise, st, y, ps)
+            g = noise_gradient(self.design, self.noise, st, y, ps)
             return -sum(p.lml for p in ps), -np.concatenate([g] + [p.grad for p in ps])
 
         x0 = np.concatenate([log_noise] + [warm[a] for a in range(y.shape[1])])
         lo, hi = [b[0] for b in bounds], [b[1] for b in bounds]
         res = minimize(fun, np.clip(x0, lo, hi), jac=True, method="L-BFGS-B", bounds=bounds,
-                       options={"maxiter": 300, "ftol": 1e-9, "gtol": 1e-3} if coarse
+                       options={"maxiter": 300, "ftol": 1e-9, "gtol": 1e-3} if self.settings.coarse
                        else {"maxiter": 300, "ftol": 1e-13, "gtol": 1e-6})
         ln, ths = split(res.x)
         for axis, th in enumerate(ths):
             warm[axis] = th
         return ln
 
-    n_restarts = 1
-    log_noise = log_n0
-    stats, posts = inner(log_noise, full=restarts)
-    for _round in range(3):
-        if not fixed_noise:
-            if use_f:
-                log_noise = joint(log_noise)
-            else:
-                res = minimize(outer, log_noise, jac=True, method="L-BFGS-B", bounds=nb,
-                               options={"maxiter": 100, "ftol": 1e-9, "gtol": 1e-3} if coarse
-                               else {"maxiter": 100, "ftol": 1e-13, "gtol": 1e-6})
-                log_noise = res.x
-        stats, posts = inner(log_noise, full=False)
-        if not (restarts and multimodal[0]):
-            break
-        # the first restarts found several optima: look again at the final noise
-        lml_warm = sum(p.lml for p in posts)
-        multimodal[0] = False
-        stats, posts = inner(log_noise, full=True)
-        n_restarts += 1
-        if sum(p.lml for p in posts) <= lml_warm + 1e-6 * max(1.0, abs(lml_warm)) or fixed_noise:
-            break
-    result = FitResult(noise.terms, np.exp(log_noise), posts, float(sum(p.lml for p in posts)),
-                       evaluations=counter[0], restarts=n_restarts)
-    result.warnings = bound_warnings(result, stats, nb, use_f, design.f_points, ell_min,
-                                     result.flat_axes if nothing_left_ok else None)
-    return result
+    def run(self, noise0) -> FitResult:
+        """The fit from starting variances ``noise0`` (one per ``noise.terms``)."""
+        st, nb = self.settings, self.noise_bounds
+        log_noise = np.clip(np.log(np.asarray(noise0, float)), [b[0] for b in nb], [b[1] for b in nb])
+        n_restarts = 1
+        stats, posts = self.inner(log_noise, full=st.restarts)
+        for _round in range(3):
+            if not st.fixed_noise:
+                if self.use_f:
+                    log_noise = self.joint(log_noise)
+                else:
+                    res = minimize(self.outer, log_noise, jac=True, method="L-BFGS-B", bounds=nb,
+                                   options={"maxiter": 100, "ftol": 1e-9, "gtol": 1e-3} if st.coarse
+                                   else {"maxiter": 100, "ftol": 1e-13, "gtol": 1e-6})
+                    log_noise = res.x
+            stats, posts = self.inner(log_noise, full=False)
+            if not (st.restarts and self.multimodal):
+                break
+            # the first restarts found several optima: look again at the final noise
+            lml_warm = sum(p.lml for p in posts)
+            self.multimodal = False
+            stats, posts = self.inner(log_noise, full=True)
+            n_restarts += 1
+            if sum(p.lml for p in posts) <= lml_warm + 1e-6 * max(1.0, abs(lml_warm)) or st.fixed_noise:
+                break
+        result = FitResult(self.noise.terms, np.exp(log_noise), posts, float(sum(p.lml for p in posts)),
+                           evaluations=self.evaluations, restarts=n_restarts)
+        result.warnings = bound_warnings(result, stats, nb, self.use_f, self.design.f_points, st.ell_min,
+                                         result.flat_axes if st.nothing_left_ok else None)
+        return result
+
+
+def fit(design: Design, noise: TridiagNoise, y: np.ndarray, noise0, more_harmonics=None, **settings) -> FitResult:
+    """Fit the noise and each axis' kernel parameters by maximum marginal likelihood, from
+    starting variances ``noise0`` (``MarginalLikelihoodFit``; ``settings``: ``FitSettings``'
+    fields)."""
+    return MarginalLikelihoodFit(design, noise, y, more_harmonics, FitSettings(**settings)).run(noise0)
 
 
 def bound_warnings(result: FitResult, stats, noise_bounds, use_f: bool, f_points=None,

@@ -7,12 +7,14 @@ on commanded rows (``learn``, f > 0) and on field-off rows (``idle``).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
 from ..io import runlog
-from .train import estimate_velocity, fit_from_log
+from .options import PaperOptions, StructuredOptions
+from .train import estimate_velocity, fit_with
 
 HELD_OUT_BLOCK_S = 2.0
 FOLDS = (0, 1, 2)
@@ -78,7 +80,7 @@ def heldout_split(t: np.ndarray, fold: int, block_s: float = HELD_OUT_BLOCK_S, e
 
 
 def fit_heldout(log: runlog.RunLog, fold: int = 2, span: int = 1, block_s: float = HELD_OUT_BLOCK_S,
-                **fit_kw) -> dict:
+                options: StructuredOptions | PaperOptions | None = None) -> dict:
     """Fit on the other blocks' idle+learn rows; errors of both models on the held-out rows.
 
     When the held-out blocks hold more than half of the idle rows (a short idle phase),
@@ -87,8 +89,13 @@ def fit_heldout(log: runlog.RunLog, fold: int = 2, span: int = 1, block_s: float
     set (so no training velocity uses a held-out position).  The velocity of held-out rows
     comes from ``estimate_velocity(log, span)`` on the whole log, the same estimator
     training uses.  Errors are the norm ``|v_pred − v_meas|`` in µm/s, split into
-    commanded rows (``learn``, f > 0) and field-off rows (``idle``).
+    commanded rows (``learn``, f > 0) and field-off rows (``idle``).  ``options``: the
+    learner (default: the structured one); the paper learner estimates velocities with the
+    scored ``span``.
     """
+    options = StructuredOptions() if options is None else options
+    if isinstance(options, PaperOptions):
+        options = dataclasses.replace(options, span=span)
     held = heldout_split(log.t, fold, block_s)
     idle = log.phase == "idle"
     # D̂ needs idle rows: they are held out only if at least half of them (and 20) stay
@@ -106,7 +113,7 @@ def fit_heldout(log: runlog.RunLog, fold: int = 2, span: int = 1, block_s: float
     phase[~pure_train] = "heldout"
     train = runlog.RunLog(t=log.t, x=log.x, y=log.y, alpha=log.alpha, f=log.f, gamma=log.gamma,
                           phase=phase, extra={}, source=log.source)
-    model = fit_from_log(train, span=span, **fit_kw)
+    model = fit_with(train, options)
     v = estimate_velocity(log, span=span)
     ok = pure_held & np.isfinite(v).all(1)
     out = {"fold": fold, "model": model, "idle_held_out": idle_held_out}
@@ -126,25 +133,25 @@ def _med(x) -> float:
     return float(np.median(x)) if len(x) else math.nan
 
 
-def _fits(logs, folds, span, jobs, bar, fit_kw):
+def _fits(logs, folds, span, jobs, bar, options):
     """``fit_heldout`` for every (log, fold), yielded in that order as each is done; with
     ``jobs`` > 1 in worker processes (joblib): the fits are independent and each is
     single-threaded."""
     tasks = [(log, k) for _, log in logs for k in folds]
     if jobs <= 1 or len(tasks) <= 1:
-        results = (fit_heldout(log, fold=k, span=span, **fit_kw) for log, k in tasks)
+        results = (fit_heldout(log, fold=k, span=span, options=options) for log, k in tasks)
     else:
         from joblib import Parallel, delayed
 
         results = Parallel(n_jobs=min(jobs, len(tasks)), return_as="generator")(
-            delayed(fit_heldout)(log, fold=k, span=span, **fit_kw) for log, k in tasks)
+            delayed(fit_heldout)(log, fold=k, span=span, options=options) for log, k in tasks)
     for r in results:
         if bar is not None:
             bar.update()
         yield r
 
 
-def report_fit(logs, folds=FOLDS, span: int = 1, bar=None, jobs: int = 1, **fit_kw) -> list:
+def report_fit(logs, folds=FOLDS, span: int = 1, bar=None, jobs: int = 1, options=None) -> list:
     """Held-out comparison for each ``(name, log)``; the folds' errors are pooled.
 
     Returns one dict per log: ``learned``, ``parametric`` (pooled median errors on
@@ -153,7 +160,7 @@ def report_fit(logs, folds=FOLDS, span: int = 1, bar=None, jobs: int = 1, **fit_
     fits run side by side (processes), the same numbers as one at a time.
     """
     logs = list(logs)
-    fits = _fits(logs, tuple(folds), span, int(jobs), bar, fit_kw)
+    fits = _fits(logs, tuple(folds), span, int(jobs), bar, options)
     reports = []
     for name, log in logs:
         per = [next(fits) for _ in folds]
@@ -203,7 +210,8 @@ def format_report(reports: list, span: int = 1) -> str:
     return "\n".join(lines)
 
 
-def lag_heldout(log: runlog.RunLog, lags=("auto", 0.0), folds=FOLDS, **fit_kw) -> dict:
+def lag_heldout(log: runlog.RunLog, lags=("auto", 0.0), folds=FOLDS,
+                options: StructuredOptions = StructuredOptions()) -> dict:
     """Held-out error of the structured learner at each lag setting of ``lags``: fitted on
     the idle rows and the other blocks' learn rows, scored by ``window_error`` (0.5 s windows, so
     position noise telescopes) on the held-out commanded rows with the model's own lag;
@@ -221,7 +229,7 @@ def lag_heldout(log: runlog.RunLog, lags=("auto", 0.0), folds=FOLDS, **fit_kw) -
                               phase=phase, extra={}, source=log.source)
         rows = held & log.phase_mask("learn") & (log.f > 0)
         for lag in lags:
-            m = fit_from_log(train, lag=lag, warn=False, **fit_kw)
+            m = fit_with(train, dataclasses.replace(options, lag=lag, warn=False))
             lag_est.setdefault(str(lag), []).append(m.lag_frames)
             out[str(lag)].append(window_error(m, log, rows))
             if lag == lags[0]:

@@ -30,12 +30,12 @@ from scipy.optimize import minimize_scalar
 from ..io import runlog
 from . import fit as fitmod
 from . import lagged, rolling_mean, spectral, stepout
-from .errors import FitWarning, TrainingError
+from .errors import FitWarning
 from .noise import initial_noise
+from .options import LAG_MAX_FRAMES, StructuredOptions
 from .posterior import SpectralAxis
 from .structured import axis_lml, noise_stats
 
-LAG_MAX_FRAMES = 8.0
 LAG_GRID_STEP = 0.5
 # harmonics the designs start with: what the shortest starting length scale needs; a fit
 # that goes shorter asks for more (``fit.fit``'s ``more_harmonics``)
@@ -51,11 +51,21 @@ def _dt(log: runlog.RunLog) -> float:
     return float(np.median(np.diff(log.t)))
 
 
-def _profile(log, rows, theta_noise, thetas, lag, window, terms, kmax, prep):
-    tr = lagged.build(log, lag, rows=rows, window_frames=window, terms=terms, max_harmonics=kmax, prep=prep,
-                      features_formed=False)
-    st = noise_stats(tr.design, tr.noise, theta_noise, tr.y)
-    return sum(axis_lml(st, i, th, tr.design.f_points, grad=False).lml for i, th in enumerate(thetas))
+class _LagProfile:
+    """The marginal likelihood at a lag with a first fit's noise and kernels held: the same
+    rows at every lag (``rows``, with the lag window ``window`` frames)."""
+
+    def __init__(self, log, rows, first, window, terms, prep):
+        self.log, self.rows, self.window, self.terms, self.prep = log, rows, window, terms, prep
+        self.theta_noise = first.noise_theta
+        self.thetas = [p.theta for p in first.posts]
+        self.kmax = max(p.n_harmonics for p in first.posts)
+
+    def __call__(self, lag_frames: float) -> float:
+        tr = lagged.build(self.log, lag_frames, rows=self.rows, window_frames=self.window, terms=self.terms,
+                          max_harmonics=self.kmax, prep=self.prep, features_formed=False)
+        st = noise_stats(tr.design, tr.noise, self.theta_noise, tr.y)
+        return sum(axis_lml(st, i, th, tr.design.f_points, grad=False).lml for i, th in enumerate(self.thetas))
 
 
 class _NoBar:
@@ -87,17 +97,16 @@ def estimate_lag(log: runlog.RunLog, terms=("tracking", "process"), max_frames: 
                            restarts=False, coarse=True, more_harmonics=lambda k: at_lag0(k).design)
     bar.update()
     bar.set_postfix_str("lag profile")
-    thetas = [p.theta for p in first.posts]
-    kmax = max(p.n_harmonics for p in first.posts)
+    profile = _LagProfile(log, rows, first, max_frames, terms, prep)
     grid = np.arange(0.0, max_frames + 1e-9, LAG_GRID_STEP)
     prof = []
     for g in grid:
-        prof.append(_profile(log, rows, first.noise_theta, thetas, g, max_frames, terms, kmax, prep))
+        prof.append(profile(g))
         bar.update()
     prof = np.array(prof)
     i = int(np.argmax(prof))
     lo, hi = max(0.0, grid[i] - LAG_GRID_STEP), min(max_frames, grid[i] + LAG_GRID_STEP)
-    res = minimize_scalar(lambda s: -_profile(log, rows, first.noise_theta, thetas, s, max_frames, terms, kmax, prep),
+    res = minimize_scalar(lambda s: -profile(s),
                           bounds=(lo, hi), method="bounded", options={"xatol": 0.01})
     lag = float(res.x) if -res.fun >= prof[i] else float(grid[i])
     bar.update()
@@ -110,7 +119,7 @@ def blas_threads(threads: int | None):
     scipy ships its own OpenBLAS, loaded on first use of ``scipy.linalg``: it is loaded here
     first, else a limit set before it loads would not apply to it.  The learner's matrices
     are small (M ≤ a few hundred): one thread is fastest, and on a loaded machine more
-    threads cost ~10× (issue #11).
+    threads cost up to ~10×.
     """
     import scipy.linalg  # noqa: F401  (load scipy's BLAS before limiting it)
     from threadpoolctl import threadpool_limits
@@ -118,17 +127,13 @@ def blas_threads(threads: int | None):
     return threadpool_limits(limits=1 if threads is None else int(threads), user_api="blas")
 
 
-def fit_structured(log: runlog.RunLog, lag="auto", terms=("tracking", "process"), restarts: bool = True,
-                   max_lag_frames: float = LAG_MAX_FRAMES, warn: bool = True, threads: int | None = None,
-                   bar=None, stepout_mean: bool = True):
+def fit_structured(log: runlog.RunLog, options: StructuredOptions = StructuredOptions(), bar=None):
     """Train a ``MismatchModel`` (file version 2) by the structured learner.
 
-    ``threads``: BLAS threads (None: 1, fastest for these matrix sizes); ``bar``: a progress
-    bar advanced by ``PROGRESS_STEPS`` in all (tqdm's interface); ``stepout_mean``: try the
-    grey-box step-out mean (fixed-f sweeps) or rolling mean (sweeps at several f)."""
-    with blas_threads(threads):
-        return _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, _NoBar() if bar is None else bar,
-                               stepout_mean)
+    ``options``: ``StructuredOptions``; ``bar``: a progress bar advanced by
+    ``PROGRESS_STEPS`` in all (tqdm's interface)."""
+    with blas_threads(options.threads):
+        return _fit_structured(log, options, _NoBar() if bar is None else bar)
 
 
 def _steady_rows(log, tr, same_f: bool = False):
@@ -223,8 +228,11 @@ def _turns_one_way(log: runlog.RunLog) -> bool:
     return len(d) > 0 and (bool(np.all(d > 0)) or bool(np.all(d < 0)))
 
 
-def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar, stepout_mean=True):
+def _fit_structured(log, options: StructuredOptions, bar):
     from .model import MismatchModel
+
+    lag, terms, restarts = options.lag, tuple(options.noise_terms), options.restarts
+    max_lag_frames, stepout_mean = options.max_lag_frames, options.stepout_mean
 
     dt = _dt(log)
     info = {}
@@ -269,7 +277,7 @@ def _fit_structured(log, lag, terms, restarts, max_lag_frames, warn, bar, stepou
             f"the learning sweep turns one way only: a lag then looks like a heading offset, and the estimate "
             f"({lag_frames:.2f} frames) rests on the field switching on, which the bot's spin-up delays too; "
             f"sweep back and forth (ubot run --sweeps 2 or more) to identify it")
-    if warn:
+    if options.warn:
         for w in res.warnings:
             warnings.warn(f"{log.source}: {w}", FitWarning, stacklevel=3)
     noise = dict(zip(res.noise_terms, (float(v) for v in res.noise_theta)))

@@ -167,7 +167,6 @@ def axis_lml_numpy(stats: NoiseStats, axis: int, theta, f_points, grad: bool = T
     """``axis_lml`` in numpy, for any number of frequency groups (and the core's reference)."""
     theta = np.asarray(theta, float)
     amp, ell = math.exp(theta[0]), math.exp(theta[1])
-    nf = stats.gram.shape[0]
     kmax = (stats.gram.shape[1] - 1) // 2
     k = min(spectral.harmonics_needed(ell), kmax)
     m = 2 * k + 1

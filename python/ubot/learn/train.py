@@ -29,6 +29,7 @@ from ..io import runlog
 from .errors import TrainingError
 from .features import FeatureMap
 from .model import MismatchModel
+from .options import PaperOptions, StructuredOptions, options_for
 from .velocity import estimate_velocity
 
 F_DISTINCT_TOL_HZ = 1e-6
@@ -67,38 +68,44 @@ def prepare_training(log: runlog.RunLog, span: int = 1) -> TrainingData:
     return TrainingData(drift, a0, alpha, f, log.gamma[learn], v[learn], v[learn] - v_model, int(idle.sum()))
 
 
-LEARNERS = ("structured", "paper")
-
-
-def fit_from_log(log: runlog.RunLog, learner: str = "structured", span: int = 1, length_scale=0.5,
-                 n_restarts_optimizer=0, random_state=0, max_points=2000, hyperparameter_points=600,
-                 lag="auto", restarts: bool = True, noise_terms=("tracking", "process"), warn: bool = True,
-                 threads: int | None = None, bar=None, stepout_mean: bool = True) -> MismatchModel:
+def fit_from_log(log: runlog.RunLog, learner: str = "structured", *, bar=None, **options) -> MismatchModel:
     """Train a ``MismatchModel`` on the ``idle`` and ``learn`` rows of a run log.
 
-    ``learner="structured"`` (``learner.fit_structured``): the exact structured GP on every
-    row, tracking + process noise, the lag (``lag="auto"`` or frames), restarts; file
-    version 2; ``stepout_mean``: try the grey-box step-out prior mean (fixed f) or rolling
-    mean (f as input), kept only if the marginal likelihood pays for it: docs/learning.md.  ``learner="paper"``: the paper's method as published — one scikit-learn GP
-    per axis, ``C·RBF + White`` on thinned points (``span``, ``length_scale``, …); file
-    version 1.
+    ``learner="structured"`` (``learner.fit_structured``, ``StructuredOptions``): the exact
+    structured GP on every row, tracking + process noise, the lag, restarts, the grey-box
+    means; file version 2; ``bar``: a progress bar (tqdm's interface).  ``learner="paper"``
+    (``fit_paper``, ``PaperOptions``): the paper's method as published; file version 1.
+    ``options``: that learner's options by name; one it does not have is a ValueError.
     """
-    if learner == "structured":
-        from .learner import fit_structured
+    return fit_with(log, options_for(learner, **options), bar=bar)
 
-        return fit_structured(log, lag=lag, terms=tuple(noise_terms), restarts=restarts, warn=warn, threads=threads,
-                              bar=bar, stepout_mean=stepout_mean)
-    if learner != "paper":
-        raise ValueError(f"unknown learner {learner!r}: choose one of {', '.join(LEARNERS)}")
+
+def fit_with(log: runlog.RunLog, options: StructuredOptions | PaperOptions, bar=None) -> MismatchModel:
+    """Train by the learner whose options ``options`` are (``fit_from_log``)."""
+    if isinstance(options, PaperOptions):
+        if bar is not None:
+            raise ValueError("the paper learner reports no progress: bar is for the structured learner")
+        return fit_paper(log, options)
+    if not isinstance(options, StructuredOptions):
+        raise TypeError(f"options: expected StructuredOptions or PaperOptions, got {type(options).__name__}")
+    from .learner import fit_structured
+
+    return fit_structured(log, options, bar=bar)
+
+
+def fit_paper(log: runlog.RunLog, options: PaperOptions = PaperOptions()) -> MismatchModel:
+    """The paper's learner (Sec. IV-B): one scikit-learn GP per axis, ``C·RBF + White`` on
+    thinned points of the error set (eq. 19); file version 1."""
     from .estimator import MismatchGP  # scikit-learn, imported only when training
 
+    span = options.span
     data = prepare_training(log, span=span)
     f_lo, f_hi = float(data.f_hz.min()), float(data.f_hz.max())
     use_f = (f_hi - f_lo) > F_DISTINCT_TOL_HZ
     fmap = FeatureMap(use_f=use_f, f_offset_hz=f_lo if use_f else 0.0, f_scale_hz=(f_hi - f_lo) if use_f else 1.0)
-    est = MismatchGP(length_scale=length_scale, n_restarts_optimizer=n_restarts_optimizer,
-                     random_state=random_state, max_points=max_points,
-                     hyperparameter_points=hyperparameter_points)
+    est = MismatchGP(length_scale=options.length_scale, n_restarts_optimizer=options.n_restarts_optimizer,
+                     random_state=options.random_state, max_points=options.max_points,
+                     hyperparameter_points=options.hyperparameter_points)
     est.fit(fmap(data.alpha_rad, data.f_hz), data.v_error_um_s)
     return MismatchModel(
         a0_hat_um=data.a0_hat_um,

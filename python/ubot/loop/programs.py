@@ -68,7 +68,7 @@ def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print, cei
 
     learned = runlog.read(log_path)  # every row is on disk already
     say(f"training on {int(learned.phase_mask('learn').sum())} learn rows of {log_path} ...")
-    model = fit_from_log(learned, random_state=cfg.seed)
+    model = fit_from_log(learned)
     model_path = out_dir / "model.json"
     model.save(model_path)
     say(f"model: {model_path} (a0_hat {model.a0_hat_um:.3f} um, drift_hat {np.round(model.drift_hat_um_s, 3).tolist()} um/s)")
