@@ -21,7 +21,7 @@ add_library(ubot_core STATIC
   src/mismatch_model.cpp
   src/rolling_mean.cpp
   src/spectral_axis.cpp
-  src/mpc.cpp src/mpc_model.cpp src/mpc_cold_start.cpp src/mpc_barrier.cpp src/mpc_route.cpp
+  src/prior_mean.cpp src/mpc.cpp src/mpc_model.cpp src/mpc_cold_start.cpp src/mpc_barrier.cpp src/mpc_route.cpp
   src/multibot.cpp
 )
 target_include_directories(ubot_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -52,7 +52,7 @@ void bind_model(py::module_& m) {
                 mean.row(i) = s.gp_mean(alpha(i), f(i)).transpose();  // zero where f <= 0
                 feats.row(i) = s.features(alpha(i), f(i)).transpose();
               }
-              if (with_std && s.version == 2) {
+              if (with_std && s.structured()) {
                 for (Eigen::Index i = 0; i < alpha.size(); ++i) {
                   sd.row(i) = (f(i) > 0 ? s.std_latent(alpha(i), f(i)) : Eigen::Vector2d::Zero()).transpose();
                   if (include_noise) {

@@ -49,23 +49,25 @@ HeadingSolver::HeadingSolver(const MismatchModel& model, double f_hz, double kap
   if (!std::isfinite(kappa) || kappa < 0) throw std::invalid_argument("HeadingSolver: kappa must be finite and >= 0");
   if (kappa > 0 && !model.has_std()) throw std::invalid_argument("HeadingSolver: kappa > 0 needs the model's std (prepare_std)");
   const double af = model.a0_hat_um * f_hz;
-  auto exact_px = [&](double a) { return af * std::cos(a) + model.drift_hat_um_s(0) + axes_[0].value(a); };
-  auto exact_py = [&](double a) { return af * std::sin(a) + model.drift_hat_um_s(1) + axes_[1].value(a); };
+  // a grey-box prior mean: exact on the exact path (its step-out corners converge too
+  // slowly for a series to be exact), a sampled series on the fast path
+  exact_prior_ = model.structured() && model.prior_mean.on();
+  auto exact_px = [&](double a) { return af * std::cos(a) + model.drift_hat_um_s(0) + axes_[0].value(a) + prior(a)(0); };
+  auto exact_py = [&](double a) { return af * std::sin(a) + model.drift_hat_um_s(1) + axes_[1].value(a) + prior(a)(1); };
   const double scale = std::max(1.0, af + model.drift_hat_um_s.norm());
-  if (model.version == 2) {
+  if (model.structured()) {
     // The structured GP at a fixed f is a Fourier series: both paths are exact.
     const double fs = model.f_is_input() ? (f_hz - model.features.f_offset_hz) / model.features.f_scale_hz : 0.0;
-    double rolling_err = 0.0;
+    const bool sampled = exact_prior_ && path_ == Path::kFast;
+    double prior_err = 0.0;
     for (int k = 0; k < 2; ++k) {
       FourierSeries ser = model.spectral[k].series_at(fs);
-      if (model.rolling_mean.on) {
-        // the rolling mean at this f, as a series too (its step-out corner converges
-        // slowly: the error at the samples' midpoints is reported as the fast path's)
-        double err = 0.0;
-        add_to(ser, fit_fourier([&](double a) { return model.rolling_error(a, f_hz)(k); }, 1e-9 * scale, err));
-        rolling_err = std::max(rolling_err, err);
-      }
       axes_.emplace_back(ser);
+      if (sampled) {
+        double err = 0.0;
+        add_to(ser, sample_fourier([&](double a) { return model.prior_error(a, f_hz)(k); }, kPriorSamples, err));
+        prior_err = std::max(prior_err, err);
+      }
       if (ser.a.size() == 0) {
         ser.a = Eigen::VectorXd::Zero(1);
         ser.b = Eigen::VectorXd::Zero(1);
@@ -74,7 +76,8 @@ HeadingSolver::HeadingSolver(const MismatchModel& model, double f_hz, double kap
       if (k == 0) ser.a(0) += af; else ser.b(0) += af;
       (k == 0 ? px_ : py_) = ser;
     }
-    fast_mean_error_ = rolling_err;
+    // the exact path with a grey-box mean does not measure the series it never uses
+    fast_mean_error_ = exact_prior_ && !sampled ? std::numeric_limits<double>::infinity() : prior_err;
   } else {
     axes_.emplace_back(model.axes[0], model.features, f_hz);
     axes_.emplace_back(model.axes[1], model.features, f_hz);
@@ -87,27 +90,41 @@ HeadingSolver::HeadingSolver(const MismatchModel& model, double f_hz, double kap
     var_ = fit_fourier([&](double a) { return exact_penalty(a) / kappa_; }, 1e-11 * scale * scale, fast_var_error_);
   }
 
-  const int g = grid > 0 ? grid : default_grid_size(model);
+  // the grid by FFT needs more points than twice the series' harmonics
+  const int k_series = static_cast<int>(std::max(px_.a.size(), py_.a.size()));
+  int g = grid > 0 ? grid : default_grid_size(model);
+  if (grid <= 0 && model.structured() && kappa_ == 0 && g <= 2 * k_series) g = next_pow2(2 * k_series + 1);
   step_ = kTwoPi / g;
   grid_alpha_.resize(g);
   grid_px_.resize(g);
   grid_py_.resize(g);
   grid_pen_ = Eigen::ArrayXd::Zero(g);
   double d1 = 0, d2 = 0, pen2 = 0;
-  const bool by_fft = model.version == 2 && kappa_ == 0;
+  const bool by_fft = model.structured() && kappa_ == 0 && g > 2 * k_series;
+  for (int i = 0; i < g; ++i) grid_alpha_(i) = -kPi + step_ * i;
+  // the exact prior on the grid, and its derivatives' bounds by differences along it
+  Eigen::ArrayXd prior_x = Eigen::ArrayXd::Zero(g), prior_y = Eigen::ArrayXd::Zero(g);
+  if (exact_prior_ && path_ == Path::kExact) {
+    for (int i = 0; i < g; ++i) {
+      const Eigen::Vector2d e = prior(grid_alpha_(i));
+      prior_x(i) = e(0);
+      prior_y(i) = e(1);
+    }
+  }
   if (by_fft) {
-    // px_, py_ are the model itself (exact = fast): the grid by FFT. A step-out mean's
-    // ~128 harmonics made the point-by-point loop ~15 ms, which an online loop pays per frame.
+    // px_, py_ are the model itself (exact = fast) but for an exact prior: the grid by FFT.
+    // A step-out mean's ~128 harmonics made the point-by-point loop ~15 ms, which an
+    // online loop pays per frame.
     Eigen::ArrayXd x1, x2, y1, y2;
     px_.eval_grid(g, grid_px_, x1, x2);
     py_.eval_grid(g, grid_py_, y1, y2);
-    for (int i = 0; i < g; ++i) grid_alpha_(i) = -kPi + step_ * i;
+    grid_px_ += prior_x;
+    grid_py_ += prior_y;
     d1 = (x1.square() + y1.square()).sqrt().maxCoeff();
     d2 = (x2.square() + y2.square()).sqrt().maxCoeff();
   }
   for (int i = 0; i < g && !by_fft; ++i) {  // otherwise point by point
-    const double a = -kPi + step_ * i;
-    grid_alpha_(i) = a;
+    const double a = grid_alpha_(i);
     double v, v1x, v2x, v1y, v2y;
     px_.eval(a, v, v1x, v2x);
     py_.eval(a, v, v1y, v2y);
@@ -128,10 +145,25 @@ HeadingSolver::HeadingSolver(const MismatchModel& model, double f_hz, double kap
       pen2 = std::max(pen2, kappa_ * std::abs(q2));
     }
   }
+  if (exact_prior_ && path_ == Path::kExact) {
+    double p1 = 0, p2 = 0;
+    for (int i = 0; i < g; ++i) {
+      const int l = (i + g - 1) % g, r = (i + 1) % g;
+      p1 = std::max(p1, std::hypot(prior_x(r) - prior_x(l), prior_y(r) - prior_y(l)) / (2 * step_));
+      p2 = std::max(p2, std::hypot(prior_x(r) - 2 * prior_x(i) + prior_x(l), prior_y(r) - 2 * prior_y(i) + prior_y(l)) /
+                            (step_ * step_));
+    }
+    d1 += p1;
+    d2 += p2;
+  }
   // The grid sees the derivatives only at its points: widen the bounds for in-between.
   max_dp_ = 1.25 * d1;
   max_d2p_ = 1.25 * d2;
   max_dpen2_ = 1.25 * pen2;
+}
+
+Eigen::Vector2d HeadingSolver::prior(double alpha) const {
+  return exact_prior_ ? model_->prior_error(alpha, f_hz_) : Eigen::Vector2d::Zero();
 }
 
 double HeadingSolver::exact_penalty(double alpha) const {
@@ -163,6 +195,15 @@ void HeadingSolver::eval(Path path, double alpha, Eigen::Vector2d& p, Eigen::Vec
   p(1) = af * s + model_->drift_hat_um_s(1) + m;
   p1(1) = af * c + m1;
   p2(1) = -af * s + m2;
+  if (exact_prior_) {
+    // the physics' derivatives by central differences (its Adler root has a corner at the
+    // step-out): MismatchModel::velocity_derivs' steps
+    const double h = kPriorStepRad;
+    const Eigen::Vector2d e0 = prior(alpha), ep = prior(alpha + h), em = prior(alpha - h);
+    p += e0;
+    p1 += (ep - em) / (2 * h);
+    p2 += (ep - 2 * e0 + em) / (h * h);
+  }
   if (kappa_ > 0) {
     // The exact variance has no cheap derivatives: central differences of the exact sum
     // (the penalty is smooth on the length scale, h = 1e-4 rad gives ~1e-8 relative).
@@ -180,8 +221,9 @@ double HeadingSolver::cost(double alpha, double vdx, double vdy) const {
     return rx * rx + ry * ry + (kappa_ > 0 ? kappa_ * var_.value(alpha) : 0.0);
   }
   const double af = model_->a0_hat_um * f_hz_;
-  const double rx = af * std::cos(alpha) + model_->drift_hat_um_s(0) + axes_[0].value(alpha) - vdx;
-  const double ry = af * std::sin(alpha) + model_->drift_hat_um_s(1) + axes_[1].value(alpha) - vdy;
+  const Eigen::Vector2d e = prior(alpha);
+  const double rx = af * std::cos(alpha) + model_->drift_hat_um_s(0) + axes_[0].value(alpha) + e(0) - vdx;
+  const double ry = af * std::sin(alpha) + model_->drift_hat_um_s(1) + axes_[1].value(alpha) + e(1) - vdy;
   return rx * rx + ry * ry + (kappa_ > 0 ? exact_penalty(alpha) : 0.0);
 }
 
@@ -261,7 +303,7 @@ SolveResult HeadingSolver::solve(double vdx, double vdy) const {
     x0 = std::min(std::max(x0, a - step_), a + step_);
     double xb;
     Eigen::Vector2d v_at;
-    if (path_ == Path::kExact) {
+    if (path_ == Path::kExact && !exact_prior_) {
       // Start the exact Newton iteration at the series' minimiser: it is within ~1e-13 rad
       // of the exact one, so the first exact step is accepted and one O(N) pass suffices.
       polish(Path::kFast, a - step_, a + step_, x0, vdx, vdy, xb, v_at);

@@ -11,7 +11,7 @@ namespace ubot {
 using nlohmann::json;
 
 namespace {
-constexpr double kRollingMeanScaleRad = 0.05;  // the heading scale solver grids resolve with a rolling mean
+constexpr double kPriorMeanScaleRad = 0.05;  // the heading scale solver grids resolve with a grey-box mean
 }
 
 Eigen::VectorXd FeatureMap::operator()(double alpha_rad, double f_hz) const {
@@ -123,10 +123,6 @@ SpectralAxis parse_spectral_axis(const json& a, const std::string& where, bool u
   ax.f_projector = dense(a, "f_projector", where);
   ax.mean_weights = vector(a, "mean_weights", where);
   ax.posterior_cov = dense(a, "posterior_cov", where);
-  if (a.contains("prior_mean") && !a["prior_mean"].is_null()) ax.prior_mean = vector(a, "prior_mean", where);
-  if (a.contains("prior_mean_cov_factor") && !a["prior_mean_cov_factor"].is_null()) {
-    ax.prior_cov_factor = dense(a, "prior_mean_cov_factor", where);
-  }
   try {
     ax.validate();
   } catch (const std::invalid_argument& e) {
@@ -175,6 +171,61 @@ RollingMean parse_rolling_mean(const json& d, const std::string& where, bool use
   return r;
 }
 
+void parse_stepout_mean(const json& d, const std::string& where, bool use_f, PriorMean& out) {
+  if (use_f) fail(where, "a 'stepout' mean is for a model without f as an input");
+  static const char* names[PriorMean::kStepoutParams] = {"log_a_um",   "log_f_stepout_hz", "log_gain_y",
+                                                         "log_gain_z", "tilt_x_rad",       "tilt_y_rad",
+                                                         "camera_rotation_rad"};
+  const json& p = member(d, "params", where);
+  PriorMean::StepoutParams params;
+  for (int j = 0; j < PriorMean::kStepoutParams; ++j) params(j) = number(p, names[j], where + ".params");
+  const double f = number(d, "f_hz", where);
+  if (!(f > 0)) fail(where + ".f_hz", "must be positive");
+  const json& rows = member(d, "params_cov_factor", where);
+  if (!rows.is_array() || (!rows.empty() && rows.size() != PriorMean::kStepoutParams)) {
+    fail(where + ".params_cov_factor", "expected 7 rows");
+  }
+  Eigen::MatrixXd factor(PriorMean::kStepoutParams, 0);
+  if (!rows.empty()) {
+    if (!rows[0].is_array()) fail(where + ".params_cov_factor", "expected 7 rows");
+    factor = matrix(d, "params_cov_factor", where, static_cast<Eigen::Index>(rows[0].size()));
+  }
+  out.set_stepout(params, number(d, "gamma_rad", where), f, factor);
+}
+
+// A version 2 file's step-out series, kept on the axes (or a version 3 file's, as such).
+void set_axis_series(SpectralAxis& ax, const json& a, const char* coef, const char* factor, const std::string& where) {
+  ax.prior_mean = vector(a, coef, where);
+  auto e = a.find(factor);
+  if (e != a.end() && !e->is_null()) ax.prior_cov_factor = dense(a, factor, where);
+  try {
+    ax.validate();
+  } catch (const std::invalid_argument& err) {
+    fail(where, err.what());
+  }
+}
+
+// A version 3 file's prior_mean block (docs/model_format.md).
+void parse_prior_mean(const json& d, const std::string& where, MismatchModel& m) {
+  const json& kind = member(d, "kind", where);
+  const std::string k = kind.is_string() ? kind.get<std::string>() : "";
+  if (k == "rolling") {
+    m.prior_mean.kind = PriorMean::Kind::kRolling;
+    m.prior_mean.physics = parse_rolling_mean(d, where, m.features.use_f);
+  } else if (k == "stepout") {
+    parse_stepout_mean(d, where, m.features.use_f, m.prior_mean);
+  } else if (k == "fourier_series") {
+    if (m.features.use_f) fail(where, "only a fixed-f model has a step-out series");
+    const json& axes = member(d, "axes", where);
+    if (!axes.is_array() || axes.size() != 2) fail(where + ".axes", "expected one series per axis (2)");
+    for (size_t i = 0; i < 2; ++i) {
+      set_axis_series(m.spectral[i], axes[i], "coefficients", "cov_factor", where + ".axes[" + std::to_string(i) + "]");
+    }
+  } else {
+    fail(where + ".kind", "unknown prior mean (known: stepout, rolling, fourier_series)");
+  }
+}
+
 MismatchModel parse_model_impl(const json& d, const std::string& where) {
   if (!d.is_object()) fail(where, "not a ubot model file (top level is not an object)");
   auto schema = d.find("schema");
@@ -183,8 +234,8 @@ MismatchModel parse_model_impl(const json& d, const std::string& where) {
   }
   auto version = d.find("version");
   if (version == d.end() || !version->is_number_integer() ||
-      (version->get<long long>() != 1 && version->get<long long>() != 2)) {
-    fail(where, "model schema version is not supported (this ubot reads 1, 2)");
+      version->get<long long>() < 1 || version->get<long long>() > kModelSchemaVersion) {
+    fail(where, "model schema version is not supported (this ubot reads 1, 2, 3)");
   }
   MismatchModel m;
   m.version = static_cast<int>(version->get<long long>());
@@ -217,12 +268,33 @@ MismatchModel parse_model_impl(const json& d, const std::string& where) {
       m.spectral[i] = parse_spectral_axis(axes[i], w, m.features.use_f);
     }
   }
-  if (m.version == 2) {
+  if (m.structured()) {
     m.lag_s = number(d, "lag_s", where);
     m.dt_s = number(d, "dt_s", where);
     if (m.lag_s < 0 || !(m.dt_s > 0)) fail(where, "lag_s must be >= 0 and dt_s > 0");
+  }
+  if (m.version == 2) {  // a step-out series on the axes, or a rolling mean
+    for (size_t i = 0; i < 2; ++i) {
+      const std::string w = where + ".axes[" + std::to_string(i) + "]";
+      auto pm = axes[i].find("prior_mean");
+      if (pm == axes[i].end() || pm->is_null()) continue;
+      if (m.features.use_f) fail(w + ".prior_mean", "only a fixed-f model has a step-out prior mean");
+      set_axis_series(m.spectral[i], axes[i], "prior_mean", "prior_mean_cov_factor", w);
+    }
     auto rm = d.find("rolling_mean");
-    if (rm != d.end() && !rm->is_null()) m.rolling_mean = parse_rolling_mean(*rm, where + ".rolling_mean", m.features.use_f);
+    if (rm != d.end() && !rm->is_null()) {
+      m.prior_mean.kind = PriorMean::Kind::kRolling;
+      m.prior_mean.physics = parse_rolling_mean(*rm, where + ".rolling_mean", m.features.use_f);
+    }
+  } else if (m.version == 3) {
+    for (size_t i = 0; i < 2; ++i) {
+      auto pm = axes[i].find("prior_mean");
+      if (pm != axes[i].end() && !pm->is_null()) {
+        fail(where + ".axes[" + std::to_string(i) + "].prior_mean", "a version 3 file keeps its prior mean in 'prior_mean'");
+      }
+    }
+    auto pm = d.find("prior_mean");
+    if (pm != d.end() && !pm->is_null()) parse_prior_mean(*pm, where + ".prior_mean", m);
   }
   return m;
 }
@@ -242,17 +314,17 @@ void MismatchModel::prepare_std() {
   }
 }
 
-bool MismatchModel::has_std() const { return version == 2 || (axes[0].has_std() && axes[1].has_std()); }
+bool MismatchModel::has_std() const { return structured() || (axes[0].has_std() && axes[1].has_std()); }
 
 double MismatchModel::alpha_length_scale() const {
-  if (version == 2) {
-    // a step-out prior mean of K harmonics varies on ~1/K rad
+  if (structured()) {
+    // a step-out series of K harmonics varies on ~1/K rad
     double ls = std::min(spectral[0].length_scale_rad, spectral[1].length_scale_rad);
     for (const auto& ax : spectral) {
       if (ax.prior_harmonics() > 0) ls = std::min(ls, 1.0 / ax.prior_harmonics());
     }
-    // a rolling mean's step-out dips are 0.3-0.7 rad wide, their edges sharper
-    return rolling_mean.on ? std::min(ls, kRollingMeanScaleRad) : ls;
+    // a grey-box mean's step-out dips are 0.3-0.7 rad wide, their edges sharper
+    return prior_mean.on() ? std::min(ls, kPriorMeanScaleRad) : ls;
   }
   double ls = std::numeric_limits<double>::infinity();
   for (const auto& ax : axes) ls = std::min({ls, ax.length_scale(0), ax.length_scale(1)});
@@ -261,13 +333,13 @@ double MismatchModel::alpha_length_scale() const {
 
 double MismatchModel::f_length_scale_hz() const {
   if (!f_is_input()) return std::numeric_limits<double>::infinity();
-  const double l = version == 2 ? std::min(spectral[0].length_scale_f, spectral[1].length_scale_f)
+  const double l = structured() ? std::min(spectral[0].length_scale_f, spectral[1].length_scale_f)
                                 : std::min(axes[0].length_scale(2), axes[1].length_scale(2));
   return l * features.f_scale_hz;
 }
 
 void MismatchModel::set_mean_weights(int axis, const Eigen::VectorXd& w) {
-  if (version != 2) throw std::invalid_argument("set_mean_weights: only a version 2 model has feature weights");
+  if (!structured()) throw std::invalid_argument("set_mean_weights: only a structured model has feature weights");
   if (axis < 0 || axis > 1) throw std::invalid_argument("set_mean_weights: axis must be 0 or 1");
   if (w.size() != spectral[axis].size()) {
     throw std::invalid_argument("set_mean_weights: expected " + std::to_string(spectral[axis].size()) + " weights");
@@ -280,17 +352,17 @@ namespace {
 double scaled_f(const FeatureMap& fm, double f) { return fm.use_f ? (f - fm.f_offset_hz) / fm.f_scale_hz : 0.0; }
 }  // namespace
 
-Eigen::Vector2d MismatchModel::rolling_error(double alpha, double f) const {
-  if (!rolling_mean.on || !(f > 0)) return Eigen::Vector2d::Zero();
-  return rolling_mean.velocity(alpha, f) - a0_hat_um * f * Eigen::Vector2d(std::cos(alpha), std::sin(alpha));
+Eigen::Vector2d MismatchModel::prior_error(double alpha, double f) const {
+  if (!prior_mean.on() || !(f > 0)) return Eigen::Vector2d::Zero();
+  return prior_mean.error(alpha, f_is_input() ? f : f_fixed_hz(), a0_hat_um);
 }
 
 Eigen::Vector2d MismatchModel::gp_mean(double alpha, double f) const {
   if (!(f > 0)) return Eigen::Vector2d::Zero();  // field off: the bot only drifts (D_hat)
-  if (version == 2) {
+  if (structured()) {
     const double fs = scaled_f(features, f);
     const Eigen::Vector2d gp(spectral[0].mean(alpha, fs), spectral[1].mean(alpha, fs));
-    return rolling_mean.on ? Eigen::Vector2d(gp + rolling_error(alpha, f)) : gp;
+    return prior_mean.on() ? Eigen::Vector2d(gp + prior_error(alpha, f)) : gp;
   }
   const Eigen::VectorXd phi = features(alpha, f);
   return {axes[0].mean(phi), axes[1].mean(phi)};
@@ -305,7 +377,7 @@ VelocityDerivs MismatchModel::velocity_derivs(double alpha, double f) const {
   VelocityDerivs out;
   const bool on = f > 0;  // field off: no learned error (it was learned from f > 0 rows)
   MeanDerivs mx{}, my{};
-  if (on && version == 2) {
+  if (on && structured()) {
     const double fs = scaled_f(features, f);
     mx = spectral[0].mean_derivs(alpha, fs, features.f_scale_hz);
     my = spectral[1].mean_derivs(alpha, fs, features.f_scale_hz);
@@ -314,11 +386,11 @@ VelocityDerivs MismatchModel::velocity_derivs(double alpha, double f) const {
     mx = axes[0].mean_derivs(alpha, phi, features.f_scale_hz);
     my = axes[1].mean_derivs(alpha, phi, features.f_scale_hz);
   }
-  if (on && rolling_mean.on) {
+  if (on && prior_mean.on()) {
     // the physics' derivatives by central differences (its Adler root has a corner at the
     // step-out, where no closed form is smoother): steps far below its ~0.1 rad, ~0.1 Hz features
     const double ha = 1e-4, hf = 1e-4 * std::max(1.0, f);
-    auto e = [&](double da, double df) { return rolling_error(alpha + da, f + df); };
+    auto e = [&](double da, double df) { return prior_error(alpha + da, f + df); };
     const Eigen::Vector2d e0 = e(0, 0), eap = e(ha, 0), eam = e(-ha, 0), efp = e(0, hf), efm = e(0, -hf);
     const Eigen::Vector2d mixed = (e(ha, hf) - e(ha, -hf) - e(-ha, hf) + e(-ha, -hf)) / (4 * ha * hf);
     const Eigen::Vector2d da = (eap - eam) / (2 * ha), d2a = (eap - 2 * e0 + eam) / (ha * ha);
@@ -345,16 +417,17 @@ VelocityDerivs MismatchModel::velocity_derivs(double alpha, double f) const {
 
 namespace {
 Eigen::Vector2d latent_var(const MismatchModel& m, double alpha, double f) {
-  if (m.version == 2) {
+  if (m.structured()) {
     const double fs = scaled_f(m.features, f);
-    return {m.spectral[0].latent_variance(alpha, fs), m.spectral[1].latent_variance(alpha, fs)};
+    const Eigen::Vector2d gp(m.spectral[0].latent_variance(alpha, fs), m.spectral[1].latent_variance(alpha, fs));
+    return gp + m.prior_mean.variance(alpha, m.f_is_input() ? f : m.f_fixed_hz());
   }
   const Eigen::VectorXd phi = m.features(alpha, f);
   return {m.axes[0].latent_variance(phi), m.axes[1].latent_variance(phi)};
 }
 
 Eigen::Vector2d noise_var(const MismatchModel& m) {
-  if (m.version == 2) return {m.spectral[0].observation_var, m.spectral[1].observation_var};
+  if (m.structured()) return {m.spectral[0].observation_var, m.spectral[1].observation_var};
   return {m.axes[0].noise_variance(), m.axes[1].noise_variance()};
 }
 }  // namespace

@@ -34,7 +34,7 @@ TEST(ModelLoading, ErrorsSayWhatIsWrong) {
   EXPECT_NE(error_of("{not json").find("m.json: corrupt model file"), std::string::npos);
   EXPECT_NE(error_of("[1,2]").find("not a ubot model file"), std::string::npos);
   auto v = d;
-  v["version"] = 3;  // 1 and 2 are read
+  v["version"] = 4;  // 1, 2 and 3 are read
   EXPECT_NE(error_of(v.dump()).find("version is not supported"), std::string::npos);
   auto ls = d;
   ls["axes"][1]["kernel"]["length_scale"][0] = -1.0;

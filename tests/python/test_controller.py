@@ -57,7 +57,12 @@ def test_kappa_commands_match_the_python_solver(tmp_path, model_file, trained):
     assert r.returncode == 0, r.stderr
     alpha = np.array([json.loads(x)["alpha_rad"] for x in r.stdout.splitlines()[:-1]])
     expected = control.HeadingSolver(trained[2], 10.0, kappa=3e4, backend="python").solve(vd)
-    np.testing.assert_allclose(np.angle(np.exp(1j * (alpha - expected))), 0, atol=1e-6)
+    # the same minimum: J where the variance holds a grey-box mean's Laplace uncertainty (by
+    # central differences, noisy at ~1e-11 of J) fixes the heading to a few µrad only
+    np.testing.assert_allclose(np.angle(np.exp(1j * (alpha - expected))), 0, atol=2e-5)
+    j = [float(control.headings.cost(trained[2], a, v, 10.0, 3e4)[0]) for a, v in zip(alpha, vd)]
+    j_py = [float(control.headings.cost(trained[2], a, v, 10.0, 3e4)[0]) for a, v in zip(expected, vd)]
+    np.testing.assert_allclose(j, j_py, rtol=1e-10)
     plain = control.HeadingSolver(trained[2], 10.0, backend="python").solve(vd)
     assert np.max(np.abs(np.angle(np.exp(1j * (alpha - plain))))) > 1e-4  # κ moved some heading
     for bad, fragment in (("-1", "--kappa: must be >= 0"), ("x", "--kappa: not a finite number")):

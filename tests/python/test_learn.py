@@ -135,9 +135,9 @@ def test_model_file_v1_with_bad_numbers_is_rejected(trained, tmp_path):
         learn.MismatchModel.load(p)
 
 
-def test_model_file_v2_with_bad_numbers_is_rejected(model_file, tmp_path):
+def test_model_file_v3_with_bad_numbers_is_rejected(model_file, tmp_path):
     d = json.loads(model_file.read_text())
-    assert d["version"] == 2
+    assert d["version"] == 3
     d["axes"][1]["kernel"]["length_scale_rad"] = -1.0
     p = tmp_path / "neg.json"
     p.write_text(json.dumps(d))

@@ -90,11 +90,11 @@ def test_the_free_frequency_solve_reaches_what_the_model_can(learned):
 
 
 @pytest.mark.parametrize("change, message", [
-    (lambda d: d["rolling_mean"].update(a_um=-1.0), "rolling_mean"),
-    (lambda d: d["rolling_mean"].update(coil_gain=[1.0, 0.5]), "rolling_mean.coil_gain"),
-    (lambda d: d["rolling_mean"].update(slide_from_coil=[[1.0, 0.0, 0.0]]), "rolling_mean.slide_from_coil"),
-    (lambda d: d["rolling_mean"].pop("f_stepout_hz"), "f_stepout_hz"),
-    (lambda d: d["features"].update(names=["cos_alpha", "sin_alpha"]), r"rolling_mean|axes"),
+    (lambda d: d["prior_mean"].update(a_um=-1.0), "prior_mean"),
+    (lambda d: d["prior_mean"].update(coil_gain=[1.0, 0.5]), "prior_mean.coil_gain"),
+    (lambda d: d["prior_mean"].update(slide_from_coil=[[1.0, 0.0, 0.0]]), "prior_mean.slide_from_coil"),
+    (lambda d: d["prior_mean"].pop("f_stepout_hz"), "f_stepout_hz"),
+    (lambda d: d["features"].update(names=["cos_alpha", "sin_alpha"]), r"prior_mean|axes"),
 ])
 def test_bad_rolling_means_are_refused_by_both_readers(learned, tmp_path, change, message):
     _, grey, _ = learned

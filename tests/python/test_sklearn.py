@@ -50,15 +50,15 @@ def _model(simulate_learning, name):
     return learn.fit_from_log(log, lag=0.0, restarts=False, warn=False)
 
 
-@pytest.mark.parametrize("name", ["v1", "v2", pytest.param("v1-f", marks=pytest.mark.slow),
-                                  pytest.param("v2-f", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("name", ["v1", "v3", pytest.param("v1-f", marks=pytest.mark.slow),
+                                  pytest.param("v3-f", marks=pytest.mark.slow)])
 def test_to_sklearn_predicts_what_the_model_file_does(simulate_learning, tmp_path, name):
     rng = np.random.default_rng(1)
     alpha = rng.uniform(-np.pi, np.pi, 300)
     path = tmp_path / f"{name}.json"
     _model(simulate_learning, name).save(path)
     loaded = learn.MismatchModel.load(path)
-    assert loaded.version == (1 if name.startswith("v1") else 2)
+    assert loaded.version == (1 if name.startswith("v1") else 3)
     assert loaded.f_is_input == name.endswith("-f")
     f = rng.uniform(*loaded.f_train_hz, alpha.size) if loaded.f_is_input else loaded.f_fixed_hz
     X = loaded.features(alpha, f)

@@ -76,10 +76,10 @@ def test_stepout_mean_follows_the_dips(dip_rig_models):
     rig, plain, grey, _ = dip_rig_models
     info = grey.training["stepout_mean"]
     assert info["kept"] and info["log_likelihood_gain"] > info["penalty"]
-    assert grey.axes[0].prior_mean is not None and grey.axes[0].prior_mean.size == 2 * info["harmonics"] + 1
+    assert grey.prior_mean is not None and grey.prior_mean.kind == "stepout" and grey.prior_mean.f_hz == 10.0
     rms_plain, rms_grey = accuracy.rms_error(plain, rig, 10.0), accuracy.rms_error(grey, rig, 10.0)
     assert rms_grey < 0.4 * rms_plain, (rms_grey, rms_plain)
-    assert "stepout_mean" not in plain.training and plain.axes[0].prior_mean is None
+    assert "stepout_mean" not in plain.training and plain.prior_mean is None
 
 
 def test_core_sklearn_and_file_agree_with_the_prior_mean(dip_rig_models, tmp_path):
@@ -103,18 +103,23 @@ def test_core_sklearn_and_file_agree_with_the_prior_mean(dip_rig_models, tmp_pat
 
 
 @pytest.mark.parametrize("change, message", [
-    (lambda d: d["axes"][1].__setitem__("prior_mean", [1.0, 2.0]), r"axes\[1\]\.prior_mean"),
-    (lambda d: d["axes"][0].__setitem__("prior_mean", [1.0, "x", 0.0]), r"axes\[0\]\.prior_mean"),
+    (lambda d: d["axes"][1].__setitem__("prior_mean", [1.0, 2.0, 3.0]), r"axes\[1\]\.prior_mean"),
+    (lambda d: d["prior_mean"]["params"].pop("tilt_x_rad"), r"prior_mean\.params.*tilt_x_rad"),
+    (lambda d: d["prior_mean"]["params"].update(log_gain_y="x"), r"prior_mean\.params\.log_gain_y"),
+    (lambda d: d["prior_mean"].update(f_hz=0.0), r"prior_mean\.f_hz"),
+    (lambda d: d["prior_mean"].update(params_cov_factor=[[1.0]] * 3), r"prior_mean\.params_cov_factor"),
+    (lambda d: d["prior_mean"].update(kind="cubic"), r"prior_mean\.kind"),
+    (lambda d: d["prior_mean"].update(kind="rolling"), r"prior_mean"),
 ])
 def test_bad_prior_means_are_refused(dip_rig_models, tmp_path, change, message):
     _, _, grey, _ = dip_rig_models
-    d = grey.to_json()
+    d = json.loads(json.dumps(grey.to_json()))
     change(d)
     p = tmp_path / "bad.json"
     p.write_text(json.dumps(d))
     with pytest.raises(ValueError, match=message):
         MismatchModel.load(p)
-    with pytest.raises(ValueError, match=r"axes\[[01]\]"):
+    with pytest.raises(ValueError, match=message.split("\\.")[0].split(".*")[0]):
         core.Model.load(str(p))
 
 
@@ -149,7 +154,9 @@ def test_the_mean_carries_its_parameters_uncertainty(dip_rig_models):
     err = np.sqrt(((mean - true_velocity(a, GAMMA_VERTICAL_RAD, 10.0, rig)) ** 2).mean(0))
     ratio = np.sqrt((sd ** 2).mean(0)) / err
     assert np.all((ratio > 0.7) & (ratio < 6.0)), (ratio, err)
-    assert np.all(grey.axes[0].prior_variance(a) > 0)
+    from ubot.learn import prior_mean
+
+    assert np.all(prior_mean.variance(grey.prior_mean, a, np.full(a.size, 10.0)) > 0)
 
 
 def test_held_out_conditioning_fits_the_mean_on_the_training_blocks_only(dip_rig_models):
@@ -162,8 +169,8 @@ def test_held_out_conditioning_fits_the_mean_on_the_training_blocks_only(dip_rig
     rig, _, grey, log = dip_rig_models
     held = heldout_split(log.t, 2)
     m1 = condition(log, grey, ~held)
-    assert m1.axes[0].prior_mean is not None and accuracy.rms_error(m1, rig, 10.0) < 0.2
-    assert not np.array_equal(m1.axes[0].prior_mean, grey.axes[0].prior_mean)  # fitted again, on fewer rows
+    assert m1.prior_mean is not None and accuracy.rms_error(m1, rig, 10.0) < 0.2
+    assert not np.array_equal(m1.prior_mean.params, grey.prior_mean.params)  # fitted again, on fewer rows
     shifted = copy.deepcopy(log)
     shifted.x[held] += 5.0 * (log.t[held] - log.t[held].min())  # a made-up flow in the held-out blocks only
     m2 = condition(shifted, grey, ~held)

@@ -23,6 +23,10 @@ struct FourierSeries {
 // samples); `max_err` is that midpoint error.
 template <class F>
 FourierSeries fit_fourier(F&& g, double tol, double& max_err);
+// All m/2 - 1 harmonics through `samples` samples (no truncation: a function with a corner,
+// whose series converges slowly); `max_err` the error at the midpoints.
+template <class F>
+FourierSeries sample_fourier(F&& g, int samples, double& max_err);
 
 }  // namespace ubot
 

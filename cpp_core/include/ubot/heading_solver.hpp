@@ -30,7 +30,8 @@ class HeadingSolver {
   // J at one heading by this solver's path (exact: the GP sums; fast: the series).
   double cost(double alpha, double vdx, double vdy) const;
   // Max |series - exact| over check headings between the fit samples, µm/s (and µm²/s²
-  // for the variance), measured when the solver was built.
+  // for the variance), measured when the solver was built; infinity on the exact path of
+  // a model with a grey-box prior mean (its series is built on the fast path only).
   double fast_mean_error() const { return fast_mean_error_; }
   double fast_var_error() const { return fast_var_error_; }
   int fourier_terms() const { return static_cast<int>(px_.a.size()); }
@@ -48,6 +49,11 @@ class HeadingSolver {
   double step_ = 0.0;
   double max_dp_ = 0.0, max_d2p_ = 0.0, max_dpen2_ = 0.0;  // bounds of |P'|, |P''|, |pen''|
   double fast_mean_error_ = 0.0, fast_var_error_ = 0.0;
+  bool exact_prior_ = false;  // the model's grey-box prior mean, evaluated exactly (exact path)
+  static constexpr int kPriorSamples = 4096;    // the fast path's series of it: samples
+  static constexpr double kPriorStepRad = 1e-4;  // its derivatives' central-difference step
+
+  Eigen::Vector2d prior(double alpha) const;  // its share of mu at this f (0 without one)
 
   // P, P', P'' (velocity without v_d) and pen, pen', pen'' at alpha by this path.
   void eval(Path path, double alpha, Eigen::Vector2d& p, Eigen::Vector2d& p1, Eigen::Vector2d& p2, double& pen,

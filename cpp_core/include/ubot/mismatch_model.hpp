@@ -8,13 +8,13 @@
 #include <string>
 
 #include "ubot/gp_model.hpp"
-#include "ubot/rolling_mean.hpp"
+#include "ubot/prior_mean.hpp"
 #include "ubot/spectral_axis.hpp"
 
 namespace ubot {
 
 inline constexpr const char* kModelSchema = "ubot.mismatch-model";
-inline constexpr int kModelSchemaVersion = 2;  // the newest; version 1 files still load
+inline constexpr int kModelSchemaVersion = 3;  // the newest; versions 1 and 2 still load
 
 // A model file that cannot be used; what() names the file (or "<model>") and the problem.
 class ModelError : public std::runtime_error {
@@ -44,20 +44,21 @@ class MismatchModel {
   FeatureMap features;
   int version = 1;
   std::array<GpAxis, 2> axes;          // version 1: exact GP sums over the training points
-  std::array<SpectralAxis, 2> spectral;  // version 2: the structured GP in feature space
-  double lag_s = 0.0;  // command-to-motion delay (s) the controllers compensate (version 2)
-  double dt_s = 0.0;   // frame interval of the training log (version 2)
-  // version 2 with f as an input: the grey-box physics the axes are learned around; its
-  // share of mu is rolling_mean.velocity(a, f) - a0_hat_um f [cos a, sin a]
-  RollingMean rolling_mean;
+  std::array<SpectralAxis, 2> spectral;  // versions 2 and 3: the structured GP in feature space
+  double lag_s = 0.0;  // command-to-motion delay (s) the controllers compensate (structured)
+  double dt_s = 0.0;   // frame interval of the training log (structured)
+  // The grey-box physics the axes are learned around (structured; off without one); a
+  // fixed-f model evaluates it at its learned f (prior_error).
+  PriorMean prior_mean;
 
+  bool structured() const { return version >= 2; }
   bool f_is_input() const { return features.use_f; }
   // The smallest heading length scale of the two axes (rad on the unit circle) and the
   // smallest frequency length scale (Hz; infinity when f is fixed).
   double alpha_length_scale() const;
   double f_length_scale_hz() const;
   // Terms of the x axis' mean: support points (version 1) or feature weights (version 2).
-  Eigen::Index n_terms() const { return version == 2 ? spectral[0].size() : axes[0].size(); }
+  Eigen::Index n_terms() const { return structured() ? spectral[0].size() : axes[0].size(); }
   // Sum over the axes of the latent variance, (µm/s)^2 (prepare_std first for version 1).
   double latent_variance_sum(double alpha_rad, double f_hz) const;
   // Version 2: replace an axis' posterior mean weights (online learning); O(M).
@@ -69,9 +70,10 @@ class MismatchModel {
   void prepare_std();
   bool has_std() const;
 
-  Eigen::Vector2d gp_mean(double alpha_rad, double f_hz) const;  // mu, the rolling mean's share included
-  // The rolling mean's share of mu (0 without one, or with the field off).
-  Eigen::Vector2d rolling_error(double alpha_rad, double f_hz) const;
+  Eigen::Vector2d gp_mean(double alpha_rad, double f_hz) const;  // mu, the prior mean's share included
+  // The prior mean's share of mu (0 without one, or with the field off), at the learned f
+  // on a fixed-f model.
+  Eigen::Vector2d prior_error(double alpha_rad, double f_hz) const;
   Eigen::Vector2d velocity(double alpha_rad, double f_hz) const;
   VelocityDerivs velocity_derivs(double alpha_rad, double f_hz) const;
   // Per-axis posterior std, µm/s: latent (the mean's uncertainty) or with the white

@@ -1,6 +1,5 @@
-// The grey-box rolling mean of a model with f as an input (python/ubot/learn/rolling_mean.py,
-// docs/model_format.md): the mean rolling velocity of python/ubot/rolling.py at a fitted
-// rig's numbers, the part of the learned error the GP's axes are learned around.
+// The mean rolling velocity of python/ubot/rolling.py at a fitted rig's numbers: the physics
+// of both grey-box prior means (prior_mean.hpp; python/ubot/learn/rolling_mean.py, stepout.py).
 #pragma once
 
 #include <Eigen/Dense>
@@ -18,6 +17,8 @@ struct RollingMean {
 
   // Mean rolling velocity (µm/s, camera frame) at heading alpha and field frequency f.
   Eigen::Vector2d velocity(double alpha_rad, double f_hz) const;
+  // The rig of the learner's seven step-out parameters (python/ubot/learn/stepout.py; prior_mean.cpp).
+  static RollingMean from_stepout_params(const Eigen::Matrix<double, 7, 1>& params, double gamma_rad);
 };
 
 }  // namespace ubot

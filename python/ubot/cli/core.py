@@ -134,7 +134,7 @@ def _train_one(args, log, output) -> None:
     say(f"wrote {output} (model file version {model.version}, {args.learner} learner): a0_hat = "
         f"{model.a0_hat_um:.4g} µm, D_hat = ({model.drift_hat_um_s[0]:.3g}, {model.drift_hat_um_s[1]:.3g}) µm/s, "
         f"{model.axes[0].n_terms} GP terms, {f_desc}, length scales {ls}")
-    if model.version == 2:
+    if model.version != 1:
         nz = model.noise
         d = nz.get("process_um2_s")
         say(f"noise: tracking sigma_p = {nz['tracking_um']:.4g} µm (on positions), process q = {d:.4g} µm²/s "
@@ -143,7 +143,7 @@ def _train_one(args, log, output) -> None:
         so = model.training.get("stepout_mean")
         if so:
             say(f"step-out mean: {'kept' if so['kept'] else 'not kept'} (log likelihood {so['log_likelihood_gain']:+.1f} "
-                f"against a penalty of {so['penalty']:.1f}; {so['harmonics']} harmonics, circular-field step-out "
+                f"against a penalty of {so['penalty']:.1f}; circular-field step-out "
                 f"{math.exp(so['params']['log_f_stepout_hz']):.3g} Hz)"
                 + (f"; nothing left that varies with heading on the {' and '.join(so['flat_axes'])} axis"
                    if so["kept"] and so["flat_axes"] else ""))
@@ -355,7 +355,7 @@ def add_commands(sub) -> None:
                    help="model JSON to write (a multi-bot log, with x_robot1, y_robot1, ...: one per bot, "
                         "OUT_robot0.json, OUT_robot1.json, ... or {robot} in the name replaced by the bot id)")
     t.add_argument("--learner", default="structured", choices=["structured", "paper"],
-                   help="structured GP (file version 2, default) or the paper's scikit-learn GP (version 1)")
+                   help="structured GP (file version 3, default) or the paper's scikit-learn GP (version 1)")
     t.add_argument("--lag", type=_lag_arg, default="auto",
                    help="command-to-motion lag in frames, or 'auto' to estimate it (structured; default: %(default)s)")
     t.add_argument("--no-restarts", action="store_true", help="structured: one optimiser start only")

@@ -40,7 +40,7 @@ class Steering:
     def refresh(self) -> None:
         """Rebuild the solver after the model's weights or drift changed (online learning): they
         go to the C++ core's copy (O(M)) and the solver's tables are rebuilt."""
-        if self.model.version == 2 and self.method == "corrected":
+        if self.model.version != 1 and self.method == "corrected":
             core = core_model(self.model)
             if core is not None:
                 self.model.push_to_core(core)

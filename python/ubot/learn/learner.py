@@ -13,9 +13,9 @@ every row of the run log (``fit_from_log(..., learner="structured")``).
    switching on after the idle phase, or the frequency changing) show the delay directly.
 3. **Fit** (``fit.fit``) at τ̂: shared tracking and process noise, each axis' kernel, with
    restarts; a parameter on a bound is reported in ``warnings``.
-4. **Step-out mean** (fixed f; ``stepout``): the grey-box rolling velocity fitted to the
-   same rows, its part of the targets as a prior mean, and the GP fitted again on what
-   remains; kept if the marginal likelihood gains more than ``STEPOUT_PENALTY_PER_PARAM``·
+4. **Grey-box mean** (``prior_mean``: ``stepout`` at fixed f, ``rolling_mean`` with f as
+   an input): the rolling velocity fitted to the same rows, its part of the targets as a
+   prior mean, and the GP fitted again on what remains; kept if the marginal likelihood gains more than ``STEPOUT_PENALTY_PER_PARAM``·
    log N per parameter (BIC's ½), else the plain fit stands.
 """
 from __future__ import annotations
@@ -29,11 +29,13 @@ from scipy.optimize import minimize_scalar
 
 from ..io import runlog
 from . import fit as fitmod
-from . import lagged, rolling_mean, spectral, stepout
+from . import lagged, spectral
 from .errors import FitWarning
 from .noise import initial_noise
 from .options import LAG_MAX_FRAMES, StructuredOptions
 from .posterior import SpectralAxis
+from .rolling_mean import RollingMean
+from .stepout import StepoutMean
 from .structured import axis_lml, noise_stats
 
 LAG_GRID_STEP = 0.5
@@ -128,7 +130,7 @@ def blas_threads(threads: int | None):
 
 
 def fit_structured(log: runlog.RunLog, options: StructuredOptions = StructuredOptions(), bar=None):
-    """Train a ``MismatchModel`` (file version 2) by the structured learner.
+    """Train a ``MismatchModel`` (file version 3) by the structured learner.
 
     ``options``: ``StructuredOptions``; ``bar``: a progress bar advanced by
     ``PROGRESS_STEPS`` in all (tqdm's interface)."""
@@ -151,70 +153,43 @@ def _steady_rows(log, tr, same_f: bool = False):
     return alpha, tr.v[steady] - tr.drift_hat_um_s, log.f[ia[steady]], gamma
 
 
-def _stepout_mean(log, tr):
-    """The grey-box mean fitted to ``tr``'s steady rows, its (2, 2K + 1) coefficients and
-    its share of each row's targets (N, 2); None if it does not fit."""
-    f_hz = float(tr.f_values_hz[0])
-    alpha, v, _f, gamma = _steady_rows(log, tr)
-    mean = stepout.fit(alpha, v, f_hz, gamma, tr.a0_hat_um)
+def _grey_box_mean(log, tr, kind):
+    """The prior mean of class ``kind`` (``prior_mean.PriorMean``) fitted to ``tr``'s steady
+    rows, and the GP's targets about it (N, 2): the residual itself, not centred (the
+    axes' y_mean is then 0); None if it does not fit."""
+    mean = kind.fit(*_steady_rows(log, tr, same_f=kind.same_f_rows), tr.a0_hat_um)
     if mean is None:
         return None
-    coef = stepout.error_harmonics(mean, f_hz, tr.a0_hat_um, tr.y_mean)
-    per_command = np.column_stack([spectral.series_value(c, log.alpha) for c in coef])
-    return mean, coef, lagged.mix(log, tr.lag_frames, tr.rows, per_command)
+    # a fixed-f model's mean holds at its learned f (MismatchModel.prior_error)
+    f_cmd = log.f if tr.fmap.use_f else np.where(log.f > 0, float(tr.f_values_hz[0]), 0.0)
+    share = lagged.mix(log, tr.lag_frames, tr.rows, mean.error(log.alpha, f_cmd, tr.a0_hat_um))
+    return mean, tr.y + tr.on[:, None] * tr.y_mean - share  # tr.y was centred
 
 
-def _stepout_prior(log, tr, res, more_harmonics, restarts):
-    """Step 4: (fit result, (coefficients, uncertainty factor), info) with the grey-box
-    mean; (None, None, info) when it does not pay its parameters; None if it does not fit."""
-    got = _stepout_mean(log, tr)
+def _grey_box_prior(log, tr, res, more_harmonics, restarts):
+    """Step 4: (fit result, the mean, info) with the grey-box mean (step-out at fixed f,
+    rolling with f as an input); (None, mean, info) when it does not pay its parameters;
+    None if it does not fit."""
+    got = _grey_box_mean(log, tr, RollingMean if tr.fmap.use_f else StepoutMean)
     if got is None:
         return None
-    mean, coef, shift = got
-    f_hz = float(tr.f_values_hz[0])
-    res_gb, info = _fit_about_mean(tr, res, tr.y - shift, more_harmonics, restarts,
-                                   {**mean.to_json(), "harmonics": (coef.shape[1] - 1) // 2})
-    if not info["kept"]:
-        return None, None, info
-    return res_gb, (coef, stepout.error_harmonics_cov_factor(mean, f_hz, (coef.shape[1] - 1) // 2)), info
+    mean, y = got
+    res_gb, info = _fit_about_mean(tr, res, y, more_harmonics, restarts, mean)
+    return (res_gb if info["kept"] else None), mean, info
 
 
-def _fit_about_mean(tr, res, y, more_harmonics, restarts, info):
-    """The GP fitted to targets ``y`` about a grey-box mean, and ``info`` with whether the
-    mean pays its ``stepout.N_PARAMS`` parameters (a BIC penalty on the likelihood gain over
+def _fit_about_mean(tr, res, y, more_harmonics, restarts, mean):
+    """The GP fitted to targets ``y`` about a grey-box mean, and the info of whether the
+    mean pays its ``n_params`` parameters (a BIC penalty on the likelihood gain over
     ``res``, the fit without it)."""
     # with the physics in the mean, a GP with nothing left that varies with heading is the
     # expected outcome, not a fit gone wrong: said in the info, not warned
     res_gb = fitmod.fit(tr.design, tr.noise, y, res.noise_theta, restarts=restarts,
                         more_harmonics=more_harmonics, ell_min=STEPOUT_ELL_MIN, nothing_left_ok=True)
     gain = res_gb.lml - res.lml
-    penalty = STEPOUT_PENALTY_PER_PARAM * stepout.N_PARAMS * math.log(tr.design.n)
-    return res_gb, {**info, "log_likelihood_gain": float(gain), "penalty": float(penalty),
+    penalty = STEPOUT_PENALTY_PER_PARAM * mean.n_params * math.log(tr.design.n)
+    return res_gb, {**mean.to_json(), "log_likelihood_gain": float(gain), "penalty": float(penalty),
                     "kept": bool(gain > penalty), "flat_axes": res_gb.flat_axes}
-
-
-def _rolling_mean(log, tr):
-    """The grey-box rolling mean fitted to ``tr``'s steady rows at every learned f, and the
-    GP's targets about it (N, 2): the residual itself, not centred (the axes' y_mean is 0);
-    None if it does not fit."""
-    mean = rolling_mean.fit(*_steady_rows(log, tr, same_f=True), tr.a0_hat_um)
-    if mean is None:
-        return None
-    share = lagged.mix(log, tr.lag_frames, tr.rows, mean.error(log.alpha, log.f, tr.a0_hat_um))
-    return mean, tr.y + tr.on[:, None] * tr.y_mean - share  # tr.y was centred
-
-
-def _rolling_prior(log, tr, res, more_harmonics, restarts):
-    """Step 4 with f as an input: (fit result, the mean, info) with the rolling mean; (None,
-    None, info) when it does not pay its parameters; None if it does not fit."""
-    got = _rolling_mean(log, tr)
-    if got is None:
-        return None
-    mean, y = got
-    res_gb, info = _fit_about_mean(tr, res, y, more_harmonics, restarts, mean.to_json())
-    if not info["kept"]:
-        return None, None, info
-    return res_gb, mean, info
 
 
 def _turns_one_way(log: runlog.RunLog) -> bool:
@@ -257,20 +232,13 @@ def _fit_structured(log, options: StructuredOptions, bar):
     if terms == ("white",):
         n0 = (float(np.var(tr.y)),)
     res = fitmod.fit(tr.design, tr.noise, tr.y, n0, restarts=restarts, more_harmonics=lambda k: at_lag(k).design)
-    prior = [(None, None), (None, None)]
-    rolling, y_mean = None, tr.y_mean
-    if stepout_mean and not tr.fmap.use_f:
-        got = _stepout_prior(log, tr, res, lambda k: at_lag(k).design, restarts)
+    prior, y_mean = None, tr.y_mean
+    if stepout_mean:
+        got = _grey_box_prior(log, tr, res, lambda k: at_lag(k).design, restarts)
         if got is not None:
-            res_gb, parts, info["stepout_mean"] = got
+            res_gb, mean, info["rolling_mean" if tr.fmap.use_f else "stepout_mean"] = got
             if res_gb is not None:
-                res, prior = res_gb, list(zip(*parts))
-    elif stepout_mean:
-        got = _rolling_prior(log, tr, res, lambda k: at_lag(k).design, restarts)
-        if got is not None:
-            res_gb, mean, info["rolling_mean"] = got
-            if res_gb is not None:
-                res, rolling, y_mean = res_gb, mean, np.zeros(2)
+                res, prior, y_mean = res_gb, mean, np.zeros(2)
     bar.update()
     if lag == "auto" and _turns_one_way(log):
         res.warnings.append(
@@ -282,7 +250,7 @@ def _fit_structured(log, options: StructuredOptions, bar):
             warnings.warn(f"{log.source}: {w}", FitWarning, stacklevel=3)
     noise = dict(zip(res.noise_terms, (float(v) for v in res.noise_theta)))
     obs_var = noise.get("white", 0.0) + 2.0 * noise.get("tracking", 0.0) / dt**2 + noise.get("process", 0.0) / dt
-    axes = [SpectralAxis.from_posterior(p, obs_var, y_mean[i], *prior[i]) for i, p in enumerate(res.posts)]
+    axes = [SpectralAxis.from_posterior(p, obs_var, y_mean[i]) for i, p in enumerate(res.posts)]
     f_lo, f_hi = float(tr.f_values_hz.min()), float(tr.f_values_hz.max())
     learn = log.phase_mask("learn")
     model = MismatchModel(
@@ -307,7 +275,7 @@ def _fit_structured(log, options: StructuredOptions, bar):
         },
         lag_s=lag_frames * dt,
         dt_s=dt,
-        rolling_mean=rolling,
+        prior_mean=prior,
         noise={"terms": list(res.noise_terms),
                "tracking_um": math.sqrt(noise["tracking"]) if "tracking" in noise else None,
                "process_um2_s": noise.get("process"),
@@ -335,17 +303,13 @@ def condition(log: runlog.RunLog, model, rows_mask=None):
         th_noise = [{"white": model.noise.get("white_um2_s2"),
                      "tracking": (model.noise.get("tracking_um") or 0.0) ** 2,
                      "process": model.noise.get("process_um2_s")}[t] for t in terms]
-        y, prior = tr.y, [(None, None), (None, None)]
-        rolling, y_mean = None, tr.y_mean
-        got = _stepout_mean(sub, tr) if model.axes[0].prior_mean is not None else None
+        y, prior, y_mean = tr.y, None, tr.y_mean
+        # a version 2 file's series is not refitted: its kind of mean (the step-out) is
+        kind = (None if model.prior_mean is None else
+                StepoutMean if model.prior_mean.kind == "fourier_series" else type(model.prior_mean))
+        got = None if kind is None else _grey_box_mean(sub, tr, kind)
         if got is not None:
-            mean, coef, shift = got
-            y = y - shift
-            factor = stepout.error_harmonics_cov_factor(mean, float(tr.f_values_hz[0]), (coef.shape[1] - 1) // 2)
-            prior = list(zip(coef, factor))
-        got = _rolling_mean(sub, tr) if model.rolling_mean is not None else None
-        if got is not None:
-            (rolling, y), y_mean = got, np.zeros(2)
+            (prior, y), y_mean = got, np.zeros(2)
         st = noise_stats(tr.design, tr.noise, th_noise, y)
         axes = []
         for i, ax in enumerate(model.axes):
@@ -353,6 +317,6 @@ def condition(log: runlog.RunLog, model, rows_mask=None):
             if ax.length_scale_f:
                 th.append(math.log(ax.length_scale_f))
             post = axis_lml(st, i, np.array(th), tr.design.f_points, grad=False)
-            axes.append(SpectralAxis.from_posterior(post, ax.observation_var, y_mean[i], *prior[i]))
+            axes.append(SpectralAxis.from_posterior(post, ax.observation_var, y_mean[i]))
     return MismatchModel(tr.a0_hat_um, tr.drift_hat_um_s, model.gamma_rad, model.f_train_hz, model.features, axes,
-                         training={}, lag_s=model.lag_s, dt_s=model.dt_s, noise=model.noise, rolling_mean=rolling)
+                         training={}, lag_s=model.lag_s, dt_s=model.dt_s, noise=model.noise, prior_mean=prior)

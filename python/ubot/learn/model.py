@@ -17,12 +17,13 @@ from .errors import ModelFileError
 from .features import FeatureMap
 from .gp import GpAxisParams
 from .jsonfields import array, number, required
-from .posterior import SpectralAxis
+from . import prior_mean as prior_means
+from .posterior import SpectralAxis, v2_series_prior
 from .rolling_mean import RollingMean
 
 SCHEMA = "ubot.mismatch-model"
-SCHEMA_VERSION = 2  # what the structured learner writes; the paper's learner writes version 1
-SUPPORTED_VERSIONS = (1, 2)
+SCHEMA_VERSION = 3  # what the structured learner writes; the paper's learner writes version 1
+SUPPORTED_VERSIONS = (1, 2, 3)
 
 
 @dataclass
@@ -32,11 +33,12 @@ class MismatchModel:
     ``a0_hat_um`` µm per turn, ``drift_hat_um_s`` µm/s, ``gamma_rad`` the attitude the
     learning ran at, ``f_train_hz`` (min, max) of the learn rows' f (equal when fixed).
     ``axes`` are ``GpAxisParams`` (file version 1, the paper's learner) or ``SpectralAxis``
-    (version 2, the structured learner); ``lag_s`` is the command-to-motion delay (s) the
+    (versions 2 and 3, the structured learner); ``lag_s`` is the command-to-motion delay (s) the
     controllers compensate, ``dt_s`` the log's frame interval, ``noise`` the learned noise
-    (``tracking_um`` σ_p, ``process_um2_s`` q = 2D, ``white_um2_s2``; version 2 only).
-    ``rolling_mean`` (version 2 with f as input, or None): the grey-box physics whose share
-    of μ the GP's axes are learned around (``rolling_mean.RollingMean.error``).
+    (``tracking_um`` σ_p, ``process_um2_s`` q = 2D, ``white_um2_s2``; structured only).
+    ``prior_mean`` (a ``prior_mean.PriorMean``, or None): the grey-box physics whose share
+    of μ the GP's axes are learned around (``prior_error``); a fixed-f model evaluates it
+    at its learned f.
     """
 
     a0_hat_um: float
@@ -49,7 +51,7 @@ class MismatchModel:
     lag_s: float = 0.0
     dt_s: float = 0.0
     noise: dict = field(default_factory=dict)
-    rolling_mean: RollingMean | None = None
+    prior_mean: object = None  # prior_mean.PriorMean | None
     _core_model: object = field(default=None, repr=False, compare=False)
 
     @property
@@ -58,7 +60,25 @@ class MismatchModel:
 
     @property
     def version(self) -> int:
-        return 2 if self.axes and isinstance(self.axes[0], SpectralAxis) else 1
+        """The file version this model is written as: 1 (the paper's learner) or 3."""
+        return SCHEMA_VERSION if self.axes and isinstance(self.axes[0], SpectralAxis) else 1
+
+    @property
+    def rolling_mean(self) -> RollingMean | None:
+        """The prior mean if it is a ``rolling`` one (f as an input), else None."""
+        return self.prior_mean if isinstance(self.prior_mean, RollingMean) else None
+
+    def prior_error(self, alpha_rad, f_hz) -> np.ndarray:
+        """The prior mean's share of μ (N, 2) µm/s at commands (α, f): at the learned f on a
+        fixed-f model (its μ does not vary with f), 0 where f = 0 or without one."""
+        a = np.atleast_1d(np.asarray(alpha_rad, float))
+        f = self._f(a, f_hz)
+        if self.prior_mean is None:
+            return np.zeros((a.size, 2))
+        return self.prior_mean.error(a, self._prior_f(f), self.a0_hat_um)
+
+    def _prior_f(self, f):
+        return f if self.f_is_input else np.where(f > 0, self.f_fixed_hz, 0.0)
 
     @property
     def lag_frames(self) -> float:
@@ -84,11 +104,13 @@ class MismatchModel:
         feats = self.features(alpha_rad, f)
         on = (f > 0)[:, None]
         outs = [ax.predict(feats, return_std=return_std, include_noise=include_noise) for ax in self.axes]
-        fixed = 0.0 if self.rolling_mean is None else self.rolling_mean.error(alpha_rad, f, self.a0_hat_um)
+        fixed = self.prior_error(alpha_rad, f)
         if not return_std:
             return np.where(on, np.column_stack(outs) + fixed, 0.0)
         mean = np.where(on, np.column_stack([o[0] for o in outs]) + fixed, 0.0)
         sd = np.column_stack([o[1] for o in outs])
+        if self.prior_mean is not None:
+            sd = np.sqrt(sd**2 + prior_means.variance(self.prior_mean, alpha_rad, self._prior_f(f)))
         if include_noise:
             noise = np.array([ax.noise_std() for ax in self.axes])
             sd = np.where(on, sd, noise)
@@ -121,7 +143,7 @@ class MismatchModel:
     def to_sklearn(self) -> list:
         """[x, y] fitted scikit-learn regressors on ``self.features(α, f)`` rows that predict
         the velocity error (µm/s) and, with ``return_std=True``, a measured error's std:
-        version 1 a ``GaussianProcessRegressor``, version 2 a ``Pipeline`` ending in a
+        version 1 a ``GaussianProcessRegressor``, a structured one a ``Pipeline`` ending in a
         ``BayesianRidge`` (``to_sklearn`` module; imports scikit-learn)."""
         from .to_sklearn import rebuild
 
@@ -145,12 +167,11 @@ class MismatchModel:
             "axes": [self.axes[0].to_json("x"), self.axes[1].to_json("y")],
             "training": self.training,
         }
-        if self.version == 2:
+        if self.version != 1:
             d["lag_s"] = self.lag_s
             d["dt_s"] = self.dt_s
             d["noise"] = self.noise
-            if self.rolling_mean is not None:
-                d["rolling_mean"] = self.rolling_mean.to_json()
+            d["prior_mean"] = None if self.prior_mean is None else self.prior_mean.to_json()
         return d
 
     def save(self, path, overwrite: bool = True) -> None:
@@ -200,11 +221,8 @@ class MismatchModel:
             if lag < 0 or dt <= 0:
                 raise ModelFileError(f"{where}: lag_s must be >= 0 and dt_s > 0")
             noise = d.get("noise", {})
-            extra = {"lag_s": lag, "dt_s": dt, "noise": noise if isinstance(noise, dict) else {}}
-            if d.get("rolling_mean") is not None:
-                if not fmap.use_f:
-                    raise ModelFileError(f"{where}.rolling_mean: only a model with f as an input has one")
-                extra["rolling_mean"] = RollingMean.from_json(d["rolling_mean"], f"{where}.rolling_mean")
+            extra = {"lag_s": lag, "dt_s": dt, "noise": noise if isinstance(noise, dict) else {},
+                     "prior_mean": _read_prior_mean(d, ver, axes, where, fmap.use_f)}
         return cls(
             a0_hat_um=a0,
             drift_hat_um_s=drift,
@@ -218,6 +236,8 @@ class MismatchModel:
 
     @classmethod
     def load(cls, path) -> "MismatchModel":
+        """A model file of any supported version; a version 2 file loads into the same
+        predictions it gave, and saves as version 3."""
         path = Path(path)
         try:
             text = strip_bom(path.read_text(encoding="utf-8"))
@@ -230,3 +250,25 @@ class MismatchModel:
         except json.JSONDecodeError as e:
             raise ModelFileError(f"{path}: corrupt model file (JSON error at line {e.lineno} column {e.colno}: {e.msg})") from None
         return cls.from_json(d, str(path))
+
+
+def _read_prior_mean(d: dict, version: int, axes: list, where: str, use_f: bool):
+    """The grey-box prior mean of a version 2 file (an axis' series, or ``rolling_mean``) or
+    of a version 3 file (``prior_mean``: docs/model_format.md); None without one."""
+    if version == 2:
+        series = v2_series_prior(axes, where, use_f)
+        if d.get("rolling_mean") is None:
+            return series
+        if not use_f:
+            raise ModelFileError(f"{where}.rolling_mean: only a model with f as an input has one")
+        return RollingMean.from_json(d["rolling_mean"], f"{where}.rolling_mean")
+    for i, a in enumerate(axes):
+        if isinstance(a, dict) and a.get("prior_mean") is not None:
+            raise ModelFileError(f"{where}.axes[{i}].prior_mean: a version 3 file keeps its prior mean in 'prior_mean'")
+    if d.get("prior_mean") is None:
+        return None
+    mean = prior_means.from_json(d["prior_mean"], f"{where}.prior_mean")
+    if (mean.kind == "rolling") != use_f:
+        raise ModelFileError(f"{where}.prior_mean: a {mean.kind!r} mean is for a model "
+                             f"{'with' if mean.kind == 'rolling' else 'without'} f as an input")
+    return mean

@@ -1,4 +1,4 @@
-"""Online updates of a structured model (file version 2): each new row in O(M²).
+"""Online updates of a structured model (file version 2 or 3): each new row in O(M²).
 
 The posterior of each axis' whitened feature weights u is Gaussian (``mean_weights``,
 ``posterior_cov``).  A new row's velocity ``v_k = (y_{k+1} − y_k)/Δ`` observes
@@ -80,7 +80,7 @@ class AxisFilter:
 
 
 class OnlineMismatch:
-    """Keeps ``model`` (version 2) learning from each new row of a run, in place.
+    """Keeps ``model`` (a structured one) learning from each new row of a run, in place.
 
     Per frame: ``position(t_s, position_um)`` (closes the previous interval: its velocity
     updates the weights, with the model's lag — the commands in force are the lagged
@@ -96,8 +96,8 @@ class OnlineMismatch:
 
     def __init__(self, model, tau_s: float | None = None, forget: str = "drift",
                  drift_sd_um_s: float = DRIFT_SD_UM_S):
-        if model.version != 2:
-            raise ValueError("online updates need a structured model (file version 2): train with the "
+        if model.version == 1:
+            raise ValueError("online updates need a structured model (file version 2 or 3): train with the "
                              "structured learner")
         self.model = model
         self.tau_s = math.inf if tau_s is None else float(tau_s)
@@ -158,10 +158,8 @@ class OnlineMismatch:
                 feats[i] += w * ft
             if f > 0:
                 par += w * m.a0_hat_um * f * np.array([math.cos(a), math.sin(a)])
-                # a step-out prior mean (or a rolling mean) is fixed: the weights learn what remains of it
-                par += w * np.array([float(ax.prior_value(a)[0]) for ax in m.axes])
-                if m.rolling_mean is not None:
-                    par += w * m.rolling_mean.error(a, f, m.a0_hat_um)[0]
+                # a grey-box prior mean is fixed: the weights learn what remains of it
+                par += w * m.prior_error(a, f)[0]
                 on += w
         return feats, par, on
 

@@ -13,7 +13,7 @@ LAG_MAX_FRAMES = 8.0  # the structured learner's lag search: [0, this] frames
 
 @dataclass(frozen=True)
 class StructuredOptions:
-    """The structured learner (``learner.fit_structured``, file version 2): every row,
+    """The structured learner (``learner.fit_structured``, file version 3): every row,
     tracking and process noise, the lag, restarts (docs/learning.md)."""
 
     lag: str | float = "auto"  # "auto": by marginal likelihood over [0, max_lag_frames]; else frames

@@ -1,14 +1,14 @@
-"""One fitted axis of the structured GP in exported form (model file version 2).
+"""One fitted axis of the structured GP in exported form (model file versions 2 and 3).
 
 With ``a(α) = √λ ∘ φ(α)`` (``spectral``: the Bessel weights of the circular RBF times
 ``[1, cos α, sin α, …]``) and ``b(f) = Pᵀ k_f(F, f)`` (``spectral.FrequencyBasis``; 1 when
 f is fixed), the query feature is ``t = a(α) ⊗ b(f)`` (index ``h·r + s``) and
 
-* mean (µm/s): ``y_mean + tᵀ m`` (+ ``c · φ_K(α)`` with a step-out ``prior_mean`` c of
-  raw Fourier coefficients, fixed f only: ``stepout``)  — O(M);
+* mean (µm/s): ``y_mean + tᵀ m``  — O(M);
 * latent variance (µm²/s²): ``σ² − tᵀt + tᵀ P t``  — O(M²);
 
 where ``m`` and ``P`` are the posterior mean and covariance of the whitened feature weights.
+A grey-box prior mean, if the model has one, is the model's (``prior_mean``), not an axis'.
 Only numpy is needed (no scikit-learn): loading and solving stay cheap.
 """
 from __future__ import annotations
@@ -37,8 +37,6 @@ class SpectralAxis:
     posterior_cov: np.ndarray  # (M, M) P
     y_mean: float
     observation_var: float = 0.0  # variance of one measured velocity row's noise, (µm/s)²
-    prior_mean: np.ndarray | None = None  # (2K_p + 1,) raw Fourier coefficients of the mean (µm/s), or None
-    prior_cov_factor: np.ndarray | None = None  # (2K_p + 1, r_p): the mean's variance is ‖φ_p(α)ᵀ E‖²
     _terms: int = field(default=0, repr=False)
 
     @property
@@ -59,35 +57,15 @@ class SpectralAxis:
         return self.mean_weights.size
 
     @classmethod
-    def from_posterior(cls, post, observation_var: float, y_mean: float, prior_mean=None,
-                       prior_cov_factor=None) -> "SpectralAxis":
-        """From a fitted ``structured.AxisPosterior`` (of targets less ``prior_mean``'s series)."""
+    def from_posterior(cls, post, observation_var: float, y_mean: float) -> "SpectralAxis":
+        """From a fitted ``structured.AxisPosterior``."""
         from .lapack import chol_solve
 
         n = post.mean_u.size
         cov = chol_solve(post.chol, np.eye(n))
         return cls(post.amplitude, post.length_scale, post.length_scale_f, post.sqrt_lam.copy(),
                    np.array(post.fbasis.points, float), post.fbasis.projector.copy(), post.mean_u.copy(),
-                   0.5 * (cov + cov.T), float(y_mean), float(observation_var),
-                   None if prior_mean is None else np.asarray(prior_mean, float).copy(),
-                   None if prior_cov_factor is None else np.asarray(prior_cov_factor, float).copy())
-
-    def prior_variance(self, alpha_rad) -> np.ndarray:
-        """The prior mean's variance at ``alpha_rad`` (µm²/s²; 0 without one)."""
-        from .spectral import series_value
-
-        if self.prior_cov_factor is None:
-            return np.zeros(np.shape(np.atleast_1d(alpha_rad)))
-        cols = [series_value(self.prior_cov_factor[:, j], alpha_rad) for j in range(self.prior_cov_factor.shape[1])]
-        return np.sum(np.square(cols), axis=0)
-
-    def prior_value(self, alpha_rad) -> np.ndarray:
-        """The prior mean's series at ``alpha_rad`` (µm/s; 0 without one)."""
-        from .spectral import series_value
-
-        if self.prior_mean is None:
-            return np.zeros(np.shape(np.atleast_1d(alpha_rad)))
-        return series_value(self.prior_mean, alpha_rad)
+                   0.5 * (cov + cov.T), float(y_mean), float(observation_var))
 
     def query_features(self, alpha_rad, f_scaled=None) -> np.ndarray:
         """(N, M) query features ``a(α) ⊗ b(f)``."""
@@ -104,12 +82,10 @@ class SpectralAxis:
         alpha = np.arctan2(feats[:, 1], feats[:, 0])
         t = self.query_features(alpha, feats[:, 2] if feats.shape[1] > 2 else None)
         mean = self.y_mean + t @ self.mean_weights
-        if self.prior_mean is not None:
-            mean = mean + self.prior_value(alpha)
         if not return_std:
             return mean
         var = self.amplitude - np.einsum("ij,ij->i", t, t) + np.einsum("ij,jk,ik->i", t, self.posterior_cov, t)
-        var = np.maximum(var, 0.0) + self.prior_variance(alpha) + (self.observation_var if include_noise else 0.0)
+        var = np.maximum(var, 0.0) + (self.observation_var if include_noise else 0.0)
         return mean, np.sqrt(var)
 
     def noise_std(self) -> float:
@@ -133,10 +109,6 @@ class SpectralAxis:
             "mean_weights": self.mean_weights.tolist(),
             "posterior_cov": self.posterior_cov.tolist(),
         }
-        if self.prior_mean is not None:
-            d["prior_mean"] = self.prior_mean.tolist()
-        if self.prior_cov_factor is not None:
-            d["prior_mean_cov_factor"] = self.prior_cov_factor.tolist()
         return d
 
     @classmethod
@@ -169,16 +141,27 @@ class SpectralAxis:
         obs = number(d, "observation_var", where)
         if obs < 0:
             raise ModelFileError(f"{where}.observation_var: must be >= 0")
-        prior = None
-        if d.get("prior_mean") is not None:
-            prior = array(d, "prior_mean", where, ndim=1)
-            if prior.size % 2 != 1:
-                raise ModelFileError(f"{where}.prior_mean: expected 2K+1 numbers")
-            if use_f:
-                raise ModelFileError(f"{where}.prior_mean: only a fixed-f model has a step-out prior mean")
-        factor = None
-        if d.get("prior_mean_cov_factor") is not None:
-            factor = array(d, "prior_mean_cov_factor", where, ndim=2)
-            if prior is None or factor.shape[0] != prior.size:
-                raise ModelFileError(f"{where}.prior_mean_cov_factor: needs one row per prior_mean coefficient")
-        return cls(amp, ell, ellf, sw, fp, proj, mean, cov, number(d, "y_mean", where), obs, prior, factor)
+        return cls(amp, ell, ellf, sw, fp, proj, mean, cov, number(d, "y_mean", where), obs)
+
+
+def v2_series_prior(axes: list, where: str, use_f: bool):
+    """A version 2 file's step-out mean, kept per axis (``prior_mean``,
+    ``prior_mean_cov_factor``), as a ``fourier_mean.FourierSeriesMean``; None without one."""
+    from .fourier_mean import FourierSeriesMean, check_series
+    from .jsonfields import array
+
+    if not any(isinstance(a, dict) and a.get("prior_mean") is not None for a in axes):
+        return None
+    coef, cov = [], []
+    for i, a in enumerate(axes):
+        w = f"{where}.axes[{i}]"
+        if a.get("prior_mean") is None:
+            raise ModelFileError(f"{w}.prior_mean: missing (the other axis has one)")
+        if use_f:
+            raise ModelFileError(f"{w}.prior_mean: only a fixed-f model has a step-out prior mean")
+        c = array(a, "prior_mean", w, ndim=1)
+        e = None if a.get("prior_mean_cov_factor") is None else array(a, "prior_mean_cov_factor", w, ndim=2)
+        check_series(c, e, w, "prior_mean", "prior_mean_cov_factor")
+        coef.append(c)
+        cov.append(e)
+    return FourierSeriesMean(coef, cov)

@@ -28,7 +28,8 @@ LEVEL_TOL_HZ = 1e-6  # learn rows' f closer than this are one level
 class RollingMean:
     """The rolling velocity (µm/s, camera frame) of a fitted rig: ``rolling.rolling_velocity``
     at attitude ``gamma_rad`` with these numbers (a µm per turn, the circular-field step-out
-    Hz, the coil gains, the coil frame's rotation into the slide's, the camera's)."""
+    Hz, the coil gains, the coil frame's rotation into the slide's, the camera's).  The
+    ``rolling`` kind of ``prior_mean.PriorMean``: it adds no variance."""
 
     a_um: float
     f_stepout_hz: float
@@ -37,6 +38,19 @@ class RollingMean:
     camera_from_slide: np.ndarray  # (2, 2)
     gamma_rad: float
     rms_um_s: float = 0.0  # the fit's residual per heading bin (µm/s)
+
+    kind = "rolling"
+    n_params = stepout.N_PARAMS
+    same_f_rows = True
+
+    @classmethod
+    def fit(cls, alpha_rad, v_um_s, f_hz, gamma_rad: float, a0_um: float) -> "RollingMean | None":
+        """``fit`` (the module's)."""
+        return fit(alpha_rad, v_um_s, f_hz, gamma_rad, a0_um)
+
+    def uncertainty(self, alpha_rad, f_hz) -> np.ndarray:
+        """No columns: (N, 2, 0)."""
+        return np.zeros(np.shape(np.atleast_1d(alpha_rad)) + (2, 0))
 
     @classmethod
     def from_params(cls, params, gamma_rad: float, rms_um_s: float = 0.0) -> "RollingMean":
@@ -58,7 +72,7 @@ class RollingMean:
         return np.where((f > 0)[:, None], v, 0.0)
 
     def to_json(self) -> dict:
-        return {"a_um": self.a_um, "f_stepout_hz": self.f_stepout_hz, "coil_gain": self.coil_gain.tolist(),
+        return {"kind": self.kind, "a_um": self.a_um, "f_stepout_hz": self.f_stepout_hz, "coil_gain": self.coil_gain.tolist(),
                 "slide_from_coil": self.slide_from_coil.tolist(), "camera_from_slide": self.camera_from_slide.tolist(),
                 "gamma_rad": self.gamma_rad, "fit_rms_um_s": self.rms_um_s}
 

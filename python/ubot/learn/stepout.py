@@ -14,10 +14,10 @@ fitted by least squares to the sweep's velocities, and the GP learns what remain
 mean is kept only when it raises the marginal likelihood by more than a BIC penalty for
 its parameters (``learner``); on a rig without a dip it is smooth and the GP's part small.
 
-In the model file the mean is a truncated Fourier series in α (``prior_mean``: raw
-coefficients on ``[1, cos α, sin α, …]``, ``MEAN_HARMONICS_MAX`` harmonics at most), so
-the C++ core's fixed-f paths (the heading solver's Fourier series, the MPC's derivatives)
-take it as they take the GP's own harmonics.
+In the model file the mean is its seven parameters and their covariance factor
+(``prior_mean``, kind ``stepout``: docs/model_format.md): Python and the C++ core evaluate
+the physics itself at the learned f, and its Laplace uncertainty by central differences;
+the C++ core's Fourier fast path fits the series it needs at load time.
 """
 from __future__ import annotations
 
@@ -29,10 +29,10 @@ import numpy as np
 from .. import rolling
 
 N_PARAMS = 7
+PARAM_NAMES = ("log_a_um", "log_f_stepout_hz", "log_gain_y", "log_gain_z", "tilt_x_rad", "tilt_y_rad",
+               "camera_rotation_rad")
 BINS = 360  # heading bins of the least-squares fit (1°): its cost does not grow with N
-MEAN_HARMONICS_MAX = 128
-MEAN_TAIL_TOL_UM_S = 0.01  # rms of the dropped harmonics of the mean (µm/s)
-FFT_POINTS = 4096
+UNCERTAINTY_STEP = 1e-4  # central-difference step of ∂v/∂p for the mean's uncertainty (parameter units)
 _SQRT_EPS = math.sqrt(np.finfo(float).eps)
 COARSE_BINS = 180  # (2°) where the starts run
 TILT_STARTS = ((0.0, 0.0), (0.3, 0.0), (-0.3, 0.0), (0.0, 0.3), (0.0, -0.3),
@@ -46,12 +46,23 @@ REFINED = 2  # of those, refined in all seven on the coarse bins
 
 @dataclass
 class StepoutMean:
-    """A fitted grey-box rolling velocity (µm/s, camera frame) at attitude ``gamma_rad``."""
+    """A fitted grey-box rolling velocity (µm/s, camera frame) at attitude ``gamma_rad``: the
+    ``stepout`` kind of ``prior_mean.PriorMean``, fitted to a sweep at ``f_hz``."""
 
     params: np.ndarray  # the seven parameters of the module docstring
     gamma_rad: float
     rms_um_s: float  # rms of the fit's residual per bin (µm/s)
-    cov: np.ndarray | None = None  # (7, 7) the parameters' covariance (Laplace: s² (JᵀJ)⁺)
+    cov_factor: np.ndarray | None = None  # (7, r) L with L Lᵀ the parameters' covariance (Laplace: s² (JᵀJ)⁺)
+    f_hz: float = 0.0  # the sweep's frequency
+
+    kind = "stepout"
+    n_params = N_PARAMS
+    same_f_rows = False
+
+    @classmethod
+    def fit(cls, alpha_rad, v_um_s, f_hz, gamma_rad: float, a0_um: float) -> "StepoutMean | None":
+        """``fit`` (the module's) at the rows' one frequency."""
+        return fit(alpha_rad, v_um_s, float(np.median(np.asarray(f_hz, float))), gamma_rad, a0_um)
 
     @property
     def f_stepout_hz(self) -> float:
@@ -60,10 +71,54 @@ class StepoutMean:
     def velocity(self, alpha_rad, f_hz) -> np.ndarray:
         return velocity(self.params, alpha_rad, self.gamma_rad, f_hz)
 
+    def error(self, alpha_rad, f_hz, a0_hat_um: float) -> np.ndarray:
+        """Its share of μ: the rolling velocity less ``â0·f·[cos α, sin α]`` (N, 2), 0 at f = 0."""
+        a, f = np.broadcast_arrays(np.atleast_1d(np.asarray(alpha_rad, float)), np.asarray(f_hz, float))
+        v = self.velocity(a, f) - a0_hat_um * f[:, None] * np.column_stack([np.cos(a), np.sin(a)])
+        return np.where((f > 0)[:, None], v, 0.0)
+
+    def uncertainty(self, alpha_rad, f_hz) -> np.ndarray:
+        """(N, 2, r): ``∂v/∂p · L`` by central differences; its squares summed over r are the
+        mean's variance (µm²/s²), 0 at f = 0."""
+        a, f = np.broadcast_arrays(np.atleast_1d(np.asarray(alpha_rad, float)), np.asarray(f_hz, float))
+        factor = np.zeros((N_PARAMS, 0)) if self.cov_factor is None else self.cov_factor
+        if factor.shape[1] == 0:
+            return np.zeros(a.shape + (2, 0))
+        h = UNCERTAINTY_STEP
+        steps = np.vstack([self.params + h * np.eye(N_PARAMS), self.params - h * np.eye(N_PARAMS)])
+        v = _velocities(steps, a.ravel(), np.full(a.size, self.gamma_rad), f.ravel())  # (14, N, 2)
+        d = (v[:N_PARAMS] - v[N_PARAMS:]) / (2 * h)  # (7, N, 2)
+        out = np.einsum("pnk,pr->nkr", d, factor)
+        return np.where((f.ravel() > 0)[:, None, None], out, 0.0).reshape(a.shape + (2, factor.shape[1]))
+
     def to_json(self) -> dict:
-        names = ("log_a_um", "log_f_stepout_hz", "log_gain_y", "log_gain_z", "tilt_x_rad", "tilt_y_rad",
-                 "camera_rotation_rad")
-        return {"params": dict(zip(names, (float(v) for v in self.params))), "gamma_rad": self.gamma_rad,
+        factor = np.zeros((N_PARAMS, 0)) if self.cov_factor is None else self.cov_factor
+        return {"kind": self.kind, "params": dict(zip(PARAM_NAMES, (float(v) for v in self.params))),
+                "gamma_rad": float(self.gamma_rad), "f_hz": float(self.f_hz), "fit_rms_um_s": float(self.rms_um_s),
+                "params_cov_factor": factor.tolist()}
+
+    @classmethod
+    def from_json(cls, d: dict, where: str) -> "StepoutMean":
+        from .errors import ModelFileError
+        from .jsonfields import number, required
+
+        p = required(d, "params", dict, where)
+        params = np.array([number(p, k, where + ".params") for k in PARAM_NAMES])
+        f_hz = number(d, "f_hz", where)
+        if not f_hz > 0:
+            raise ModelFileError(f"{where}.f_hz: must be positive")
+        rows = required(d, "params_cov_factor", list, where)
+        try:
+            factor = np.asarray(rows, float).reshape(N_PARAMS, -1) if len(rows) else np.zeros((N_PARAMS, 0))
+        except (TypeError, ValueError):
+            raise ModelFileError(f"{where}.params_cov_factor: expected {N_PARAMS} rows of numbers") from None
+        if len(rows) not in (0, N_PARAMS) or not np.all(np.isfinite(factor)):
+            raise ModelFileError(f"{where}.params_cov_factor: expected {N_PARAMS} rows of finite numbers")
+        return cls(params, number(d, "gamma_rad", where), float(d.get("fit_rms_um_s", 0.0)), factor, f_hz)
+
+    def info(self) -> dict:
+        """What ``ubot train`` reports of the fit (training info)."""
+        return {"params": dict(zip(PARAM_NAMES, (float(v) for v in self.params))), "gamma_rad": self.gamma_rad,
                 "fit_rms_um_s": self.rms_um_s}
 
 
@@ -230,7 +285,15 @@ def fit(alpha_rad: np.ndarray, v_um_s: np.ndarray, f_hz: float, gamma_rad: float
     # leaves out directions the function does not depend on (f_so·g_z² where g_z is the minor axis)
     s2 = 2.0 * r.cost / max(r.fun.size - N_PARAMS, 1)
     cov = s2 * np.linalg.pinv(r.jac.T @ r.jac, rcond=1e-10)
-    return StepoutMean(r.x, float(gamma_rad), math.sqrt(2.0 * r.cost / n.sum()), 0.5 * (cov + cov.T))
+    return StepoutMean(r.x, float(gamma_rad), math.sqrt(2.0 * r.cost / n.sum()), cov_factor(0.5 * (cov + cov.T)),
+                       float(f_hz))
+
+
+def cov_factor(cov: np.ndarray) -> np.ndarray:
+    """(7, r) L with L Lᵀ = ``cov``, on the directions of eigenvalues above round-off."""
+    w, v = np.linalg.eigh(cov)
+    keep = w > 1e-12 * max(float(w.max()), 1e-300)
+    return v[:, keep] * np.sqrt(w[keep])
 
 
 def _grid_minima(cost: np.ndarray) -> list:
@@ -257,56 +320,3 @@ def bounds(f_hz: float, a0_um: float, phi0_rad: float):
     hi = np.array([math.log(8.0 * a0_um), math.log(10.0 * f_hz), math.log(5.0), math.log(5.0), 0.8, 0.8,
                    phi0_rad + 0.5])
     return lo, hi
-
-
-def error_harmonics_cov_factor(mean: StepoutMean, f_hz: float, n_harmonics: int, step: float = 1e-5) -> np.ndarray:
-    """(2, 2K + 1, r) per axis: the harmonic coefficients of the mean's parameter
-    uncertainty, ``D L`` with D the coefficients of ∂v_gb/∂p (central differences) and
-    L Lᵀ the parameters' covariance; the mean's variance at α is ``‖φ(α)ᵀ D L‖²`` (µm²/s²)."""
-    cov = np.zeros((N_PARAMS, N_PARAMS)) if mean.cov is None else mean.cov
-    w, v = np.linalg.eigh(cov)
-    keep = w > 1e-12 * max(float(w.max()), 1e-300)
-    factor = v[:, keep] * np.sqrt(w[keep])  # (7, r): L
-    cols = []
-    for j in range(N_PARAMS):
-        dp = np.zeros(N_PARAMS)
-        dp[j] = step
-        up, dn = StepoutMean(mean.params + dp, mean.gamma_rad, 0.0), StepoutMean(mean.params - dp, mean.gamma_rad, 0.0)
-        cols.append((_raw(_fourier(up.velocity(_FFT_ALPHA, f_hz)), n_harmonics)
-                     - _raw(_fourier(dn.velocity(_FFT_ALPHA, f_hz)), n_harmonics)) / (2 * step))
-    d = np.stack(cols, axis=-1)  # (2, 2K + 1, 7)
-    return d @ factor
-
-
-_FFT_ALPHA = -math.pi + 2 * math.pi * np.arange(FFT_POINTS) / FFT_POINTS
-
-
-def _fourier(values: np.ndarray) -> np.ndarray:
-    """Complex coefficients C_k of e^{ikα} (k = 0..FFT_POINTS/2) of (FFT_POINTS, 2) values on
-    ``_FFT_ALPHA``; the grid starts at −π, so the phases are shifted to α's origin."""
-    return (np.fft.rfft(values, axis=0) / FFT_POINTS
-            * np.exp(1j * math.pi * np.arange(FFT_POINTS // 2 + 1))[:, None])
-
-
-def _raw(c: np.ndarray, k_max: int) -> np.ndarray:
-    """(2, 2K + 1) raw coefficients on ``[1, cos α, sin α, …]`` from ``_fourier``'s C_k."""
-    out = np.zeros((2, 2 * k_max + 1))
-    out[:, 0] = c[0].real
-    out[:, 1::2] = 2.0 * c[1:k_max + 1].real.T
-    out[:, 2::2] = -2.0 * c[1:k_max + 1].imag.T
-    return out
-
-
-def error_harmonics(mean: StepoutMean, f_hz: float, a0_hat_um: float, y_mean) -> np.ndarray:
-    """(2, 2K + 1) raw Fourier coefficients on ``[1, cos α, sin α, …, cos Kα, sin Kα]`` of
-    the mean's part of the GP targets, ``v_gb(α) − â0·f·[cos α, sin α] − ȳ`` (µm/s), with
-    the fewest harmonics whose dropped tail is ≤ ``MEAN_TAIL_TOL_UM_S`` rms (at most
-    ``MEAN_HARMONICS_MAX``)."""
-    al = _FFT_ALPHA
-    c = _fourier(mean.velocity(al, f_hz) - a0_hat_um * f_hz * np.column_stack([np.cos(al), np.sin(al)])
-                 - np.asarray(y_mean))
-    power = (np.abs(c) ** 2).sum(1)
-    power[1:] *= 2.0
-    tail = np.sqrt(np.maximum(np.cumsum(power[::-1])[::-1], 0.0))  # tail[k]: rms of harmonics ≥ k
-    below = np.flatnonzero(tail[1:] <= MEAN_TAIL_TOL_UM_S)
-    return _raw(c, min(int(below[0]) if below.size else MEAN_HARMONICS_MAX, MEAN_HARMONICS_MAX))

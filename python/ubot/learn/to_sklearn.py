@@ -15,11 +15,11 @@ observation noise), as scikit-learn's GP does.  The predictions equal the model'
   query features ``t(α, f)`` plus one column ``e = √(σ² − tᵀt)``, the part of the prior
   variance outside the features) and a ``BayesianRidge`` whose coefficients are the
   posterior mean ``[m, 0]``, ``sigma_ = diag(P, 1)`` and ``alpha_`` the observation
-  precision; a model with a step-out prior mean (``stepout``) has more columns: the prior
-  mean's value (coefficient 1, no variance) and its uncertainty's ``φ(α)ᵀ E_j``
-  (coefficient 0, variance 1); so has a model with a rolling mean (``rolling_mean``):
-  its share of the axis' error (coefficient 1, no variance).  The file keeps no training rows, and its correlated (tracking + process)
-  noise is no ``GaussianProcessRegressor``'s, so a GP object cannot be rebuilt from it.
+  precision; a model with a grey-box prior mean (``prior_mean``) has more columns: the
+  mean's share of the axis' error (coefficient 1, no variance) and its uncertainty's
+  columns (coefficient 0, variance 1).  The file keeps no training rows, and its
+  correlated (tracking + process) noise is no ``GaussianProcessRegressor``'s, so a GP
+  object cannot be rebuilt from it.
 """
 from __future__ import annotations
 
@@ -27,35 +27,32 @@ import math
 
 import numpy as np
 
-from .spectral import series_value as spectral_series
 
-
-class RollingColumn:
-    """A model's rolling mean's share of one axis' error at GP feature rows (the f column
-    scaled back to Hz)."""
+class PriorColumns:
+    """A model's prior mean at GP feature rows, for one axis: its share of the error and
+    its uncertainty's columns (the f column scaled back to Hz)."""
 
     def __init__(self, model, axis_index: int):
-        self.mean, self.a0_um, self.fmap, self.i = model.rolling_mean, model.a0_hat_um, model.features, axis_index
+        self.model, self.i = model, axis_index
+        self.n_uncertainty = int(model.prior_mean.uncertainty(np.zeros(1), np.ones(1) * model.f_fixed_hz).shape[-1])
 
     def __call__(self, X) -> np.ndarray:
+        m = self.model
         alpha = np.arctan2(X[:, 1], X[:, 0])
-        f_hz = X[:, 2] * self.fmap.f_scale_hz + self.fmap.f_offset_hz
-        return self.mean.error(alpha, f_hz, self.a0_um)[:, self.i]
+        f_hz = (X[:, 2] * m.features.f_scale_hz + m.features.f_offset_hz) if m.f_is_input else np.full(len(X), m.f_fixed_hz)
+        err = m.prior_error(alpha, f_hz)[:, self.i]
+        unc = m.prior_mean.uncertainty(alpha, m._prior_f(f_hz))[:, self.i, :]
+        return np.column_stack([err, unc])
 
 
-def spectral_design(X, axis, rolling=None):
+def spectral_design(X, axis, prior=None):
     """(N, M + 1) rows ``[t(α, f), √(σ² − tᵀt)]`` of a ``SpectralAxis`` at GP feature rows
-    (and the prior mean's value, or a ``RollingColumn``'s, if it has one)."""
+    (and a ``PriorColumns``' if the model has a prior mean)."""
     X = np.asarray(X, dtype=float)
     alpha = np.arctan2(X[:, 1], X[:, 0])
     t = axis.query_features(alpha, X[:, 2] if axis.length_scale_f is not None else None)
     rest = np.sqrt(np.maximum(axis.amplitude - np.einsum("ij,ij->i", t, t), 0.0))
-    cols = [t, rest] + ([axis.prior_value(alpha)] if axis.prior_mean is not None else [])
-    if rolling is not None:
-        cols.append(rolling(X))
-    if axis.prior_cov_factor is not None:
-        cols += [spectral_series(axis.prior_cov_factor[:, j], alpha) for j in range(axis.prior_cov_factor.shape[1])]
-    return np.column_stack(cols)
+    return np.column_stack([t, rest] + ([prior(X)] if prior is not None else []))
 
 
 def _gpr_v1(ax):
@@ -69,16 +66,15 @@ def _gpr_v1(ax):
     return GaussianProcessRegressor(kernel, alpha=ax.jitter, normalize_y=True, optimizer=None).fit(ax.inputs, y)
 
 
-def _ridge_v2(ax, n_inputs: int, rolling=None):
+def _ridge_v2(ax, n_inputs: int, prior=None):
     from sklearn.linear_model import BayesianRidge
     from sklearn.pipeline import Pipeline
     from sklearn.preprocessing import FunctionTransformer
 
     m = ax.n_terms
-    n_unc = 0 if ax.prior_cov_factor is None else ax.prior_cov_factor.shape[1]
-    # a prior mean's column (fixed f) or a rolling mean's (f as input): never both
-    extra = (1 if ax.prior_mean is None and rolling is None else 2) + n_unc
-    design = FunctionTransformer(spectral_design, kw_args={"axis": ax, "rolling": rolling}, validate=False)
+    n_unc = 0 if prior is None else prior.n_uncertainty
+    extra = (1 if prior is None else 2) + n_unc
+    design = FunctionTransformer(spectral_design, kw_args={"axis": ax, "prior": prior}, validate=False)
     x0 = np.zeros((1, n_inputs))
     x0[0, 0] = 1.0  # α = 0
     design.fit(x0)
@@ -104,5 +100,5 @@ def rebuild(model) -> list:
     """[x, y] fitted scikit-learn regressors of ``model`` (see the module docstring)."""
     if model.version == 1:
         return [_gpr_v1(ax) for ax in model.axes]
-    return [_ridge_v2(ax, len(model.features.names), None if model.rolling_mean is None else RollingColumn(model, i))
+    return [_ridge_v2(ax, len(model.features.names), None if model.prior_mean is None else PriorColumns(model, i))
             for i, ax in enumerate(model.axes)]

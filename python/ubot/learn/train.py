@@ -73,7 +73,7 @@ def fit_from_log(log: runlog.RunLog, learner: str = "structured", *, bar=None, *
 
     ``learner="structured"`` (``learner.fit_structured``, ``StructuredOptions``): the exact
     structured GP on every row, tracking + process noise, the lag, restarts, the grey-box
-    means; file version 2; ``bar``: a progress bar (tqdm's interface).  ``learner="paper"``
+    means; file version 3; ``bar``: a progress bar (tqdm's interface).  ``learner="paper"``
     (``fit_paper``, ``PaperOptions``): the paper's method as published; file version 1.
     ``options``: that learner's options by name; one it does not have is a ValueError.
     """
