@@ -212,8 +212,8 @@ def run(**kwargs) -> dict:
         bar.set_postfix_str("planner")
         metrics["planner"] = planner_comparison(env, model, rig, out if cfg.figures else None, seed=cfg.seed)
     if cfg.figures:
-        metrics["figures"] = report.write_demo_report(out, cfg, metrics, model, p_des, v_des, results, logs0, learn_log,
-                                                      rig=rig)
+        trials = report.DemoTrials(p_des, v_des, results, logs0)
+        metrics["figures"] = report.write_demo_report(out, cfg, metrics, model, trials, learn_log, rig=rig)
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     if cfg.twin:  # after the simulation's results are safe on disk
         _twin_section(cfg, out, metrics)
@@ -263,20 +263,21 @@ def _run_twin(cfg: DemoConfig, out: Path, sim_table: dict):
 
 
 def run_bots(out_dir: str = "reports/demo", bots: int = 2, cases: int = 50, seed: int = 0, learn_steps: int = 2400,
-             twin: bool = False, twin_cases: int = 3, progress: bool = True, say=print) -> dict:
+             twin_cases: int | None = None, progress: bool = True, say=print) -> dict:
     """``ubot demo --bots 2``: two bots, one field (docs/multibot.md): the simulator's benchmark
-    (``experiment.multibot``: ``multibot.json``, ``multibot.png``) in ``out_dir``, and with
-    ``twin`` the same through the firmware in simavr (``ubot run goals --twin``, in
-    ``out_dir/twin-bots``): ``twin_cases`` random goals within 100 µm."""
+    (``experiment.multibot``: ``multibot.json``, ``multibot.png``) in ``out_dir``, and unless
+    ``twin_cases`` is None the same through the firmware in simavr (``ubot run goals --twin``,
+    in ``out_dir/twin-bots``): ``twin_cases`` random goals within 100 µm."""
+    twin = twin_cases is not None
     from .experiment import multibot
 
     if bots != 2:
         raise ValueError(f"demo --bots: 2 is what the demo runs (got {bots}); ubot run goals takes more")
-    if cases < 1 or twin_cases < 1:
+    if cases < 1 or (twin and twin_cases < 1):
         raise ValueError("demo --bots: trials and twin trials must be >= 1")
     out = Path(out_dir)
-    res = multibot.run(cases=cases, seed=seed, learn_steps=learn_steps, out_dir=out, force=True, progress=progress,
-                       say=say)
+    res = multibot.run(multibot.BenchSettings(cases=cases, seed=seed, learn_steps=learn_steps), out_dir=out,
+                       force=True, progress=progress, say=say)
     if twin:
         from .loop.config import resolve
         from .loop.run import format_summary

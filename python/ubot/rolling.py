@@ -9,6 +9,8 @@ plane's normal; above the step-out frequency its mean rotation rate drops (Adler
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 _TINY = 1e-300  # a divisor's floor where the numerator is 0 too
@@ -50,18 +52,28 @@ def _ellipse_ratio(uu, ww, uw) -> np.ndarray:
     return b_min_sq / np.maximum(np.sqrt(half_tr + disc), _TINY)  # 0 for a degenerate ellipse
 
 
-def rolling_velocity(alpha_rad, gamma_rad, f_hz, a_um: float, f_stepout_hz: float, coil_gain, slide_from_coil,
-                     camera_from_slide, amplitude: float = 1.0) -> np.ndarray:
-    """Mean rolling velocity (µm/s, camera frame), shape (..., 2), without drift or noise.
+class RigNumbers(NamedTuple):
+    """The numbers of a rig that ``rolling_velocity`` reads.
 
     ``a_um``: translation per turn of a synchronous dipole (2π·radius·slip, µm);
     ``f_stepout_hz``: the step-out frequency in a circular unit field; ``coil_gain`` (3,):
     field per commanded unit of each pair; ``slide_from_coil`` (3, 3): the coil frame's
     rotation into the slide's; ``camera_from_slide`` (2, 2): slide-plane vectors to the
-    camera frame.  Averaged over a field period.  The rig's numbers may carry leading
-    dimensions of their own (a batch of rigs: ``a_um`` (P, 1), ``coil_gain`` (P, 1, 3), ...)
-    that broadcast against the headings'.
+    camera frame.  They may carry leading dimensions of their own (a batch of rigs:
+    ``a_um`` (P, 1), ``coil_gain`` (P, 1, 3), ...) that broadcast against the headings'.
     """
+
+    a_um: object
+    f_stepout_hz: object
+    coil_gain: object
+    slide_from_coil: object
+    camera_from_slide: object
+
+
+def rolling_velocity(alpha_rad, gamma_rad, f_hz, rig: RigNumbers, amplitude: float = 1.0) -> np.ndarray:
+    """Mean rolling velocity (µm/s, camera frame), shape (..., 2), without drift or noise,
+    of a rig with the numbers ``rig``, averaged over a field period."""
+    a_um, f_stepout_hz, coil_gain, slide_from_coil, camera_from_slide = rig
     # Component by component rather than by (..., 3) stacks, and without np.where: the
     # learner's step-out fit calls this ~1000 times per sweep on ~180 headings, where
     # numpy's per-call overhead dominated.

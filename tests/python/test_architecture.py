@@ -2,7 +2,10 @@
 
 * no import cycle between modules, nor between the subpackages of ``ubot``;
 * each subpackage imports only from the layers below its own (``LAYERS``);
-* no source file over ~500 lines, except those docs/architecture.md names with a reason.
+* no source file over ~500 lines, except those docs/architecture.md names with a reason;
+* no function of ``ubot`` takes more than ``MAX_PARAMS`` parameters (``self`` and ``cls``
+  not counted, ``*args`` and ``**kwargs`` one each): a longer list is a settings object;
+* every module of ``learn`` is named in docs/architecture.md.
 """
 from __future__ import annotations
 
@@ -31,6 +34,7 @@ LAYERS = (
     ("ubot.__main__",),
 )
 MAX_LINES = 500
+MAX_PARAMS = 8
 SOURCE_SUFFIXES = {".py", ".pyi", ".c", ".h", ".cpp", ".hpp", ".S", ".ino", ".cmake", ".mk"}
 SOURCE_NAMES = {"CMakeLists.txt", "Makefile"}
 
@@ -173,3 +177,31 @@ def test_no_source_file_over_500_lines_but_the_named_ones():
 def test_every_room_says_what_it_holds(name):
     path = _modules()[name]
     assert ast.get_docstring(ast.parse(path.read_text())), f"{path} has no docstring"
+
+
+def parameter_counts(tree: ast.AST):
+    """(line, name, count) of each function in ``tree`` (``MAX_PARAMS``' counting)."""
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            a = node.args
+            names = [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs]
+            if names and names[0] in ("self", "cls"):
+                names = names[1:]
+            yield node.lineno, node.name, len(names) + (a.vararg is not None) + (a.kwarg is not None)
+
+
+def test_no_function_takes_more_than_eight_parameters():
+    long = [f"{path.relative_to(REPO)}:{line} {name} ({n})" for path in sorted(PKG.rglob("*.py"))
+            for line, name, n in parameter_counts(ast.parse(path.read_text())) if n > MAX_PARAMS]
+    assert long == [], f"functions over {MAX_PARAMS} parameters (group them in a settings dataclass): {long}"
+
+
+def test_the_parameter_count_counts_what_a_caller_passes():
+    src = "class A:\n    def m(self, a, b=1, *c, d, **e): ...\ndef f(a, /, b): ...\n"
+    assert sorted(n for _line, _name, n in parameter_counts(ast.parse(src))) == [2, 5]
+
+
+def test_the_architecture_names_every_module_of_learn():
+    doc = (REPO / "docs" / "architecture.md").read_text()
+    missing = [p.stem for p in sorted((PKG / "learn").glob("*.py")) if p.stem != "__init__" and f"`learn.{p.stem}`" not in doc]
+    assert missing == [], f"modules of learn/ not named in docs/architecture.md: {missing}"

@@ -6,7 +6,7 @@ import pytest
 
 from ubot.io import runlog
 from ubot.loop.commander import Commander
-from ubot.loop.session import EXTRA_COLUMNS, Session, TrackingLost
+from ubot.loop.session import EXTRA_COLUMNS, Session, SessionSettings, TrackingLost
 from ubot.vision.calibration import Calibration
 from ubot.vision.detect import TrackerConfig
 from ubot.vision.render import RenderConfig, render_frame
@@ -45,12 +45,13 @@ class Frames:
         return Frame(self.k / 30.0, render_frame([p], self.rng, self.cfg))
 
 
-def _session(tmp_path, positions, lost_frames_max=5, lost_total_max=-1):
+def _session(tmp_path, positions, lost_frames_max=5, lost_total_max=None):
     link = RecordingLink()
     log = runlog.RunLogAppender(tmp_path / "run_log.csv", extra=EXTRA_COLUMNS)
+    settings = SessionSettings(gamma_rad=1.57, lost_frames_max=lost_frames_max, lost_total_max=lost_total_max,
+                               a0_um=3.0)
     s = Session(Frames(positions), Tracker(TrackerConfig(diameter_px=D, polarity="dark")), Calibration(0.5),
-                Commander(link, timeout_s=1e9, amplitude=0.5), log, gamma_rad=1.57,
-                lost_frames_max=lost_frames_max, a0_um=3.0, lost_total_max=lost_total_max)
+                Commander(link, timeout_s=1e9, amplitude=0.5), log, settings)
     return s, link, log
 
 
@@ -76,7 +77,7 @@ def test_run_stops_after_the_configured_lost_frames(tmp_path, limit):
     gap = [(np.nan, np.nan)] * 4
     pos = [(150.0, 150.0)] * 3 + gap + [(150.0, 150.0)] * 3 + gap + [(150.0, 150.0)] * 5
     s, link, _ = _session(tmp_path, pos, lost_frames_max=3 if limit == "in_a_row" else 10,
-                          lost_total_max=-1 if limit == "in_a_row" else 6)
+                          lost_total_max=None if limit == "in_a_row" else 6)
     s.grab()
     with pytest.raises(TrackingLost, match="lost the bot"):
         for _ in range(20):

@@ -39,7 +39,8 @@ def tracked(real_path, tmp_path_factory):
         if name not in cache:
             video = real_path(f"video/{name}.mp4")
             out = tmp_path_factory.mktemp(name) / "T.csv"
-            res, _ = tracklog.track_to_logs(str(video), str(out), objective=10, bots=1, polarity="dark")
+            res, _ = tracklog.track_to_logs(str(video), str(out),
+                                            tracklog.TrackSettings(objective=10, bots=1, polarity="dark"))
             cache[name] = res
         return cache[name]
 

@@ -80,8 +80,8 @@ def test_render_from_runlog(tmp_path):
     log = runlog.from_columns(t=np.arange(n) * 0.05, x=np.linspace(0, 20, n), y=np.zeros(n), alpha=np.zeros(n),
                               f=np.zeros(n), gamma=np.zeros(n), phase="run")
     runlog.write(tmp_path / "run.csv", log)
-    gt = render.render_to_file(tmp_path / "v.avi", log=tmp_path / "run.csv", width=320, height=240,
-                               diameter_px=30.0, um_per_px=0.5)
+    gt = render.render_to_file(tmp_path / "v.avi", render.RenderConfig(width=320, height=240, diameter_px=30.0),
+                               log=tmp_path / "run.csv", um_per_px=0.5)
     assert gt.shape == (n, 1, 2)
     assert np.allclose(np.diff(gt[:, 0, 0]), 40.0 / (n - 1))  # 20 µm at 0.5 µm/px
     assert np.allclose(gt[:, 0, 0].mean(), 160.0) and np.allclose(gt[:, 0, 1], 120.0)  # centred

@@ -60,7 +60,7 @@ def test_lost_state_instead_of_jump_to_debris():
         pos = np.array([[250.0 + 2 * k, 240.0]])
         if 12 <= k < 22:
             pos = np.full((1, 2), np.nan)  # the bot leaves focus / is hidden
-        img = render.render_frame(pos, rng, cfg, particles_px=particle + [0, -0.5 * k], particle_diameters_px=[0.45 * D])
+        img = render.render_frame(pos, rng, cfg, particles_px=np.append(particle + [0, -0.5 * k], 0.45 * D))
         out.append(tr.update(img)[0])
     out = np.array(out)
     assert np.isfinite(out[:12]).all()
@@ -86,7 +86,7 @@ def test_video_to_runlog(tmp_path):
     render.render_video(video, traj, fps=20.0, cfg=cfg, seed=1)
     out = tmp_path / "log.csv"
     s = 22.0 / D  # µm/px
-    res, written = tracklog.track_to_logs(str(video), str(out), um_per_px=s)
+    res, written = tracklog.track_to_logs(str(video), str(out), tracklog.TrackSettings(um_per_px=s))
     log = runlog.read(out)
     assert len(log) == 30 and np.allclose(np.diff(log.t), 0.05)
     assert set(log.phase) == {"run"} and np.all(log.alpha == 0) and np.all(log.f == 0)
@@ -95,7 +95,7 @@ def test_video_to_runlog(tmp_path):
     # y up: a bot moving down the image moves to smaller y in the log.
     assert np.allclose(log.y, -s * res.xy_px[:, 0, 1])
     # A wrong scale (expected diameter 44 px for 64 px bots) still finds the bot.
-    res2, _ = tracklog.track_to_logs(str(video), str(tmp_path / "log2.csv"), um_per_px=0.5)
+    res2, _ = tracklog.track_to_logs(str(video), str(tmp_path / "log2.csv"), tracklog.TrackSettings(um_per_px=0.5))
     assert res2.diameter_px == pytest.approx(D, rel=0.1) and res2.found_fraction()[0] == 1.0
 
 
@@ -110,8 +110,9 @@ def test_image_folder_commands_and_all_bots(tmp_path):
     cmds.write_text("t,alpha,f,gamma,phase\n0.0,0,0,1.5708,idle\n0.25,1.0,10,1.5708,learn\n")
     with pytest.raises(detect.TrackError, match="frame rate"):
         tracklog.track_to_logs(str(folder), str(tmp_path / "x.csv"))
-    _, written = tracklog.track_to_logs(str(folder), str(tmp_path / "log.csv"), fps=10, bots=2, all_robots=True,
-                                          objective=10, commands=str(cmds))
+    _, written = tracklog.track_to_logs(str(folder), str(tmp_path / "log.csv"),
+                                        tracklog.TrackSettings(fps=10, bots=2, robot=None, objective=10),
+                                        commands=str(cmds))
     assert [p.name for p in written] == ["log_robot1.csv", "log_robot2.csv"]
     log = runlog.read(written[0])
     assert list(log.phase[:3]) == ["idle", "idle", "idle"] and log.phase[3] == "learn"
@@ -136,8 +137,7 @@ def test_particle_touching_the_bot_does_not_pull_it():
     for k, angle in enumerate(np.linspace(0, 2 * np.pi, 8, endpoint=False)):
         # A particle of 0.4 D overlapping the bot's edge, in eight directions.
         p = bot + 0.65 * D * np.array([np.cos(angle), np.sin(angle)])
-        img = render.render_frame([bot], np.random.default_rng(k), cfg, particles_px=[p],
-                                  particle_diameters_px=[0.4 * D])
+        img = render.render_frame([bot], np.random.default_rng(k), cfg, particles_px=np.append(p, 0.4 * D))
         (b,) = [b for b in detect.region_blobs(img, bot, D, D, "dark", detect.TrackerConfig())]
         errs.append(np.hypot(b.x - bot[0], b.y - bot[1]))
     assert max(errs) < 0.5

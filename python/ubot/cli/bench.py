@@ -34,9 +34,9 @@ def cmd_bench_multibot(args) -> int:
         raise UsageError("--stepout-scale and --radius-scale must be > 0")
     from ..sim.multi import default_pair
 
-    multibot.run(cases=args.cases, seed=args.seed, learn_steps=args.learn_steps, learn_f_hz=f, out_dir=args.out,
-                 force=args.force, progress=not args.quiet, bots=default_pair(args.radius_scale, args.stepout_scale),
-                 rig_seed=args.rig_seed)
+    settings = multibot.BenchSettings(cases=args.cases, seed=args.seed, learn_steps=args.learn_steps, learn_f_hz=f,
+                                      bots=default_pair(args.radius_scale, args.stepout_scale), rig_seed=args.rig_seed)
+    multibot.run(settings, out_dir=args.out, force=args.force, progress=not args.quiet)
     return 0
 
 

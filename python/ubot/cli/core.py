@@ -24,7 +24,7 @@ def cmd_demo(args) -> int:
 
     if args.bots > 1:  # two bots, one field: the benchmark of docs/multibot.md (and the twin)
         res = demo.run_bots(out_dir=args.out, bots=args.bots, cases=50 if args.trials is None else args.trials,
-                            seed=args.seed, twin=args.twin, twin_cases=args.twin_trials, progress=not args.quiet,
+                            seed=args.seed, twin_cases=args.twin_trials if args.twin else None, progress=not args.quiet,
                             say=say)
         if args.twin and not all(c["reached"] for c in res["twin"]):
             raise CommandFailed("twin: not every case reached its goals")

@@ -7,19 +7,19 @@ from .common import UsageError, positive_float, positive_int, say
 
 
 def cmd_track(a) -> int:
-    from ..vision.tracklog import track_to_logs
+    from ..vision.tracklog import TrackSettings, track_to_logs
 
-    track_to_logs(a.source, a.output, um_per_px=a.um_per_px, objective=a.objective, fps=a.fps, bots=a.bots,
-                  robot=a.robot, all_robots=a.all_robots, polarity=a.polarity, diameter_px=a.diameter_px,
-                  diameter_um=a.diameter_um, commands=a.commands, max_frames=a.max_frames,
-                  max_speed_um_s=a.max_speed_um_s, preview=a.preview, force=a.force, say=say)
+    settings = TrackSettings(um_per_px=a.um_per_px, objective=a.objective, fps=a.fps, bots=a.bots,
+                             robot=None if a.all_robots else a.robot, polarity=a.polarity, diameter_px=a.diameter_px,
+                             diameter_um=a.diameter_um, max_frames=a.max_frames, max_speed_um_s=a.max_speed_um_s)
+    track_to_logs(a.source, a.output, settings, commands=a.commands, preview=a.preview, force=a.force, say=say)
     return 0
 
 
 def cmd_import_xlsx(a) -> int:
     from ..vision.recordings import import_to_logs
 
-    import_to_logs(a.workbook, a.output, robot=a.robot, all_robots=a.all_robots, objective=a.objective,
+    import_to_logs(a.workbook, a.output, robot=None if a.all_robots else a.robot, objective=a.objective,
                    um_per_px=a.um_per_px, keep_stuck=a.keep_stuck, force=a.force, say=say)
     return 0
 
@@ -56,11 +56,12 @@ def cmd_report_fit(a) -> int:
 
 
 def cmd_render(a) -> int:
-    from ..vision.render import render_to_file
+    from ..vision.render import RenderConfig, VideoSpec, render_to_file
 
-    render_to_file(a.output, frames=a.frames, bots=a.bots, fps=a.fps, seed=a.seed, width=a.width, height=a.height,
-                   diameter_px=a.diameter_px, read_noise=a.read_noise, blur_px=a.blur_px, bright=a.bright, log=a.log,
-                   um_per_px=a.um_per_px, truth=a.truth, fourcc=a.fourcc, force=a.force, say=say)
+    cfg = RenderConfig(width=a.width, height=a.height, diameter_px=a.diameter_px, read_noise=a.read_noise,
+                       blur_sigma_px=a.blur_px, dark=not a.bright)
+    render_to_file(a.output, cfg, VideoSpec(a.frames, a.bots, a.fps, a.seed, a.fourcc), log=a.log,
+                   um_per_px=a.um_per_px, truth=a.truth, force=a.force, say=say)
     return 0
 
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -139,14 +140,31 @@ def run_case(env, policy, starts, goals, seed: int, max_time_s: float = 240.0, s
     return out
 
 
-def run(cases: int = 50, seed: int = 0, bots=None, learn_steps: int = 2400, learn_f_hz=LEARN_F_HZ,
-        goal_radius_um: float = 200.0, spacing_um: float = 100.0, max_time_s: float = 240.0,
-        success_um: float = 5.0, arrive_um: float = 3.0, out_dir=None, force: bool = False,
-        progress: bool = True, say=print, figure: bool = True, rig_seed: int | None = None,
-        **policy_settings) -> dict:
+@dataclass(frozen=True)
+class BenchSettings:
+    """The multi-bot benchmark's cases (``run``; units in the names)."""
+
+    cases: int = 50
+    seed: int = 0
+    bots: tuple | None = None  # the bots' BotParams (None: sim.multi.default_pair())
+    learn_steps: int = 2400
+    learn_f_hz: tuple = LEARN_F_HZ
+    goal_radius_um: float = 200.0  # goals within this of the start
+    spacing_um: float = 100.0      # the bots start this far apart along x
+    max_time_s: float = 240.0
+    success_um: float = 5.0        # a case succeeds with every bot this close
+    arrive_um: float = 3.0         # the policy's tolerance
+    rig_seed: int | None = None    # a random off-model rig (None: the mismatched rig)
+
+
+def run(settings: BenchSettings = BenchSettings(), out_dir=None, force: bool = False, progress: bool = True,
+        say=print, figure: bool = True, **policy_settings) -> dict:
     """The multi-bot benchmark; prints the table, writes ``multibot.json`` (and a figure of the
     first case) to ``out_dir`` when given.  Returns the result dict."""
     from tqdm import tqdm
+
+    s = settings
+    cases, seed, learn_f_hz, spacing_um = s.cases, s.seed, s.learn_f_hz, s.spacing_um
 
     from .. import _core
     from ..policies.multibot import MultiBot
@@ -155,26 +173,26 @@ def run(cases: int = 50, seed: int = 0, bots=None, learn_steps: int = 2400, lear
     out = Path(out_dir) if out_dir else None
     if out is not None:
         check_outputs([out / "multibot.json"] + ([out / "multibot.png"] if figure else []), force)
-    bots = tuple(bots) if bots is not None else default_pair()
+    bots = tuple(s.bots) if s.bots is not None else default_pair()
     from ..sim.physics import make_rig
 
-    env = MultiRollingUbotEnv(bots=bots, rig=make_rig("mismatched", rig_seed),
+    env = MultiRollingUbotEnv(bots=bots, rig=make_rig("mismatched", s.rig_seed),
                               initial_positions_um=[(0.0, 0.0), (spacing_um, 0.0)])
     bar = tqdm(total=cases + 1, desc="ubot bench multibot", unit="case", disable=True if not progress else None)
     bar.set_postfix_str("learning")
-    models, _logs = learn_models(env, seed=seed, learn_steps=learn_steps, learn_f_hz=learn_f_hz)
+    models, _logs = learn_models(env, seed=seed, learn_steps=s.learn_steps, learn_f_hz=learn_f_hz)
     bar.update()
-    policy = MultiBot(models, f_candidates_hz=tuple(learn_f_hz), tolerance_um=arrive_um, dt_s=env.dt_s,
+    policy = MultiBot(models, f_candidates_hz=tuple(learn_f_hz), tolerance_um=s.arrive_um, dt_s=env.dt_s,
                       **policy_settings)
     v_true = true_grid_velocities(env, policy.planner)
     rng = np.random.default_rng(seed + 1)
     rows, first = [], None
     for c in range(cases):
-        starts, goals = draw_case(rng, env.radii_um, spacing_um, goal_radius_um)
+        starts, goals = draw_case(rng, env.radii_um, spacing_um, s.goal_radius_um)
         d = (goals - starts).ravel()
         _x, ok, oracle, _res, _piv = _core.solve_min_sum_lp(v_true, d)
         _x, ok_m, planned, _res, _piv = _core.solve_min_sum_lp(np.asarray(policy.planner.velocities), d)
-        r = run_case(env, policy, starts, goals, seed=seed + 100 + c, max_time_s=max_time_s, success_um=success_um,
+        r = run_case(env, policy, starts, goals, seed=seed + 100 + c, max_time_s=s.max_time_s, success_um=s.success_um,
                      record=figure and c == 0)
         if c == 0:
             first = dict(r, starts=starts, goals=goals)
@@ -184,8 +202,8 @@ def run(cases: int = 50, seed: int = 0, bots=None, learn_steps: int = 2400, lear
         bar.update()
         bar.set_postfix_str(f"{sum(x['success'] for x in rows)}/{len(rows)} reached")
     bar.close()
-    result = summarise(rows, models, policy, bots, success_um)
-    result["rig_seed"] = rig_seed
+    result = summarise(rows, models, policy, bots, s.success_um)
+    result["rig_seed"] = s.rig_seed
     say(format_table(result))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)

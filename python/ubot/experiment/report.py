@@ -6,7 +6,7 @@ from __future__ import annotations
 import html
 import json
 import math
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -42,8 +42,20 @@ def true_a0_um(rig, f_hz: float, gamma_rad: float = math.pi / 2) -> float:
     return float(np.linalg.norm(rolling_velocity(a, gamma_rad, f_hz, rig), axis=1).mean() / f_hz)
 
 
-def write_demo_report(out: Path, cfg, metrics, model, p_des, v_des, results, logs0, learn_log, rig=None) -> dict:
+@dataclass
+class DemoTrials:
+    """What the demo's figures show of its trials: the desired path (µm) and velocities
+    (µm/s), each method's results, and the first trial's log of each method."""
+
+    p_des: np.ndarray
+    v_des: np.ndarray
+    results: dict
+    first_logs: dict
+
+
+def write_demo_report(out: Path, cfg, metrics, model, trials: DemoTrials, learn_log, rig=None) -> dict:
     """Every figure of the demo and ``report.html``; returns {figure: file name}."""
+    p_des, v_des, results, logs0 = trials.p_des, trials.v_des, trials.results, trials.first_logs
     dt = 1.0 / 30.0 if len(learn_log) < 2 else float(np.median(np.diff(learn_log.t)))
     figs = {"trajectories": figures.trajectories(out, p_des, results)}
     data = prepare_training(learn_log)

@@ -1,11 +1,17 @@
 """Learning the model mismatch (paper Sec. IV-B): D̂, â0 and one GP per velocity axis.
 
-* ``train``: velocities from a run log, D̂, â0, the error set, ``fit_from_log``.
+Each module is named, with what it holds, in docs/architecture.md ("The learning room").
+What other rooms use:
+
+* ``train``: ``fit_from_log`` (either learner by name), ``fit_with`` (by options object),
+  ``prepare_training``; ``options``: ``StructuredOptions``, ``PaperOptions``.
 * ``model``: ``MismatchModel`` and its versioned JSON file (what the C++ core reads).
-* ``gp``: one exported GP axis; ``features``: command → GP features.
+* ``errors``: ``TrainingError``, ``ModelFileError``, ``FitWarning``.
+* ``prior_mean``: the grey-box prior means (step-out, rolling) as one interface.
 * ``estimator``: ``MismatchGP``, the scikit-learn estimator (imported on its own: it
   pulls in scikit-learn, which loading a model does not need).
 * ``heldout``: held-out error against the paper's parametric model (``ubot report-fit``).
+* ``online``: online updates of a structured model.
 """
 from .errors import ModelFileError, TrainingError
 from .features import FeatureMap

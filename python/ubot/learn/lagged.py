@@ -161,17 +161,19 @@ class Prepared:
         return self._phi[:, :m]
 
 
-def build(log: runlog.RunLog, lag_frames: float, rows: np.ndarray | None = None, window_frames: float | None = None,
-          terms=("tracking", "process"), drift_hat_um_s=None, a0_hat_um=None, max_harmonics: int | None = None,
-          fmap: FeatureMap | None = None, prep: Prepared | None = None, features_formed: bool = True) -> LaggedRows:
-    """The training set of ``log`` at a lag of ``lag_frames`` (frames, ≥ 0).
+def build(log: runlog.RunLog | Prepared, lag_frames: float, rows: np.ndarray | None = None,
+          window_frames: float | None = None, terms=("tracking", "process"), max_harmonics: int | None = None,
+          fmap: FeatureMap | None = None, features_formed: bool = True) -> LaggedRows:
+    """The training set of ``log`` at a lag of ``lag_frames`` (frames, ≥ 0); ``log`` may be
+    its ``Prepared`` form, which several builds of one log share.
 
     ``features_formed=False``: the design's features are left as a mix of the log's rows
     (``Design.mixed``), enough for ``structured.noise_stats`` and far cheaper at large N."""
+    prep = log if isinstance(log, Prepared) else Prepared(log)
+    log = prep.log
     if not (lag_frames >= 0 and math.isfinite(lag_frames)):
         raise TrainingError(f"{log.source}: lag must be a finite number of frames >= 0, got {lag_frames}")
     window = lag_frames if window_frames is None else max(window_frames, lag_frames)
-    prep = Prepared(log) if prep is None else prep
     v_all = prep.v
     if rows is None:
         rows = candidate_rows(log, window)
@@ -184,21 +186,18 @@ def build(log: runlog.RunLog, lag_frames: float, rows: np.ndarray | None = None,
     on = wa * on_a + wb * on_b
     # drift: idle rows whose whole window is off; a0: learn rows whose window is on at one f
     idle = prep.idle[rows] & (~on_a) & (~on_b)
-    if drift_hat_um_s is None:
-        if idle.sum() < 2:
-            raise TrainingError(f"{log.source}: no idle rows (phase 'idle', field off) with a velocity: "
-                                "cannot estimate the drift D̂")
-        drift_hat_um_s = v_all[rows[idle]].mean(0)
-    drift = np.asarray(drift_hat_um_s, float)
+    if idle.sum() < 2:
+        raise TrainingError(f"{log.source}: no idle rows (phase 'idle', field off) with a velocity: "
+                            "cannot estimate the drift D̂")
+    drift = v_all[rows[idle]].mean(0)
     steady = learn[rows] & on_a & on_b & (log.f[ia] == log.f[ib])
     if steady.sum() < 10:
         raise TrainingError(f"{log.source}: {int(steady.sum())} learn rows (phase 'learn', f > 0) with a velocity: "
                             "need at least 10")
-    if a0_hat_um is None:
-        d = v_all[rows[steady]] - drift
-        a0_hat_um = float(np.mean(np.sqrt(np.einsum("ij,ij->i", d, d)) / log.f[ia[steady]]))
-        if not (a0_hat_um > 0 and math.isfinite(a0_hat_um)):
-            raise TrainingError(f"{log.source}: estimated a0 is {a0_hat_um}: the bot did not move in the learn rows")
+    d = v_all[rows[steady]] - drift
+    a0_hat_um = float(np.mean(np.sqrt(np.einsum("ij,ij->i", d, d)) / log.f[ia[steady]]))
+    if not (a0_hat_um > 0 and math.isfinite(a0_hat_um)):
+        raise TrainingError(f"{log.source}: estimated a0 is {a0_hat_um}: the bot did not move in the learn rows")
     if fmap is None:
         f_lo, f_hi = float(f_vals.min()), float(f_vals.max())
         use_f = len(f_vals) > 1

@@ -57,15 +57,15 @@ class _LagProfile:
     """The marginal likelihood at a lag with a first fit's noise and kernels held: the same
     rows at every lag (``rows``, with the lag window ``window`` frames)."""
 
-    def __init__(self, log, rows, first, window, terms, prep):
-        self.log, self.rows, self.window, self.terms, self.prep = log, rows, window, terms, prep
+    def __init__(self, prep, rows, first, window, terms):
+        self.prep, self.rows, self.window, self.terms = prep, rows, window, terms
         self.theta_noise = first.noise_theta
         self.thetas = [p.theta for p in first.posts]
         self.kmax = max(p.n_harmonics for p in first.posts)
 
     def __call__(self, lag_frames: float) -> float:
-        tr = lagged.build(self.log, lag_frames, rows=self.rows, window_frames=self.window, terms=self.terms,
-                          max_harmonics=self.kmax, prep=self.prep, features_formed=False)
+        tr = lagged.build(self.prep, lag_frames, rows=self.rows, window_frames=self.window, terms=self.terms,
+                          max_harmonics=self.kmax, features_formed=False)
         st = noise_stats(tr.design, tr.noise, self.theta_noise, tr.y)
         return sum(axis_lml(st, i, th, tr.design.f_points, grad=False).lml for i, th in enumerate(self.thetas))
 
@@ -91,7 +91,7 @@ def estimate_lag(log: runlog.RunLog, terms=("tracking", "process"), max_frames: 
     prep = lagged.Prepared(log) if prep is None else prep
     if first is None:
         def at_lag0(k=FIRST_HARMONICS):
-            return lagged.build(log, 0.0, rows=rows, window_frames=max_frames, terms=terms, prep=prep, max_harmonics=k)
+            return lagged.build(prep, 0.0, rows=rows, window_frames=max_frames, terms=terms, max_harmonics=k)
 
         tr0 = at_lag0()
         bar.set_postfix_str("first fit")
@@ -99,7 +99,7 @@ def estimate_lag(log: runlog.RunLog, terms=("tracking", "process"), max_frames: 
                            restarts=False, coarse=True, more_harmonics=lambda k: at_lag0(k).design)
     bar.update()
     bar.set_postfix_str("lag profile")
-    profile = _LagProfile(log, rows, first, max_frames, terms, prep)
+    profile = _LagProfile(prep, rows, first, max_frames, terms)
     grid = np.arange(0.0, max_frames + 1e-9, LAG_GRID_STEP)
     prof = []
     for g in grid:
@@ -223,8 +223,8 @@ def _fit_structured(log, options: StructuredOptions, bar):
         bar.update(PROGRESS_STEPS - 1)
     bar.set_postfix_str(f"fit at lag {lag_frames:.2f} frames")
     def at_lag(k=FIRST_HARMONICS):
-        return lagged.build(log, lag_frames, rows=rows, window_frames=max_lag_frames if rows is not None else None,
-                            terms=terms, prep=prep, max_harmonics=k)
+        return lagged.build(prep, lag_frames, rows=rows, window_frames=max_lag_frames if rows is not None else None,
+                            terms=terms, max_harmonics=k)
 
     tr = at_lag()
     # the first fit's noise (at lag 0, the same rows) starts the final fit: the lag moves it little

@@ -1,13 +1,11 @@
 """The grey-box rolling mean of a model with f as an input (learning sweeps at several f).
 
-``stepout`` fits the physics of ``ubot.rolling`` to a sweep at one f and keeps it as a
-Fourier series in α.  With f as an input the mean must hold at every f, and between the
-learned levels is where the GP alone does worst: a step-out dip moves and deepens with f,
-and a kernel over f interpolates it away.  On a scale-2 sampled rig learned at 5, 7.5, 10
-and 12.5 Hz the GP alone is 0.4–0.9 µm/s rms off at the levels and up to 2.3 µm/s between
-them; the physics fitted to the four levels at once, 0.17 µm/s everywhere.  So the model
-keeps the physics itself, the rig's numbers of ``rolling.rolling_velocity``, and Python and
-the C++ core both evaluate it at any (α, f) (docs/model_format.md, ``rolling_mean``).
+``stepout`` fits the physics of ``ubot.rolling`` to a sweep at one f.  With f as an input
+the mean must hold at every f, and between the learned levels is where the GP alone does
+worst: a step-out dip moves and deepens with f, and a kernel over f interpolates it away.
+So the physics is fitted to every level at once, and the model keeps it as the rig's
+numbers of ``rolling.rolling_velocity``, which Python and the C++ core both evaluate at any
+(α, f) (docs/model_format.md, the ``rolling`` kind of ``prior_mean``).
 """
 from __future__ import annotations
 
@@ -62,8 +60,9 @@ class RollingMean:
     def velocity(self, alpha_rad, f_hz) -> np.ndarray:
         """(N, 2) µm/s at commands (α, f) (f = 0: the field off, no rolling)."""
         a, f = np.broadcast_arrays(np.atleast_1d(np.asarray(alpha_rad, float)), np.asarray(f_hz, float))
-        return rolling.rolling_velocity(a, self.gamma_rad, f, self.a_um, self.f_stepout_hz, self.coil_gain,
-                                        self.slide_from_coil, self.camera_from_slide)
+        numbers = rolling.RigNumbers(self.a_um, self.f_stepout_hz, self.coil_gain, self.slide_from_coil,
+                                     self.camera_from_slide)
+        return rolling.rolling_velocity(a, self.gamma_rad, f, numbers)
 
     def error(self, alpha_rad, f_hz, a0_hat_um: float) -> np.ndarray:
         """Its share of the learned error μ: the rolling velocity less ``â0·f·[cos α, sin α]`` (N, 2)."""

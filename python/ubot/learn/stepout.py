@@ -132,10 +132,10 @@ def velocity(params, alpha_rad, gamma_rad, f_hz) -> np.ndarray:
 def _velocities(params, alpha_rad, gamma_rad, f_hz) -> np.ndarray:
     """``velocity`` of a batch of parameter vectors (P, 7) at headings (B,): (P, B, 2), in
     one call of ``rolling`` (a least-squares Jacobian's P + 1 points at once)."""
-    return rolling.rolling_velocity(alpha_rad, gamma_rad, f_hz, *rig_numbers(params))
+    return rolling.rolling_velocity(alpha_rad, gamma_rad, f_hz, rig_numbers(params))
 
 
-def rig_numbers(params) -> tuple:
+def rig_numbers(params) -> rolling.RigNumbers:
     """The rig's numbers of ``rolling.rolling_velocity`` for a batch of parameter vectors
     (P, 7): a (P, 1) µm, f_so (P, 1) Hz, coil gains (P, 1, 3), the coil frame's rotation
     (P, 1, 3, 3), the camera's (P, 1, 2, 2)."""
@@ -151,7 +151,7 @@ def rig_numbers(params) -> tuple:
                      np.stack([-s * y, s * x, 1.0 - c1], -1)], -2)  # Rodrigues: the rotation by (t_x, t_y, 0)
     c, s = np.cos(col[6]), np.sin(col[6])
     camera = np.stack([np.stack([-s, c], -1), np.stack([c, s], -1)], -2)  # rotation by φ after the mirror
-    return np.exp(col[0]), np.exp(col[1]), gain, tilt, camera
+    return rolling.RigNumbers(np.exp(col[0]), np.exp(col[1]), gain, tilt, camera)
 
 
 def _forward_jacobian(resid_batch, lo, hi):

@@ -36,7 +36,7 @@ from ..vision.tracker import Tracker
 from . import goals, programs
 from .commander import Commander
 from .config import DUTY_CEILING, F_LIMIT_HZ, RunConfig, pair, to_json
-from .session import EXTRA_COLUMNS, TRUTH_COLUMNS, Session, StopRequested, bot_columns
+from .session import EXTRA_COLUMNS, TRUTH_COLUMNS, Session, SessionHooks, SessionSettings, StopRequested, bot_columns
 
 WATCHDOG_GRACE_S = 0.1  # the twin runs this long past the watchdog before judging the coils
 
@@ -178,11 +178,11 @@ def _drive(cfg: RunConfig, rig: _Rig, view, dash, out: Path, log_path: Path, rep
     columns = EXTRA_COLUMNS + (TRUTH_COLUMNS if cfg.twin else ()) + bot_columns(cfg.bots, cfg.twin)
     goal_cols = goals.goal_columns(cfg.bots) if cfg.mode == "goals" else ()
     with runlog.RunLogAppender(log_path, extra=columns + goal_cols) as log:
-        session = rig.session = Session(rig.source, Tracker(rig.tracker_cfg), rig.cal, commander, log,
-                                        cfg.gamma_rad, cfg.lost_frames_max, on_frame=on_frame, view=view,
-                                        a0_um=RigParams.nominal().a0_um, lost_total_max=cfg.lost_total_max,
-                                        dashboard=dash, stop=dash.stop_requested if dash is not None else None,
-                                        n_bots=cfg.bots)
+        settings = SessionSettings(cfg.gamma_rad, cfg.lost_frames_max,
+                                   None if cfg.lost_total_max < 0 else cfg.lost_total_max, RigParams.nominal().a0_um,
+                                   cfg.bots)
+        hooks = SessionHooks(on_frame, view, dash, dash.stop_requested if dash is not None else None)
+        session = rig.session = Session(rig.source, Tracker(rig.tracker_cfg), rig.cal, commander, log, settings, hooks)
         session.row_defaults = dict.fromkeys(goal_cols, 0.0)
         for shown in (view, dash):
             if shown is not None:

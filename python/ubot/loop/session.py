@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,29 +38,47 @@ class StopRequested(Exception):
     """The user asked the run to stop (the dashboard's Stop button)."""
 
 
+@dataclass(frozen=True)
+class SessionSettings:
+    """What a session holds to (units in the names)."""
+
+    gamma_rad: float = math.pi / 2  # the field's attitude
+    lost_frames_max: int = 15  # consecutive frames without the bot before the run stops
+    lost_total_max: int | None = None  # frames without the bot in all before it stops (None: no limit)
+    a0_um: float = 0.0  # µm per turn the tracker's prediction of the command's motion uses
+    n_bots: int = 1  # > 1: every bot's position is logged (x_robot<k>, y_robot<k>)
+
+
+@dataclass
+class SessionHooks:
+    """What watches a session from outside the loop, or ends it."""
+
+    on_frame: object = None  # called with each new frame (fault injection, progress)
+    view: object = None  # ubot.loop.view.LiveView
+    dashboard: object = None  # ubot.loop.dashboard.Dashboard: shown every frame
+    stop: object = None  # a threading.Event: set, the run ends at the next frame
+
+
 class Session:
     def __init__(self, source, tracker: Tracker, calibration: Calibration, commander: Commander,
-                 log: runlog.RunLogAppender, gamma_rad: float, lost_frames_max: int, on_frame=None, view=None,
-                 a0_um: float = 0.0, lost_total_max: int = -1, dashboard=None, stop=None, n_bots: int = 1):
+                 log: runlog.RunLogAppender, settings: SessionSettings = SessionSettings(),
+                 hooks: SessionHooks = SessionHooks()):
         self.source = source
         self.tracker = tracker
         self.calibration = calibration
         self.commander = commander
         self.log = log
-        self.gamma_rad = float(gamma_rad)
-        self.lost_frames_max = int(lost_frames_max)
-        self.on_frame = on_frame  # called with each new frame (fault injection, progress)
-        self.view = view
-        self.dashboard = dashboard  # ubot.loop.dashboard.Dashboard: shown every frame
-        self.stop = stop  # a threading.Event: set, the run ends at the next frame
+        self.gamma_rad = float(settings.gamma_rad)
+        self.lost_frames_max = int(settings.lost_frames_max)
+        self.on_frame, self.view, self.dashboard, self.stop = hooks.on_frame, hooks.view, hooks.dashboard, hooks.stop
         self.has_truth = "x_true" in log.columns
-        self.n_bots = int(n_bots)  # > 1: every bot's position is logged (x_robot<k>, y_robot<k>)
+        self.n_bots = int(settings.n_bots)
         self.positions_um = None
         self.row_defaults = {}  # further columns of every row (a program's own, e.g. the goals)
         self.latency_ms: list[float] = []
         self.lost_frames = 0
-        self.lost_total_max = int(lost_total_max)
-        self.a0_um = float(a0_um)
+        self.lost_total_max = settings.lost_total_max
+        self.a0_um = float(settings.a0_um)
         self.command_um_s = np.zeros(2)  # the rolling velocity the command in force asks for
         self._t_prev = None
         self.frame = None
@@ -96,7 +115,8 @@ class Session:
             self.commander.field(frame.t_s, 0.0, self.gamma_rad, 0.0)  # coils off: no command from a guess
             self.command_um_s = np.zeros(2)
             self._log_lost(frame)
-            if missed > self.lost_frames_max or 0 <= self.lost_total_max < self.lost_frames:
+            over_total = self.lost_total_max is not None and self.lost_total_max < self.lost_frames
+            if missed > self.lost_frames_max or over_total:
                 what = (f"for {missed} frames" if missed > self.lost_frames_max
                         else f"in {self.lost_frames} frames in all (lost_total_max {self.lost_total_max})")
                 raise TrackingLost(f"{self.source.name}: the tracker lost the bot {what} "

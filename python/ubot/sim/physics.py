@@ -164,8 +164,8 @@ def rolling_velocity(alpha_rad, gamma_rad, f_hz, rig: RigParams, amplitude: floa
     the field's plane while synchronous, slower above step-out.
     """
     tilt = rotation_matrix(rig.coil_tilt_axis, rig.coil_tilt_rad)
-    return rolling.rolling_velocity(alpha_rad, gamma_rad, f_hz, rig.a0_um, rig.f_stepout_hz, rig.coil_gain, tilt,
-                                    camera_from_slide(rig), amplitude)
+    numbers = rolling.RigNumbers(rig.a0_um, rig.f_stepout_hz, rig.coil_gain, tilt, camera_from_slide(rig))
+    return rolling.rolling_velocity(alpha_rad, gamma_rad, f_hz, numbers, amplitude)
 
 
 def nominal_velocity(alpha_rad, f_hz, a0_um: float, drift_um_s=(0.0, 0.0)) -> np.ndarray:

@@ -32,8 +32,8 @@ class TwinWorld:
     every true position ((N, 2)) instead of one."""
 
     def __init__(self, rig: RigParams, seed: int = 0, unit_drive: float = 0.8, stream_every: int = 4,
-                 render_cfg: RenderConfig | None = None, calibration: Calibration | None = None,
-                 start_um=(0.0, 0.0), elf=None, emulator=None, bot_rigs=None, starts_um=None):
+                 render_cfg: RenderConfig | None = None, calibration: Calibration | None = None, bot_rigs=None,
+                 starts_um=None):
         self.rig = rig
         self.render_cfg = render_cfg or RenderConfig()
         c = self.render_cfg
@@ -41,14 +41,14 @@ class TwinWorld:
         self.microscope = Microscope(self.render_cfg, seed=seed, calibration=self.calibration)
         self.multi = bot_rigs is not None
         rigs = list(bot_rigs) if self.multi else [rig]
-        starts = list(starts_um) if starts_um is not None else [start_um] * len(rigs)
+        starts = list(starts_um) if starts_um is not None else [(0.0, 0.0)] * len(rigs)
         if len(starts) != len(rigs):
             raise ValueError(f"TwinWorld: {len(rigs)} bots but {len(starts)} start positions")
         self.plants = [CoilPlant(r, unit_drive=unit_drive, position_um=p, seed=seed + 7919 + k)
                        for k, (r, p) in enumerate(zip(rigs, starts))]
         self.plant = self.plants[0]
         self._radii_um = np.array([r.radius_um for r in rigs])
-        self.emu = Emulator.start(elf=elf, emulator=emulator, speed=0)
+        self.emu = Emulator.start(speed=0)  # the build's firmware and emulator (find_build_dir)
         try:
             self.freq_hz = self.emu.freq_hz
             self.emu.stream(stream_every)

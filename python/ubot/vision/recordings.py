@@ -346,15 +346,15 @@ def import_workbook(path, **kw) -> list[ImportResult]:
     return [import_robot(path, r, sheets=sheets, **kw) for r in robots]
 
 
-def import_to_logs(path, output, robot: int | None = 1, all_robots: bool = False,
-                   objective: float | None = None, um_per_px: float | None = None,
-                   keep_stuck: bool = False, force: bool = False, say=lambda msg: None) -> list:
-    """Import robot ``robot`` (or every robot) of a workbook to run log file(s) (``ubot import-xlsx``).
+def import_to_logs(path, output, robot: int | None = 1, objective: float | None = None,
+                   um_per_px: float | None = None, keep_stuck: bool = False, force: bool = False,
+                   say=lambda msg: None) -> list:
+    """Import robot ``robot`` (None: every robot) of a workbook to run log file(s) (``ubot import-xlsx``).
 
     ``output`` may hold ``{robot}``; with several robots and no ``{robot}`` the files are
     ``<stem>_robot<N>.csv``.  Returns the ``ImportResult`` list.
     """
-    if all_robots:
+    if robot is None:
         results = import_workbook(path, objective=objective, um_per_px=um_per_px, keep_stuck=keep_stuck)
     else:
         results = [import_robot(path, int(robot), objective=objective, um_per_px=um_per_px, keep_stuck=keep_stuck)]

@@ -148,7 +148,6 @@ def render_frame(
     rng: np.random.Generator,
     cfg: RenderConfig | None = None,
     particles_px=None,
-    particle_diameters_px=None,
     blur_px=None,
     angles_rad=None,
     decoys_px=None,
@@ -156,7 +155,7 @@ def render_frame(
 ) -> np.ndarray:
     """One uint8 monochrome frame with bots at ``positions_px`` ((N, 2) px, x right, y down).
 
-    ``rng`` draws the noise; ``particles_px`` / ``particle_diameters_px`` optionally add
+    ``rng`` draws the noise; ``particles_px`` ((M, 3) x, y, diameter px) optionally adds
     free particles (see ``Microscope``).  Static debris and illumination come from
     ``cfg`` (cached).  The failure modes of real footage: ``blur_px`` ((N,) px) defocuses
     each bot by its own σ (a bot leaving the focal plane); ``angles_rad`` ((N,)) turns
@@ -172,7 +171,7 @@ def render_frame(
             _stamp(img, x, y, 2 * r, -cfg.cell_absorption if cfg.dark else cfg.cell_absorption,
                    cfg.blur_sigma_px, multiplicative=True)
     if particles_px is not None:
-        for (x, y), dd in zip(np.atleast_2d(particles_px), particle_diameters_px):
+        for x, y, dd in np.asarray(particles_px, dtype=float).reshape(-1, 3):
             _stamp(img, x, y, dd, -0.45 if cfg.dark else 0.45, cfg.blur_sigma_px, multiplicative=True)
     if decoys_px is not None and len(decoys_px):
         plain = RenderConfig(**{**cfg.__dict__, "lobes": 0}) if cfg.lobes else cfg
@@ -220,7 +219,8 @@ class Microscope:
             self.particles += self.rng.normal(0.0, c.particle_step_px, self.particles.shape)
             self.particles[:, 0] %= c.width
             self.particles[:, 1] %= c.height
-        return render_frame(positions_px, self.rng, c, self.particles, self.particle_d, blur_px=blur_px,
+        particles = np.column_stack([self.particles, self.particle_d]) if c.n_particles else None
+        return render_frame(positions_px, self.rng, c, particles, blur_px=blur_px,
                             angles_rad=angles_rad, decoys_px=self.decoys, cells_px=self.cells_px)
 
     def drop_debris(self, xy_px) -> None:
@@ -346,18 +346,29 @@ def random_walk_trajectory(n_frames: int, n_bots: int, cfg: RenderConfig, seed: 
     return out
 
 
-def render_to_file(output, frames: int = 120, bots: int = 2, fps: float = 24.0, seed: int = 0,
-                   width: int = 1936, height: int = 1464, diameter_px: float = 64.0, read_noise: float = 2.0,
-                   blur_px: float = 1.5, bright: bool = False, log=None, um_per_px: float | None = None,
-                   truth=None, fourcc: str | None = None, force: bool = False, say=lambda msg: None) -> np.ndarray:
-    """Render a synthetic microscope video (``ubot render``); returns the ground truth (T, N, 2) px.
+@dataclass(frozen=True)
+class VideoSpec:
+    """A synthetic video's length and motion (``render_to_file``)."""
+
+    frames: int = 120
+    bots: int = 2
+    fps: float = 24.0  # a run log's own frame rate replaces it
+    seed: int = 0
+    fourcc: str | None = None  # the codec (None: by the file's extension)
+
+
+def render_to_file(output, cfg: RenderConfig = RenderConfig(), video: VideoSpec = VideoSpec(), log=None,
+                   um_per_px: float | None = None, truth=None, force: bool = False,
+                   say=lambda msg: None) -> np.ndarray:
+    """Render a synthetic microscope video (``ubot render``) through the microscope ``cfg``;
+    returns the ground truth (T, N, 2) px.
 
     Without ``log`` the bots roll on random smooth paths; with ``log`` (a run log) one bot
     follows its positions (µm → px by ``um_per_px``, centred in the frame), one frame per
     row.  ``truth``: CSV of ``frame,t,bot,x_px,y_px`` (pixel centres integer, y down).
     """
-    cfg = RenderConfig(width=width, height=height, diameter_px=diameter_px, read_noise=read_noise,
-                       blur_sigma_px=blur_px, dark=not bright)
+    frames, bots, fps, seed, fourcc = video.frames, video.bots, video.fps, video.seed, video.fourcc
+    width, height, diameter_px = cfg.width, cfg.height, cfg.diameter_px
     check_outputs([output] + ([truth] if truth is not None else []), force)
     if frames < 1:
         raise RenderError(f"--frames must be at least 1, got {frames}")

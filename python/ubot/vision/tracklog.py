@@ -1,6 +1,8 @@
 """Tracks to run logs: the commands of a recording merged by time, one log per bot."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..io import runlog
@@ -102,29 +104,47 @@ def track_quality(result: TrackResult, bot: int, calib: Calibration, max_speed_u
             "worst_frame": int(idx[worst + 1]) if worst >= 0 else -1}
 
 
-def track_to_logs(source, output, um_per_px: float | None = None, objective: float | None = None,
-                  fps: float | None = None, bots: int = 1, robot: int | None = 1, all_robots: bool = False,
-                  polarity: str = "auto", diameter_px: float | None = None, diameter_um: float = 22.0,
-                  commands=None, max_frames: int | None = None, max_speed_um_s: float = MAX_SPEED_UM_S,
-                  preview=None, force: bool = False, say=lambda msg: None):
-    """Track bots in a video / camera / image folder and write run log(s) (``ubot track``).
+@dataclass(frozen=True)
+class TrackSettings:
+    """How ``ubot track`` reads a recording (units in the names).
 
     Pixel scale: ``um_per_px``, else ``objective`` (``0.28985 × objective`` px/µm), else
     inferred from the measured bot diameter and ``diameter_um`` (said).  ``robot`` is
-    1-based (bots numbered left to right on the first frame); ``all_robots`` writes one
-    log per bot.  ``commands``: optional CSV ``t,alpha,f,gamma[,phase]`` merged by time.
-    ``max_speed_um_s``: the fastest a bot can roll (the tracker's physical gate).
-    ``preview``: a video to write with the tracks, ids and lost markers drawn.
-    Existing outputs (logs, preview) are refused before any work unless ``force``.
+    1-based (bots numbered left to right on the first frame); None: one log per bot.
+    ``max_speed_um_s``: the fastest a bot can roll (the tracker's physical gate)."""
+
+    um_per_px: float | None = None
+    objective: float | None = None
+    fps: float | None = None  # None: the recording's own
+    bots: int = 1
+    robot: int | None = 1
+    polarity: str = "auto"
+    diameter_px: float | None = None
+    diameter_um: float = 22.0
+    max_frames: int | None = None
+    max_speed_um_s: float = MAX_SPEED_UM_S
+
+
+def track_to_logs(source, output, settings: TrackSettings = TrackSettings(), commands=None, preview=None,
+                  force: bool = False, say=lambda msg: None):
+    """Track bots in a video / camera / image folder and write run log(s) (``ubot track``).
+
+    ``settings``: ``TrackSettings``.  ``commands``: optional CSV ``t,alpha,f,gamma[,phase]``
+    merged by time.  ``preview``: a video to write with the tracks, ids and lost markers
+    drawn.  Existing outputs (logs, preview) are refused before any work unless ``force``.
     Returns (``TrackResult``, list of written paths).
     """
+    s = settings
+    um_per_px, objective, fps, bots, polarity = s.um_per_px, s.objective, s.fps, s.bots, s.polarity
+    diameter_px, diameter_um, max_speed_um_s = s.diameter_px, s.diameter_um, s.max_speed_um_s
+    all_robots = s.robot is None
     for name, v in (("--um-per-px", um_per_px), ("--objective", objective), ("--fps", fps),
                     ("--max-speed-um-s", max_speed_um_s)):
         if v is not None and not v > 0:
             raise TrackError(f"{name} must be positive, got {v}")
     if bots < 1:
         raise TrackError(f"--bots must be at least 1, got {bots}")
-    which = range(bots) if all_robots else [int(robot) - 1]
+    which = range(bots) if all_robots else [int(s.robot) - 1]
     check_outputs([per_robot_path(str(output), b + 1, all_robots and bots > 1) for b in which], force)
     calib_um_per_px = um_per_px or (1.0 / (PX_PER_UM_PER_X * objective) if objective else None)
     if diameter_px is None and calib_um_per_px is not None:
@@ -152,7 +172,7 @@ def track_to_logs(source, output, um_per_px: float | None = None, objective: flo
         writer = PreviewWriter(preview, src.fps, scale=0.5 if getattr(src, "is_file", False) else 1.0,
                                overwrite=force)
     try:
-        res = track_frames(src, src.fps, cfg, source=src.name, max_frames=max_frames,
+        res = track_frames(src, src.fps, cfg, source=src.name, max_frames=s.max_frames,
                            on_frame=None if writer is None else (lambda i, img, tr: writer.add(img, tr)))
     except BaseException:
         if writer is not None:
