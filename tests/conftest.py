@@ -42,6 +42,14 @@ def model_file(tmp_path_factory, trained):
 
 
 @pytest.fixture(scope="session")
+def paper_model_file(tmp_path_factory, learning_run):
+    """A small model of the paper's learner (file version 1), for tests that need one to read."""
+    path = tmp_path_factory.mktemp("paper_model") / "model_v1.json"
+    learn.fit_from_log(learning_run[1], learner="paper", hyperparameter_points=100, max_points=300).save(path)
+    return path
+
+
+@pytest.fixture(scope="session")
 def log_file(tmp_path_factory, learning_run):
     path = tmp_path_factory.mktemp("log") / "learn.csv"
     runlog.write(path, learning_run[1])

@@ -112,9 +112,8 @@ HeadingSolver::HeadingSolver(const MismatchModel& model, double f_hz, double kap
     }
   }
   if (by_fft) {
-    // px_, py_ are the model itself (exact = fast) but for an exact prior: the grid by FFT.
-    // A step-out mean's ~128 harmonics made the point-by-point loop ~15 ms, which an
-    // online loop pays per frame.
+    // px_, py_ are the model itself (exact = fast) but for an exact prior: the grid by FFT,
+    // O(g log g) where point by point costs O(g K), which an online loop pays per frame.
     Eigen::ArrayXd x1, x2, y1, y2;
     px_.eval_grid(g, grid_px_, x1, x2);
     py_.eval_grid(g, grid_py_, y1, y2);

@@ -118,9 +118,8 @@ def test_bad_model_files(tmp_path, content, message):
     assert str(p) in str(e.value)
 
 
-def test_model_file_v1_with_bad_numbers_is_rejected(trained, tmp_path):
-    model_file = tmp_path / "v1.json"
-    learn.fit_from_log(trained[1], learner="paper").save(model_file)
+def test_model_file_v1_with_bad_numbers_is_rejected(paper_model_file, tmp_path):
+    model_file = paper_model_file
     d = json.loads(model_file.read_text())
     assert d["version"] == 1
     d["axes"][1]["kernel"]["length_scale"][0] = -1.0

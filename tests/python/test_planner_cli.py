@@ -34,6 +34,7 @@ def bench(tmp_path_factory):
     return out, r, {(s["reference"], s["controller"]): s for s in res["summary"]}
 
 
+@pytest.mark.slow  # the bench fixture runs the tracking benchmark (~30 s)
 def test_bench_tracking_writes_json_and_refuses_to_overwrite(bench):
     out, r, cells = bench
     assert set(cells) == {("circle", c) for c in ("corrected", "feedback", "mpc", "oracle", "oracle_fb")} | {
@@ -50,6 +51,7 @@ def test_bench_tracking_writes_json_and_refuses_to_overwrite(bench):
     assert bad.returncode == 2 and "unknown reference 'spiral'" in bad.stderr
 
 
+@pytest.mark.slow  # the bench fixture runs the tracking benchmark (~30 s)
 def test_bench_course_mpc_keeps_clear(bench):
     # On this rig, with the structured learner's model; the default grid still has rigs where
     # the MPC's soft margin lets it touch a cell (issue #12)
@@ -60,6 +62,7 @@ def test_bench_course_mpc_keeps_clear(bench):
     assert mpc["collisions"] == 0 and mpc["min_clearance_um"] > 0
 
 
+@pytest.mark.slow  # the bench fixture runs the tracking benchmark (~30 s)
 def test_bench_reports_the_floor_and_traces_what_the_rig_can_follow(bench):
     cells = bench[2]
     floor = cells[("circle", "mpc")]["floor_rms_um"]

@@ -1,7 +1,7 @@
 """How well a learner recovers a simulated rig: the learned model's rms error against the
 simulator's true mean velocity, the learned noise against the simulator's, and whether a
 length scale ended on a bound — per rig and seed (``bench/bench_accuracy.py`` prints the
-grid of issue #11; a small grid runs in the tests)."""
+whole grid; a small grid runs in the tests)."""
 from __future__ import annotations
 
 import math

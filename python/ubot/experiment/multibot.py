@@ -1,4 +1,4 @@
-"""Two bots, one field (issue #16): learn each bot's model from one sweep, then steer both to
+"""Two bots, one field: learn each bot's model from one sweep, then steer both to
 their own goals with ``ubot.policies.MultiBot``; ``ubot bench multibot`` prints the table.
 
 One run (``run``):

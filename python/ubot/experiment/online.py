@@ -1,5 +1,5 @@
 """The offline model against one that keeps learning, on a simulated rig whose drift
-changes during the trials (issue #11): Table I of each, same rig, seeds and rig times.
+changes during the trials: Table I of each, same rig, seeds and rig times.
 
 Protocol: idle + learning sweep from rig time 0, the structured model trained on it;
 then ``trials`` corrected runs along the heading reference, trial i starting at rig time

@@ -17,8 +17,7 @@ from ..io import runlog
 GAMMA_VERTICAL_RAD = math.pi / 2  # the field rotates in a vertical plane: pure rolling
 # × f_hz: learning frequencies of a free-f experiment, an eighth of f apart.  The GP only
 # interpolates in f between the levels it saw, and a heading's speed bends at its step-out
-# frequency; with four levels 0.25·f apart the model's rms error over 5–12.5 Hz on the
-# mismatched rig was 1.4 µm/s, with these seven 0.68 (docs/learning.md)
+# frequency: levels a quarter of f apart leave the bend between them (docs/learning.md)
 FREE_F_LEARN = (0.5, 0.625, 0.75, 0.875, 1.0, 1.125, 1.25)
 
 
