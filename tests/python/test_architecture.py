@@ -21,7 +21,7 @@ PKG = REPO / "python" / "ubot"
 # other rooms nor from above.
 LAYERS = (
     ("ubot._core",),
-    ("ubot", "ubot.rolling"),
+    ("ubot", "ubot.rolling", "ubot.nominal"),
     ("ubot.io", "ubot.firmware"),
     ("ubot.vision",),
     ("ubot.sim", "ubot.learn"),

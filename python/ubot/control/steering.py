@@ -10,6 +10,7 @@ import numbers
 
 import numpy as np
 
+from .. import nominal
 from ..learn.features import FeatureMap
 from ..learn.model import MismatchModel
 from .headings import FreeFrequencySolver, HeadingSolver, baseline_frequency, baseline_heading, core_model
@@ -114,8 +115,6 @@ def lag_target(v_des_um_s, lag_frames: float) -> np.ndarray:
 
 def nominal_model(f_hz: float) -> MismatchModel:
     """Eq. 2 with the nominal a0 and no drift: what to steer with before any learning."""
-    from ..sim.physics import RigParams  # here, not at the top: steering itself needs no simulator
-
-    return MismatchModel(a0_hat_um=RigParams.nominal().a0_um, drift_hat_um_s=np.zeros(2),
+    return MismatchModel(a0_hat_um=nominal.A0_UM, drift_hat_um_s=np.zeros(2),
                          gamma_rad=math.pi / 2, f_train_hz=(f_hz, f_hz), features=FeatureMap(),
                          axes=None, training={})

@@ -11,7 +11,6 @@ each frame, drift change included.  Errors use the simulator's true positions.
 """
 from __future__ import annotations
 
-import copy
 
 import numpy as np
 
@@ -42,8 +41,7 @@ def run(rig: RigParams, settings: ExperimentSettings | None = None, trials: int 
     p_des = np.vstack([np.zeros(2), np.cumsum(v_des * dt, axis=0)])
     t_start = len(learn_log) * dt + GAP_S
     starts = [t_start + i * (cfg.run_steps * dt + GAP_S) for i in range(trials)]
-    online_model = copy.deepcopy(model)
-    online_model._core_model = None
+    online_model = model.copy()
     learner = OnlineMismatch(online_model, tau_s, forget)
     steer = {"baseline": Steering(model, cfg.f_hz, "baseline"), "offline": Steering(model, cfg.f_hz, "corrected"),
              "online": Steering(online_model, cfg.f_hz, "corrected")}

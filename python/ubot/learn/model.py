@@ -132,6 +132,14 @@ class MismatchModel:
             return par + mu, sd
         return par + self.predict_error(alpha_rad, f_hz)
 
+    def copy(self) -> "MismatchModel":
+        """A deep copy that shares nothing with this one, its C++ core copy included (the
+        copy builds its own on first use)."""
+        import copy
+        import dataclasses
+
+        return copy.deepcopy(dataclasses.replace(self, _core_model=None))
+
     def push_to_core(self, core_model) -> None:
         """Copy what online learning changes (each axis' mean weights, the drift) into the C++
         core's copy of this model (``ubot._core.Model``), O(M); solvers built before keep

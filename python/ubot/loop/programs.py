@@ -18,6 +18,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from .. import nominal
 from ..control.references import reference_headings
 from ..control.steering import Steering, lag_target, nominal_model
 from ..io import runlog
@@ -25,7 +26,7 @@ from ..learn.model import MismatchModel
 from ..learn.train import fit_from_log
 from ..policies import POLICIES, Feedback, Mpc, Policy, load_obstacles
 from ..policies.base import as_reference
-from ..sim.physics import RigParams, nominal_velocity
+from ..sim.physics import nominal_velocity
 from .config import RunConfig
 from .session import Session
 
@@ -76,7 +77,7 @@ def run_experiment(s: Session, cfg: RunConfig, out_dir, log_path, say=print, cei
     s.grab()
 
     alpha_ref = reference_headings(cfg.reference, cfg.run_steps)
-    v_des = nominal_velocity(alpha_ref, cfg.f_hz, RigParams.nominal().a0_um)
+    v_des = nominal_velocity(alpha_ref, cfg.f_hz, nominal.A0_UM)
     live = OnlineSession(s, model, cfg.online_tau_s) if cfg.online_tau_s >= 0 else None
     corrected_model = model if live is None else live.model
     steer = {"baseline": Steering(model, cfg.f_hz, "baseline"),
@@ -118,13 +119,10 @@ class OnlineSession:
     a frame after lost ones (the coils were off over them)."""
 
     def __init__(self, session: Session, model: MismatchModel, tau_s: float):
-        import copy
-
         from ..learn.online import OnlineMismatch
 
         self._s = session
-        self.model = copy.deepcopy(model)
-        self.model._core_model = None  # its own C++ copy, built on first use
+        self.model = model.copy()
         self.learner = OnlineMismatch(self.model, tau_s or None)
         self.steering = None
         self._first = True

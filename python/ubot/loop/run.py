@@ -20,15 +20,17 @@ import json
 import signal
 import time
 from datetime import datetime
+from enum import Enum
 from pathlib import Path
 
 import numpy as np
 
+from .. import nominal
 from ..experiment import metrics
 from ..firmware.link import Link
 from ..io import runlog
 from ..io.files import atomic_write_text
-from ..sim.physics import RigParams, make_rig
+from ..sim.physics import make_rig
 from ..vision.calibration import Calibration
 from ..vision.detect import TrackerConfig
 from ..vision.cameras import CameraSettings, open_camera, parse_roi
@@ -179,7 +181,7 @@ def _drive(cfg: RunConfig, rig: _Rig, view, dash, out: Path, log_path: Path, rep
     goal_cols = goals.goal_columns(cfg.bots) if cfg.mode == "goals" else ()
     with runlog.RunLogAppender(log_path, extra=columns + goal_cols) as log:
         settings = SessionSettings(cfg.gamma_rad, cfg.lost_frames_max,
-                                   None if cfg.lost_total_max < 0 else cfg.lost_total_max, RigParams.nominal().a0_um,
+                                   None if cfg.lost_total_max < 0 else cfg.lost_total_max, nominal.A0_UM,
                                    cfg.bots)
         hooks = SessionHooks(on_frame, view, dash, dash.stop_requested if dash is not None else None)
         session = rig.session = Session(rig.source, Tracker(rig.tracker_cfg), rig.cal, commander, log, settings, hooks)
@@ -353,13 +355,22 @@ def format_summary(report: dict) -> str:
 
 
 
+class CoilsOffBy(str, Enum):
+    """How the coils went off at a run's end (the report's ``coils_off.by``; None: unknown,
+    or they did not).  A ``str``: the report's JSON holds the value."""
+
+    HOST = "host"  # the host's OFF, acknowledged by the firmware
+    WATCHDOG = "watchdog"  # the firmware's command watchdog, after the line went quiet (twin: seen)
+    ALREADY_OFF = "already off"  # off before the line went quiet (e.g. idle)
+
+
 def _coils_off(link, world, cfg: RunConfig, commander=None) -> dict:
     """Turn the coils off; if the link cannot, rely on (and in the twin, check) the watchdog."""
     res = {"by": None}
     if link is not None:
         try:
             link.off()
-            res["by"] = "host"
+            res["by"] = CoilsOffBy.HOST
             res["host_off_perf_s"] = time.perf_counter()  # when the firmware acknowledged OFF
             if commander is not None:
                 commander.collect()  # the answers OFF's request read past
@@ -370,7 +381,7 @@ def _coils_off(link, world, cfg: RunConfig, commander=None) -> dict:
             link.close()
     if world is not None:
         try:
-            if res["by"] == "host":
+            if res["by"] == CoilsOffBy.HOST:
                 world.advance_to(world.t_s + 0.01)
             else:  # run the world on until the watchdog must have acted
                 last = world.last_rx_s if world.last_rx_s is not None else world.t_s
@@ -382,9 +393,9 @@ def _coils_off(link, world, cfg: RunConfig, commander=None) -> dict:
         if res["by"] is None and not world.coils_on:
             off, last = world.coils_off_at_s, world.last_rx_s
             if world.last_on_s is None or (off is not None and last is not None and off <= last):
-                res["by"] = "already off"  # off before the line went quiet (e.g. idle)
+                res["by"] = CoilsOffBy.ALREADY_OFF
             elif off is not None and last is not None:
-                res["by"] = "watchdog"
+                res["by"] = CoilsOffBy.WATCHDOG
                 res["off_after_last_byte_s"] = off - last
     return res
 
@@ -394,12 +405,12 @@ def _one_line(error: BaseException, report: dict) -> str:
     off = report.get("coils_off", {})
     if off.get("coils_on_at_end"):
         msg += "; WARNING: the coils are still on"
-    elif off.get("by") == "watchdog":
+    elif off.get("by") == CoilsOffBy.WATCHDOG:
         msg += (f"; coils turned off by the firmware watchdog {1e3 * off['off_after_last_byte_s']:.0f} ms after "
                 "the last byte it received")
-    elif off.get("by") == "host":
+    elif off.get("by") == CoilsOffBy.HOST:
         msg += "; coils turned off"
-    elif off.get("by") == "already off":
+    elif off.get("by") == CoilsOffBy.ALREADY_OFF:
         msg += "; the coils were off"
     else:
         msg += "; could not reach the firmware to turn the coils off: its command watchdog does"

@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .. import rolling
+from .. import nominal, rolling
 from ..rolling import field_basis  # noqa: F401  (part of this module's interface)
 
 BOLTZMANN_J_K = 1.380649e-23
@@ -65,9 +65,9 @@ class RigParams:
     the controller assumes; ``mismatched()`` a rig that is off from it as real rigs are.
     """
 
-    radius_um: float = 12.0
-    slip: float = 0.05  # translation per turn / (2π radius); near-wall rolling is lossy
-    f_stepout_hz: float = 25.0  # step-out frequency in a circular unit-amplitude field
+    radius_um: float = nominal.RADIUS_UM
+    slip: float = nominal.SLIP  # translation per turn / (2π radius); near-wall rolling is lossy
+    f_stepout_hz: float = nominal.F_STEPOUT_HZ  # step-out frequency in a circular unit-amplitude field
     coil_gain: tuple = (1.0, 1.0, 1.0)  # field per commanded unit on the x, y, z pairs
     coil_tilt_rad: float = 0.0  # coil frame tilted from the slide plane ...
     coil_tilt_axis: tuple = (1.0, 0.0, 0.0)  # ... about this axis (slide frame)
