@@ -141,6 +141,7 @@ def test_bots_the_models_cannot_tell_apart_are_refused(learned):
         MultiBot(twins, f_candidates_hz=(4.0, 12.0))
 
 
+@pytest.mark.slow  # the benchmark end to end through the CLI (~10-15 s)
 def test_bench_multibot_prints_the_table_and_keeps_its_files(tmp_path):
     out = tmp_path / "bench"
     r = _ubot("bench", "multibot", "--cases", 3, "--learn-steps", SHORT, "-o", out, "--quiet")
