@@ -195,13 +195,11 @@ void HeadingSolver::eval(Path path, double alpha, Eigen::Vector2d& p, Eigen::Vec
   p1(1) = af * c + m1;
   p2(1) = -af * s + m2;
   if (exact_prior_) {
-    // the physics' derivatives by central differences (its Adler root has a corner at the
-    // step-out): MismatchModel::velocity_derivs' steps
-    const double h = kPriorStepRad;
-    const Eigen::Vector2d e0 = prior(alpha), ep = prior(alpha + h), em = prior(alpha - h);
-    p += e0;
-    p1 += (ep - em) / (2 * h);
-    p2 += (ep - 2 * e0 + em) / (h * h);
+    Eigen::Vector2d e, e1, e2;
+    model_->prior_alpha_derivs(alpha, f_hz_, e, e1, e2);
+    p += e;
+    p1 += e1;
+    p2 += e2;
   }
   if (kappa_ > 0) {
     // The exact variance has no cheap derivatives: central differences of the exact sum

@@ -357,6 +357,15 @@ Eigen::Vector2d MismatchModel::prior_error(double alpha, double f) const {
   return prior_mean.error(alpha, f_is_input() ? f : f_fixed_hz(), a0_hat_um);
 }
 
+void MismatchModel::prior_alpha_derivs(double alpha, double f, Eigen::Vector2d& e, Eigen::Vector2d& e1,
+                                       Eigen::Vector2d& e2) const {
+  const double h = kPriorStepRad;
+  const Eigen::Vector2d ep = prior_error(alpha + h, f), em = prior_error(alpha - h, f);
+  e = prior_error(alpha, f);
+  e1 = (ep - em) / (2 * h);
+  e2 = (ep - 2 * e + em) / (h * h);
+}
+
 Eigen::Vector2d MismatchModel::gp_mean(double alpha, double f) const {
   if (!(f > 0)) return Eigen::Vector2d::Zero();  // field off: the bot only drifts (D_hat)
   if (structured()) {
@@ -389,11 +398,12 @@ VelocityDerivs MismatchModel::velocity_derivs(double alpha, double f) const {
   if (on && prior_mean.on()) {
     // the physics' derivatives by central differences (its Adler root has a corner at the
     // step-out, where no closed form is smoother): steps far below its ~0.1 rad, ~0.1 Hz features
-    const double ha = 1e-4, hf = 1e-4 * std::max(1.0, f);
+    const double ha = kPriorStepRad, hf = 1e-4 * std::max(1.0, f);
     auto e = [&](double da, double df) { return prior_error(alpha + da, f + df); };
-    const Eigen::Vector2d e0 = e(0, 0), eap = e(ha, 0), eam = e(-ha, 0), efp = e(0, hf), efm = e(0, -hf);
+    Eigen::Vector2d e0, da, d2a;
+    prior_alpha_derivs(alpha, f, e0, da, d2a);
+    const Eigen::Vector2d efp = e(0, hf), efm = e(0, -hf);
     const Eigen::Vector2d mixed = (e(ha, hf) - e(ha, -hf) - e(-ha, hf) + e(-ha, -hf)) / (4 * ha * hf);
-    const Eigen::Vector2d da = (eap - eam) / (2 * ha), d2a = (eap - 2 * e0 + eam) / (ha * ha);
     const Eigen::Vector2d df = (efp - efm) / (2 * hf), d2f = (efp - 2 * e0 + efm) / (hf * hf);
     MeanDerivs* ms[2] = {&mx, &my};
     for (int k = 0; k < 2; ++k) {

@@ -51,7 +51,6 @@ class HeadingSolver {
   double fast_mean_error_ = 0.0, fast_var_error_ = 0.0;
   bool exact_prior_ = false;  // the model's grey-box prior mean, evaluated exactly (exact path)
   static constexpr int kPriorSamples = 4096;    // the fast path's series of it: samples
-  static constexpr double kPriorStepRad = 1e-4;  // its derivatives' central-difference step
 
   Eigen::Vector2d prior(double alpha) const;  // its share of mu at this f (0 without one)
 

@@ -74,6 +74,11 @@ class MismatchModel {
   // The prior mean's share of mu (0 without one, or with the field off), at the learned f
   // on a fixed-f model.
   Eigen::Vector2d prior_error(double alpha_rad, double f_hz) const;
+  // It and its first two heading derivatives, by central differences of kPriorStepRad (its
+  // Adler root has a corner at the step-out, where no closed form is smoother).
+  void prior_alpha_derivs(double alpha_rad, double f_hz, Eigen::Vector2d& e, Eigen::Vector2d& e1,
+                          Eigen::Vector2d& e2) const;
+  static constexpr double kPriorStepRad = 1e-4;  // far below the width of its dips (~0.1 rad)
   Eigen::Vector2d velocity(double alpha_rad, double f_hz) const;
   VelocityDerivs velocity_derivs(double alpha_rad, double f_hz) const;
   // Per-axis posterior std, µm/s: latent (the mean's uncertainty) or with the white

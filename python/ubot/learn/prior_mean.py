@@ -63,6 +63,14 @@ def from_json(d, where: str) -> PriorMean:
     return kind_class(kind).from_json(d, where)
 
 
+def rolling_share(velocity, alpha_rad, f_hz, a0_hat_um: float) -> np.ndarray:
+    """The share of μ of a rolling velocity ``velocity(α, f)`` (N, 2) µm/s: it less the
+    paper model's ``â0·f·[cos α, sin α]``, 0 where f = 0 (both physical kinds' ``error``)."""
+    a, f = np.broadcast_arrays(np.atleast_1d(np.asarray(alpha_rad, float)), np.asarray(f_hz, float))
+    v = velocity(a, f) - a0_hat_um * f[:, None] * np.column_stack([np.cos(a), np.sin(a)])
+    return np.where((f > 0)[:, None], v, 0.0)
+
+
 def variance(mean: PriorMean | None, alpha_rad, f_hz) -> np.ndarray:
     """(N, 2) the mean's variance (µm²/s²), 0 without one."""
     n = np.size(np.atleast_1d(alpha_rad))

@@ -18,6 +18,7 @@ from .. import rolling
 from . import stepout
 from .errors import ModelFileError
 from .jsonfields import array, number
+from .prior_mean import rolling_share
 
 LEVEL_TOL_HZ = 1e-6  # learn rows' f closer than this are one level
 
@@ -65,10 +66,8 @@ class RollingMean:
         return rolling.rolling_velocity(a, self.gamma_rad, f, numbers)
 
     def error(self, alpha_rad, f_hz, a0_hat_um: float) -> np.ndarray:
-        """Its share of the learned error μ: the rolling velocity less ``â0·f·[cos α, sin α]`` (N, 2)."""
-        a, f = np.broadcast_arrays(np.atleast_1d(np.asarray(alpha_rad, float)), np.asarray(f_hz, float))
-        v = self.velocity(a, f) - a0_hat_um * f[:, None] * np.column_stack([np.cos(a), np.sin(a)])
-        return np.where((f > 0)[:, None], v, 0.0)
+        """Its share of μ (``prior_mean.rolling_share``)."""
+        return rolling_share(self.velocity, alpha_rad, f_hz, a0_hat_um)
 
     def to_json(self) -> dict:
         return {"kind": self.kind, "a_um": self.a_um, "f_stepout_hz": self.f_stepout_hz, "coil_gain": self.coil_gain.tolist(),

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import rolling
+from .prior_mean import rolling_share
 
 N_PARAMS = 7
 PARAM_NAMES = ("log_a_um", "log_f_stepout_hz", "log_gain_y", "log_gain_z", "tilt_x_rad", "tilt_y_rad",
@@ -72,10 +73,8 @@ class StepoutMean:
         return velocity(self.params, alpha_rad, self.gamma_rad, f_hz)
 
     def error(self, alpha_rad, f_hz, a0_hat_um: float) -> np.ndarray:
-        """Its share of μ: the rolling velocity less ``â0·f·[cos α, sin α]`` (N, 2), 0 at f = 0."""
-        a, f = np.broadcast_arrays(np.atleast_1d(np.asarray(alpha_rad, float)), np.asarray(f_hz, float))
-        v = self.velocity(a, f) - a0_hat_um * f[:, None] * np.column_stack([np.cos(a), np.sin(a)])
-        return np.where((f > 0)[:, None], v, 0.0)
+        """Its share of μ (``prior_mean.rolling_share``)."""
+        return rolling_share(self.velocity, alpha_rad, f_hz, a0_hat_um)
 
     def uncertainty(self, alpha_rad, f_hz) -> np.ndarray:
         """(N, 2, r): ``∂v/∂p · L`` by central differences; its squares summed over r are the
