@@ -253,12 +253,12 @@ def _run_twin(cfg: DemoConfig, out: Path, sim_table: dict):
     })
     t0 = time.perf_counter()
     rep = run_loop(run_cfg, say=lambda m: None)
-    if "table" not in rep:
-        raise RunError(f"{rep['log']}: the twin run has no complete baseline and corrected trials")
-    diff = {k: rep["table"][k]["improvement_pct"] - sim_table[k]["improvement_pct"] for k in sim_table}
-    results = trial_metrics(runlog.read(rep["log"]))
-    return {"table": rep["table"], "improvement_difference_pp": diff, "latency": rep.get("latency"),
-            "coils_off": rep.get("coils_off"), "log": rep["log"], "wall_s": time.perf_counter() - t0,
+    if rep.table is None:
+        raise RunError(f"{rep.log}: the twin run has no complete baseline and corrected trials")
+    diff = {k: rep.table[k]["improvement_pct"] - sim_table[k]["improvement_pct"] for k in sim_table}
+    results = trial_metrics(runlog.read(rep.log))
+    return {"table": rep.table, "improvement_difference_pp": diff, "latency": rep.latency,
+            "coils_off": rep.coils_off, "log": rep.log, "wall_s": time.perf_counter() - t0,
             "trials": cfg.twin_trials}, results
 
 
@@ -298,5 +298,5 @@ def run_bots(out_dir: str = "reports/demo", bots: int = 2, cases: int = 50, seed
                              "seed": seed, "learn_steps": min(learn_steps, 1200), "progress": progress})
         rep = run_loop(cfg, say=say)
         say(format_summary(rep))
-        res["twin"] = rep["goals"]["cases"]
+        res["twin"] = rep.goals["cases"]
     return res

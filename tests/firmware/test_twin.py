@@ -35,7 +35,7 @@ def test_experiment_runs_through_the_whole_chain(experiment):
     out, r = experiment
     assert r.returncode == 0, r.stderr
     cfg = json.loads((out / "config.json").read_text())
-    assert cfg["twin"] is True and cfg["learn_steps"] == 240 and cfg["mode"] == "experiment"
+    assert cfg["twin"]["kind"] == "mismatched" and cfg["experiment"]["learn_steps"] == 240 and cfg["mode"] == "experiment"
     log = runlog.read(out / "run_log.csv")
     for phase in ("idle", "learn", "baseline", "corrected"):
         assert log.phase_mask(phase).any(), phase

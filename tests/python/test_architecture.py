@@ -5,7 +5,8 @@
 * no source file over ~500 lines, except those docs/architecture.md names with a reason;
 * no function of ``ubot`` takes more than ``MAX_PARAMS`` parameters (``self`` and ``cls``
   not counted, ``*args`` and ``**kwargs`` one each): a longer list is a settings object;
-* every module of ``learn`` is named in docs/architecture.md.
+* every module of ``learn`` is named in docs/architecture.md;
+* ``ubot run``'s settings are nested: at most 12 top-level fields.
 """
 from __future__ import annotations
 
@@ -205,3 +206,21 @@ def test_the_architecture_names_every_module_of_learn():
     doc = (REPO / "docs" / "architecture.md").read_text()
     missing = [p.stem for p in sorted((PKG / "learn").glob("*.py")) if p.stem != "__init__" and f"`learn.{p.stem}`" not in doc]
     assert missing == [], f"modules of learn/ not named in docs/architecture.md: {missing}"
+
+
+MAX_RUN_SETTINGS = 12
+
+
+def test_the_run_settings_are_nested_not_flat():
+    """``RunConfig`` groups its settings in sections: at most ``MAX_RUN_SETTINGS``
+    top-level fields, and every section small enough to read at once."""
+    from dataclasses import fields, is_dataclass
+
+    from ubot.loop.config import RunConfig
+
+    top = fields(RunConfig)
+    assert len(top) <= MAX_RUN_SETTINGS, [f.name for f in top]
+    for f in top:
+        value = getattr(RunConfig(), f.name)
+        if is_dataclass(value):
+            assert len(fields(value)) <= MAX_RUN_SETTINGS, f.name

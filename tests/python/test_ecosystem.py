@@ -56,7 +56,7 @@ def test_toml_settings_load_without_tomllib(tmp_path):
     cfg.write_text('twin = true\nf_hz = 12.5\nmode = "follow"\n')
     code = ("import sys; sys.modules['tomllib'] = None\n"
             "from ubot.loop.config import resolve\n"
-            f"c = resolve({str(cfg)!r})\nassert c.f_hz == 12.5 and c.twin, c\n")
+            f"c = resolve({str(cfg)!r})\nassert c.rig.f_hz == 12.5 and c.twin is not None, c\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     text = (REPO / "pyproject.toml").read_text()

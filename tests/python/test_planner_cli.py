@@ -10,6 +10,7 @@ import pytest
 from ubot import HAVE_CORE
 from ubot.experiment import tracking
 from ubot.loop.config import ConfigError, resolve
+from ubot.loop.inputs import RunInputs
 from ubot.loop.programs import follow_policy
 from ubot.policies import Corrected, Feedback, Mpc
 
@@ -152,18 +153,22 @@ def test_run_follow_settings_pick_the_policy(model_file, tmp_path):
     assert isinstance(mpc, Mpc) and mpc.horizon == 20 and mpc.settings.bot_radius_um == 5.0
     cells = tmp_path / "cells.csv"
     cells.write_text("x_um,y_um,radius_um\n10,20,4\n")
-    resolve(overrides={**base, "planner": "mpc", "obstacles": str(cells)})
-    resolve(overrides={**base, "planner": "mpc", "obstacles": "detect", "twin_cells": str(cells)})
+    opened = RunInputs.open(resolve(overrides={**base, "planner": "mpc", "obstacles": str(cells)}))
+    assert opened.obstacles_um.tolist() == [[10, 20, 4]] and opened.cells_um.tolist() == [[10, 20, 4]]
+    assert opened.model.a0_hat_um > 0
+    opened = RunInputs.open(resolve(overrides={**base, "planner": "mpc", "obstacles": "detect", "twin_cells": str(cells)}))
+    assert opened.obstacles_um is None and opened.cells_um.shape == (1, 3)
     for over, msg in (({"planner": "spline"}, "'planner' must be one of"),
                       ({"planner": "mpc", "model": ""}, "mpc needs a trained model"),
                       ({"obstacles": str(tmp_path / "none.csv")}, "'obstacles' must be an existing CSV"),
                       ({"twin_cells": str(tmp_path / "none.csv")}, "'twin_cells' must be an existing CSV"),
+                      ({"model": str(cells)}, "'model'"),
                       ({"twin": False, "port": "/dev/null", "camera": "file:x.avi", "twin_cells": str(cells)}, "needs --twin")):
         with pytest.raises(ConfigError, match=msg):
-            resolve(overrides={**base, **over})
+            RunInputs.open(resolve(overrides={**base, **over}))
     cells.write_text("x_um,y_um,radius_um\n10,20,-4\n")
     with pytest.raises(ConfigError, match="line 2"):
-        resolve(overrides={**base, "obstacles": str(cells)})
+        RunInputs.open(resolve(overrides={**base, "obstacles": str(cells)}))
 
 
 @pytest.mark.slow

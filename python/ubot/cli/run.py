@@ -1,12 +1,10 @@
-"""``ubot run MODE [--config FILE] [--twin] [flags]``: every setting of ``RunConfig`` is
+"""``ubot run MODE [--config FILE] [--twin] [flags]``: every key of ``loop.config.KEYS`` is
 also a flag (``--learn-steps 600``, ``--twin``/``--no-twin``); flags beat the file."""
 from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import fields
-
-from ..loop.config import HELP, MODES, RunConfig
+from ..loop.config import KEYS, MODES
 from ..loop.dashboard import DEFAULT_ADDRESS
 from .common import EXIT_INTERRUPTED, CommandFailed
 
@@ -32,23 +30,23 @@ def add_commands(sub) -> None:
     r.add_argument("mode", choices=MODES, help="experiment: the paper's protocol; follow: trace --path; goals: "
                                                "several bots to their own goals (--bots, --goals)")
     r.add_argument("--config", help="settings file (.toml or .json)")
-    for f in fields(RunConfig):
-        if f.name in ("mode", "out_dir"):
+    for key in KEYS.values():
+        if key.name in ("mode", "out_dir"):
             continue
-        default = getattr(RunConfig, f.name)
-        text = f"{HELP.get(f.name, '')} (default: {default!r})".replace("%", "%%")
-        if f.name == "dashboard":
+        default = key.default
+        text = f"{key.help} (default: {default!r})".replace("%", "%%")
+        if key.name == "dashboard":
             r.add_argument("--dashboard", dest="dashboard", nargs="?", const=DEFAULT_ADDRESS, default=argparse.SUPPRESS,
                            metavar="[HOST:]PORT", help=text)
-        elif f.name == "online_tau_s":
+        elif key.name == "online_tau_s":
             r.add_argument("--online", dest="online_tau_s", nargs="?", const=0.0, type=float, default=argparse.SUPPRESS,
                            metavar="TAU_S", help=text)
         elif isinstance(default, bool):
-            r.add_argument(_flag(f.name), dest=f.name, action=argparse.BooleanOptionalAction,
+            r.add_argument(_flag(key.name), dest=key.name, action=argparse.BooleanOptionalAction,
                            default=argparse.SUPPRESS, help=text)
         else:
-            r.add_argument(_flag(f.name), dest=f.name, type=type(default), default=argparse.SUPPRESS,
-                           metavar=_metavar(f.name), help=text)
+            r.add_argument(_flag(key.name), dest=key.name, type=type(default), default=argparse.SUPPRESS,
+                           metavar=_metavar(key.name), help=text)
     r.add_argument("--out", dest="out_dir", default=argparse.SUPPRESS, help="output folder (default: runs/MODE-DATE-TIME)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)

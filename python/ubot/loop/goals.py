@@ -57,57 +57,11 @@ def goal_columns(n_bots: int) -> tuple:
     return tuple(f"{a}_goal" + ("" if k == 0 else f"_robot{k}") for k in range(n_bots) for a in ("x", "y"))
 
 
-def learn_frequencies(cfg, where: str = "config", f_limit_hz: float = 50.0) -> tuple:
-    try:
-        f = tuple(float(v) for v in cfg.learn_f.split(","))
-    except ValueError:
-        raise GoalsError(f"{where}: 'learn_f' must be a comma list of frequencies in Hz (got {cfg.learn_f!r})") from None
-    if len(f) < 2 or not all(0 < v <= f_limit_hz for v in f):
-        raise GoalsError(f"{where}: 'learn_f' needs two or more frequencies in (0, {f_limit_hz:g}] Hz "
-                         f"(got {cfg.learn_f!r})")
-    return f
-
-
-def model_paths(cfg) -> list:
-    return [p.strip() for p in cfg.models.split(",") if p.strip()] if cfg.models else []
-
-
-def check_goals_config(cfg, where: str = "config", f_limit_hz: float = 50.0) -> None:
-    """Everything a goals run needs, checked before it starts (``GoalsError``, or
-    ``NotSeparable`` for models that cannot steer the bots apart: both exit 2)."""
-    if cfg.bots < 2:
-        raise GoalsError(f"{where}: 'bots' must be >= 2 for goals (got {cfg.bots})")
-    if not cfg.goals or not Path(cfg.goals).is_file():
-        raise GoalsError(f"{where}: 'goals' must be an existing CSV file (got {cfg.goals!r})")
-    try:
-        read_goals(cfg.goals, cfg.bots)
-    except ValueError as e:
-        raise GoalsError(f"{where}: 'goals' {e}") from None
-    learn_frequencies(cfg, where, f_limit_hz)
-    for key in ("goal_tolerance_um", "goal_timeout_s", "bot_spacing_um"):
-        if not getattr(cfg, key) > 0:
-            raise GoalsError(f"{where}: '{key}' must be > 0 (got {getattr(cfg, key)!r})")
-    paths = model_paths(cfg)
-    if paths:
-        if len(paths) != cfg.bots:
-            raise GoalsError(f"{where}: 'models' names {len(paths)} files for {cfg.bots} bots")
-        for p in paths:
-            if not Path(p).is_file():
-                raise GoalsError(f"{where}: 'models' {p!r} is not a file")
-        policy(cfg, [_load(p) for p in paths])  # refuses inseparable bots now, before the rig starts
-
-
-def _load(path):
-    from ..learn.model import MismatchModel
-
-    return MismatchModel.load(path)
-
-
 def policy(cfg, models):
     from ..policies.multibot import MultiBot
 
-    return MultiBot(models, f_candidates_hz=learn_frequencies(cfg), tolerance_um=cfg.goal_tolerance_um,
-                    dt_s=1.0 / cfg.fps, gamma_rad=cfg.gamma_rad)
+    return MultiBot(models, f_candidates_hz=cfg.goals.learn_f, tolerance_um=cfg.goals.tolerance_um,
+                    dt_s=1.0 / cfg.camera.fps, gamma_rad=cfg.rig.gamma_rad)
 
 
 def learn(s, cfg, out_dir, log_path, say=print) -> list:
@@ -118,9 +72,9 @@ def learn(s, cfg, out_dir, log_path, say=print) -> list:
     from ..learn.errors import FitWarning
     from ..learn.train import fit_from_log
 
-    for _ in range(cfg.idle_steps):
+    for _ in range(cfg.experiment.idle_steps):
         s.act("idle", 0.0, 0.0)
-    sched = learn_schedule_multi_f(cfg.learn_steps, learn_frequencies(cfg), gamma_rad=cfg.gamma_rad)
+    sched = learn_schedule_multi_f(cfg.experiment.learn_steps, cfg.goals.learn_f, gamma_rad=cfg.rig.gamma_rad)
     for a, f in zip(sched["alpha"], sched["f"]):
         s.act("learn", float(a), float(f))
     s.act("learn", 0.0, 0.0)  # coils off while the models train
@@ -140,24 +94,24 @@ def learn(s, cfg, out_dir, log_path, say=print) -> list:
     return models
 
 
-def run_goals(s, cfg, out_dir, log_path, say=print) -> dict:
-    """The goals program on the loop; returns the per-case results."""
-    paths = model_paths(cfg)
-    models = [_load(p) for p in paths] if paths else learn(s, cfg, out_dir, log_path, say)
+def run_goals(s, cfg, inputs, out_dir, log_path, say=print) -> dict:
+    """The goals program on the loop (``inputs``: the goals and models it read); returns
+    the per-case results."""
+    models = inputs.goal_models or learn(s, cfg, out_dir, log_path, say)
     pol = policy(cfg, models)  # NotSeparable: the models show the bots cannot be told apart
     cases = []
-    for case in read_goals(cfg.goals, cfg.bots):
+    for case in inputs.goal_cases:
         start = s.positions_um.copy()
         goals = start + case["goals_um"] if case["relative"] else case["goals_um"]
         pol.reset(goals)
         t0 = s.frame.t_s
         extra = {"trial": case["case"]}
-        for k in range(cfg.bots):
+        for k in range(cfg.camera.bots):
             sx = "" if k == 0 else f"_robot{k}"
             extra[f"x_goal{sx}"], extra[f"y_goal{sx}"] = goals[k]
         while True:
             a, _g, f = pol.act(s.frame.t_s, s.positions_um)
-            if pol.done or s.frame.t_s - t0 > cfg.goal_timeout_s:
+            if pol.done or s.frame.t_s - t0 > cfg.goals.timeout_s:
                 break
             s.act("goals", a, f, **extra)
         res = {"case": case["case"], "reached": bool(pol.done), "time_to_goal_s": s.frame.t_s - t0,
@@ -169,7 +123,8 @@ def run_goals(s, cfg, out_dir, log_path, say=print) -> dict:
             f"final errors {', '.join(f'{e:.1f}' for e in res['final_error_um'])} um")
         cases.append(res)
         s.act("goals", 0.0, 0.0, **extra)  # coils off between cases
-    return {"cases": cases, "models": paths or [str(Path(out_dir) / f"model_robot{k}.json") for k in range(cfg.bots)],
+    paths = list(cfg.goals.models) or [str(Path(out_dir) / f"model_robot{k}.json") for k in range(cfg.camera.bots)]
+    return {"cases": cases, "models": paths,
             "separability": {f"{i}-{j}": {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in d.items()}
                              for (i, j), d in pol.separability.items()}}
 
@@ -209,4 +164,4 @@ def format_goals(res: dict) -> str:
     return "\n".join(lines) if lines else "no cases run"
 
 
-__all__ = ["GoalsError", "check_goals_config", "format_goals", "goals_figure", "read_goals", "run_goals"]
+__all__ = ["GoalsError", "format_goals", "goals_figure", "read_goals", "run_goals"]

@@ -75,6 +75,9 @@ class Session:
         self.n_bots = int(settings.n_bots)
         self.positions_um = None
         self.row_defaults = {}  # further columns of every row (a program's own, e.g. the goals)
+        # what also watches each command: before_act(session, phase, alpha, f) and
+        # after_act(phase, alpha, f) (e.g. the experiment's online learning)
+        self.observers: list = []
         self.latency_ms: list[float] = []
         self.lost_frames = 0
         self.lost_total_max = settings.lost_total_max
@@ -105,7 +108,6 @@ class Session:
             if self.on_frame is not None:
                 self.on_frame(frame)
             px_all = self.tracker.update(frame.image, command_px=self._command_px(frame.t_s))
-            px = px_all[0]
             self._t_prev = frame.t_s
             if np.all(np.isfinite(px_all)):
                 break
@@ -157,6 +159,8 @@ class Session:
     def act(self, phase: str, alpha_rad: float, f_hz: float, **extra) -> None:
         """Command the frame in hand, log its row, take the next frame."""
         self._check_stop()
+        for o in self.observers:
+            o.before_act(self, phase, alpha_rad, f_hz)
         fr = self.frame
         self.commander.check(fr.t_s)
         self.commander.field(fr.t_s, alpha_rad, self.gamma_rad, f_hz)
@@ -176,6 +180,8 @@ class Session:
             self.view.show(fr, self.position_um, row)
         if self.dashboard is not None:
             self.dashboard.show(fr, self.position_um, row)
+        for o in self.observers:
+            o.after_act(phase, alpha_rad, f_hz)
         self.grab()
 
     def latency_summary(self, frame_budget_ms: float) -> dict:
