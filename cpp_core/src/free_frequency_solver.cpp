@@ -131,18 +131,10 @@ SolveResult FreeFrequencySolver::solve(double vdx, double vdy) const {
   for (int j = 0; j < gf_; ++j) {
     for (int i = 0; i < ga_; ++i) {
       const double v = jg(j * ga_ + i);
-      bool is_min = true;
-      for (int dj = -1; dj <= 1 && is_min; ++dj) {
-        const int jj = j + dj;
-        if (jj < 0 || jj >= gf_) continue;
-        for (int di = -1; di <= 1; ++di) {
-          if (!dj && !di) continue;
-          if (jg(jj * ga_ + (i + di + ga_) % ga_) < v) {
-            is_min = false;
-            break;
-          }
-        }
-      }
+      // Minima in α of each f row, not only of the 2-D grid: past a step-out the speed
+      // falls steeply in f, so a row beyond it can hide the basin of the row below from a
+      // 2-D comparison although Newton along f reaches it from there.
+      const bool is_min = !(jg(j * ga_ + (i + ga_ - 1) % ga_) < v) && !(jg(j * ga_ + (i + 1) % ga_) < v);
       if (is_min) cands.emplace_back(v, j * ga_ + i);
     }
   }
