@@ -225,32 +225,31 @@ Separability MultiBotPlanner::separability(int i, int j) const {
   Separability out;
   out.ratio = beta(0);
   out.offset_um_s = beta.tail<2>();
-  auto excess_at = [&](int k, double& res_norm, double& sd) {
-    const Eigen::Vector2d res = V_.block<2, 1>(2 * j, k) - out.ratio * V_.block<2, 1>(2 * i, k) - out.offset_um_s;
-    res_norm = res.norm();
-    sd = std::sqrt(S_.block<2, 1>(2 * j, k).squaredNorm() + out.ratio * out.ratio * S_.block<2, 1>(2 * i, k).squaredNorm());
-    return res_norm - s_.n_sigma * sd;
-  };
+  // Every column's residual, its std and their excess, once: the loop below reads each
+  // column's twice more, as a neighbour.
+  Eigen::VectorXd res_norm(n), sd(n), excess(n);
+  for (int r = 0; r < n; ++r) {
+    const int k = cols[r];
+    res_norm(r) = (V_.block<2, 1>(2 * j, k) - out.ratio * V_.block<2, 1>(2 * i, k) - out.offset_um_s).norm();
+    sd(r) = std::sqrt(S_.block<2, 1>(2 * j, k).squaredNorm() + out.ratio * out.ratio * S_.block<2, 1>(2 * i, k).squaredNorm());
+    excess(r) = res_norm(r) - s_.n_sigma * sd(r);
+  }
   // A difference counts only where it holds at the neighbouring headings too: a bot rolls at
   // a heading smeared by the lag over the commands it was sent, so a feature narrower than
   // the grid step (a model's step-out cusp at one heading) is not a lever the planner has.
+  // The columns with the field on are whole rows of headings, one per frequency, in order.
   const int h_count = s_.headings;
   out.max_excess_um_s = -std::numeric_limits<double>::infinity();
   for (int r = 0; r < n; ++r) {
-    const int k = cols[r];
-    const int row = k / h_count, h = k % h_count;
-    double res_norm = 0, sd = 0;
-    double excess = excess_at(k, res_norm, sd);
-    for (int dh : {-1, 1}) {
-      double rn = 0, s = 0;
-      excess = std::min(excess, excess_at(row * h_count + (h + dh + h_count) % h_count, rn, s));
-    }
-    if (excess > out.max_excess_um_s) {
-      out.max_excess_um_s = excess;
-      out.residual_um_s = res_norm;
-      out.std_um_s = sd;
-      out.alpha_rad = alpha_(k);
-      out.f_hz = f_(k);
+    const int row = r / h_count, h = r % h_count;
+    const double held = std::min({excess(r), excess(row * h_count + (h + h_count - 1) % h_count),
+                                  excess(row * h_count + (h + 1) % h_count)});
+    if (held > out.max_excess_um_s) {
+      out.max_excess_um_s = held;
+      out.residual_um_s = res_norm(r);
+      out.std_um_s = sd(r);
+      out.alpha_rad = alpha_(cols[r]);
+      out.f_hz = f_(cols[r]);
     }
   }
   out.separable = out.max_excess_um_s > s_.separable_tol_um_s;

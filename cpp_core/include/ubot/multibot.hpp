@@ -65,7 +65,7 @@ struct MultiBotStep {
 struct Separability {
   double ratio = 0.0;               // ρ of v_j ≈ ρ v_i + c
   Eigen::Vector2d offset_um_s = Eigen::Vector2d::Zero();  // c
-  double max_excess_um_s = 0.0;     // max over the grid of |residual| − n_sigma·std (the least of it at a heading and its two neighbours)
+  double max_excess_um_s = 0.0;     // max over the grid of |residual| − n_sigma·std, as held by both neighbours
   double residual_um_s = 0.0;       // |residual| there
   double std_um_s = 0.0;            // sqrt(σ_j² + ρ² σ_i²) there
   double alpha_rad = 0.0, f_hz = 0.0;  // where

@@ -95,10 +95,10 @@ def learn(s, cfg, out_dir, log_path, say=print) -> list:
 
 
 def run_goals(s, cfg, inputs, out_dir, log_path, say=print) -> dict:
-    """The goals program on the loop (``inputs``: the goals and models it read); returns
+    """The goals program on the loop (``inputs``: the goals, and the policy of given models); returns
     the per-case results."""
-    models = inputs.goal_models or learn(s, cfg, out_dir, log_path, say)
-    pol = policy(cfg, models)  # NotSeparable: the models show the bots cannot be told apart
+    # NotSeparable: the learned models show the bots cannot be told apart
+    pol = inputs.goal_policy or policy(cfg, learn(s, cfg, out_dir, log_path, say))
     cases = []
     for case in inputs.goal_cases:
         start = s.positions_um.copy()

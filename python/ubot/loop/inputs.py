@@ -27,7 +27,7 @@ class RunInputs:
     obstacles_um: np.ndarray | None = None  # follow: (M, 3) x_um, y_um, radius_um from the file
     cells_um: np.ndarray | None = None  # twin: (M, 3) cells on the synthetic slide
     goal_cases: list | None = None  # goals: the cases of the goals file (``goals.read_goals``)
-    goal_models: list | None = None  # goals: one MismatchModel per bot (None: learned in the run)
+    goal_policy: object = None  # goals: the MultiBot of the models given (None: they are learned in the run)
 
     @classmethod
     def open(cls, cfg: RunConfig, where: str = "config") -> "RunInputs":
@@ -98,7 +98,6 @@ def _goals(cfg: RunConfig, bad) -> dict:
         cases = goals.read_goals(g.file, cfg.camera.bots)
     except ValueError as e:
         raise bad("goals", str(e)) from None
-    models = [_model("models", p, bad) for p in g.models] if g.models else None
-    if models is not None:
-        goals.policy(cfg, models)  # NotSeparable (exit 2) now, before the rig starts
-    return {"goal_cases": cases, "goal_models": models}
+    # building the policy refuses inseparable bots (NotSeparable, exit 2) now, before the rig starts
+    pol = goals.policy(cfg, [_model("models", p, bad) for p in g.models]) if g.models else None
+    return {"goal_cases": cases, "goal_policy": pol}

@@ -27,8 +27,8 @@ from ..learn.train import fit_from_log
 from ..policies import POLICIES, Feedback, Mpc, Policy
 from ..policies.base import as_reference
 from ..sim.physics import nominal_velocity
-from .settings import RunConfig
 from .inputs import RunInputs
+from .settings import RunConfig
 from .session import Session
 
 RETURN_GAIN_PER_S = 3.0
@@ -152,7 +152,7 @@ def follow_policy(cfg: RunConfig, model: MismatchModel | None = None) -> Policy:
     if model is None:
         model = MismatchModel.load(cfg.follow.model) if cfg.follow.model else nominal_model(cfg.rig.f_hz)
     st, f_hz = cfg.steer, cfg.rig.f_hz
-    method = st.method if cfg.follow.model else "baseline"
+    method = cfg.follow_method()
     name = cfg.planner_name()
     common = {"f_hz": f_hz, "path_size_um": cfg.follow.path_size_um, "gamma_rad": cfg.rig.gamma_rad,
               "speed_um_s": model.a0_hat_um * f_hz}
@@ -213,6 +213,5 @@ def run_follow(s: Session, cfg: RunConfig, inputs: RunInputs, say=print) -> dict
     p_end = start + policy.reference.position(policy.reference.duration_s)
     s.act("follow", 0.0, 0.0, x_ref=p_end[0], y_ref=p_end[1])
     return {"reference": policy.reference.name, "duration_s": policy.reference.duration_s,
-            "speed_um_s": policy.speed_um_s, "method": cfg.steer.method if cfg.follow.model else "baseline",
-            "planner": policy.name,
+            "speed_um_s": policy.speed_um_s, "method": cfg.follow_method(), "planner": policy.name,
             "obstacles": policy.obstacles_um.tolist()}

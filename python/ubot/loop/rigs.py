@@ -18,8 +18,8 @@ from ..vision.calibration import Calibration
 from ..vision.cameras import CameraSettings as CameraRequest
 from ..vision.cameras import open_camera
 from ..vision.detect import TrackerConfig
-from .settings import RunConfig
 from .inputs import RunInputs
+from .settings import RunConfig
 
 WATCHDOG_GRACE_S = 0.1  # the twin runs this long past the watchdog before judging the coils
 
@@ -51,7 +51,7 @@ class Rig(Protocol):
     def ceiling(self):
         """``(t_s, v_des) -> (alpha, f)``: the true plant's best command, or None."""
 
-    def confirm_off(self, coils_off: dict, watchdog_ms: int) -> None: ...
+    def confirm_off(self, coils_off: dict) -> None: ...
 
     def close(self) -> None: ...
 
@@ -83,7 +83,7 @@ class HardwareRig:
     def ceiling(self):
         return None  # a real rig does not know its own plant
 
-    def confirm_off(self, coils_off: dict, watchdog_ms: int) -> None:
+    def confirm_off(self, coils_off: dict) -> None:
         pass  # nothing here sees the coils: the firmware's watchdog is the fallback
 
     def close(self) -> None:
@@ -156,7 +156,7 @@ class TwinRig:
 
         return BestCommand(self.world.rig, self.cfg.rig.gamma_rad, self.cfg.rig.f_hz)
 
-    def confirm_off(self, res: dict, watchdog_ms: int) -> None:
+    def confirm_off(self, res: dict) -> None:
         """Run the world on until the coils must be off, and note how they went off."""
         world = self.world
         if world is None:
@@ -166,7 +166,7 @@ class TwinRig:
                 world.advance_to(world.t_s + 0.01)
             else:  # run the world on until the watchdog must have acted
                 last = world.last_rx_s if world.last_rx_s is not None else world.t_s
-                world.advance_to(max(world.t_s, last + watchdog_ms / 1e3 + WATCHDOG_GRACE_S))
+                world.advance_to(max(world.t_s, last + self.cfg.rig.watchdog_ms / 1e3 + WATCHDOG_GRACE_S))
         except Exception as exc:  # noqa: BLE001
             res["twin_error"] = f"{type(exc).__name__}: {exc}"
         res["coils_on_at_end"] = world.coils_on

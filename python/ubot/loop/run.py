@@ -253,7 +253,7 @@ def run(cfg: RunConfig, say=print) -> RunReport:
         for sig in STOP_SIGNALS:
             signal.signal(sig, signal.SIG_IGN)
         try:
-            report.coils_off = _coils_off(parts, cfg.rig.watchdog_ms)
+            report.coils_off = _coils_off(parts)
         except Exception as exc:  # noqa: BLE001 - report it, and still close the rest
             report.coils_off = {"by": None, "teardown_error": f"{type(exc).__name__}: {exc}"}
         if parts.rig is not None:
@@ -288,7 +288,7 @@ def run(cfg: RunConfig, say=print) -> RunReport:
     return report
 
 
-def _coils_off(parts: _Parts, watchdog_ms: int) -> dict:
+def _coils_off(parts: _Parts) -> dict:
     """Turn the coils off; if the link cannot, rely on (and in the twin, check) the watchdog."""
     res = {"by": None}
     rig = parts.rig
@@ -306,7 +306,7 @@ def _coils_off(parts: _Parts, watchdog_ms: int) -> dict:
             link.off_on_close = False
             link.close()
     if rig is not None:
-        rig.confirm_off(res, watchdog_ms)
+        rig.confirm_off(res)
     return res
 
 

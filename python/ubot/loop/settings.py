@@ -34,9 +34,14 @@ class _Always:
 ALWAYS = _Always()
 
 
+def _items(text) -> list:
+    """A comma list's items (a list or tuple from a table as it is)."""
+    return list(text) if isinstance(text, (list, tuple)) else str(text).split(",")
+
+
 def pair(text) -> tuple:
     """``"vx,vy"`` (or a two-element list) as two finite floats."""
-    parts = text if isinstance(text, (list, tuple)) else str(text).split(",")
+    parts = _items(text)
     try:
         vals = tuple(float(p) for p in parts)
     except (TypeError, ValueError):
@@ -48,7 +53,7 @@ def pair(text) -> tuple:
 
 def _floats(text) -> tuple:
     """``"4,12"`` (or a list) as finite floats."""
-    parts = text if isinstance(text, (list, tuple)) else str(text).split(",")
+    parts = _items(text)
     try:
         vals = tuple(float(p) for p in parts)
     except (TypeError, ValueError):
@@ -60,8 +65,7 @@ def _floats(text) -> tuple:
 
 def _paths(text) -> tuple:
     """``"a.json,b.json"`` (or a list) as a tuple of non-empty names."""
-    parts = text if isinstance(text, (list, tuple)) else str(text).split(",")
-    return tuple(str(p).strip() for p in parts if str(p).strip())
+    return tuple(str(p).strip() for p in _items(text) if str(p).strip())
 
 
 def _roi(text) -> tuple | None:
@@ -244,11 +248,14 @@ class RunConfig:
                                   run_steps=e.run_steps, trials=e.trials, reference=e.reference, f_hz=self.rig.f_hz,
                                   free_f=e.free_f)
 
+    def follow_method(self) -> str:
+        """The follow mode's method: ``steer.method``, but eq. 7 (baseline) without a model."""
+        return self.steer.method if self.follow.model else "baseline"
+
     def planner_name(self) -> str:
         """The follow policy's name: ``planner``, else feedback when a gain is given, else
-        the method (eq. 7 without a model)."""
-        method = self.steer.method if self.follow.model else "baseline"
-        return self.steer.planner or ("feedback" if self.steer.feedback_gain_per_s > 0 else method)
+        ``follow_method``."""
+        return self.steer.planner or ("feedback" if self.steer.feedback_gain_per_s > 0 else self.follow_method())
 
 
 SECTIONS = {"display": DisplaySettings, "rig": RigSettings, "camera": CameraSettings, "twin": TwinSettings,
